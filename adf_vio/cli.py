@@ -1,0 +1,90 @@
+"""The ``adf-vio`` command line: one entry point, one subcommand per module in ``commands``.
+
+Known errors (:class:`adf_vio.errors.AdfVioError`) become one log line and exit code 1;
+``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from adf_vio import __version__
+from adf_vio.errors import AdfVioError
+
+log = logging.getLogger('adf_vio')
+
+#: Subcommand name -> module under ``adf_vio.commands``.
+COMMANDS: dict[str, str] = {
+    'demo': 'demo',
+    'simulate': 'simulate',
+    'run': 'run',
+    'eval': 'evaluate',
+    'bench': 'bench',
+    'slam2d': 'slam2d',
+    'node': 'node',
+    'replay': 'replay',
+    'echo': 'echo',
+    'record': 'record',
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the parser with every subcommand registered."""
+    common = argparse.ArgumentParser(add_help=False)
+    group = common.add_argument_group('logging')
+    verbosity = group.add_mutually_exclusive_group()
+    verbosity.add_argument('-v', '--verbose', action='store_true', help='log at INFO and DEBUG')
+    verbosity.add_argument('-q', '--quiet', action='store_true', help='log warnings and errors')
+    group.add_argument(
+        '--debug', action='store_true', help='log at DEBUG and show tracebacks on errors'
+    )
+    parser = argparse.ArgumentParser(
+        prog='adf-vio',
+        description='Stereo VIO with moment-matching (ADF / cubature) or EKF inference.',
+        parents=[common],
+    )
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(f'adf_vio.commands.{module_name}')
+        cmd = sub.add_parser(name, help=module.HELP, description=module.HELP, parents=[common])
+        module.add_arguments(cmd)
+        cmd.set_defaults(_run=module.run)
+    return parser
+
+
+def _setup_logging(args: argparse.Namespace) -> None:
+    level = logging.INFO
+    if args.debug:
+        level = logging.DEBUG
+    elif args.quiet:
+        level = logging.WARNING
+    elif args.verbose:
+        level = logging.DEBUG
+    logging.basicConfig(level=level, format='%(levelname)s %(name)s: %(message)s')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``adf-vio``; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _setup_logging(args)
+    try:
+        code: int = args._run(args)
+    except AdfVioError as exc:
+        if args.debug:
+            raise
+        log.error('%s', exc)
+        return 1
+    except KeyboardInterrupt:
+        log.warning('interrupted')
+        return 130
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Evaluation: trajectory alignment and metrics (ATE, RPE, NEES), the benchmark and its plots."""

@@ -1,0 +1,1 @@
+"""Model-agnostic Gaussian (assumed density) filtering: cubature rule, moment matching, EKF."""

@@ -1,0 +1,1 @@
+"""Quaternions, rotations and the pinhole + radial-tangential camera, with Jacobians."""

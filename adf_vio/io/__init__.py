@@ -1,0 +1,1 @@
+"""Datasets in and trajectories out: EuRoC ASL, bags, calibration YAML, TUM, the merged stream."""

@@ -1,0 +1,1 @@
+"""The VIO model: options, state and pose trail, IMU mechanization, front end, estimator."""

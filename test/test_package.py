@@ -1,0 +1,85 @@
+"""The two install routes: colcon (ament_python, ros2 run layout) and a pip wheel."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """colcon build of a workspace whose src holds this repo (no ROS underlay)."""
+    colcon = BIN / 'colcon'
+    if not colcon.exists():
+        pytest.skip('colcon not installed (pip install colcon-common-extensions)')
+    ws = tmp_path_factory.mktemp('ws')
+    (ws / 'src').mkdir()
+    (ws / 'src' / 'adf_vio').symlink_to(REPO)
+    subprocess.run(
+        [str(colcon), 'build', '--base-paths', 'src'],
+        cwd=ws,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return ws / 'install'
+
+
+def test_colcon_build_gives_the_ros2_run_layout(colcon_install: Path) -> None:
+    pkg = colcon_install / 'adf_vio'
+    for exe in ('vio_node', 'bag_replay'):
+        assert os.access(pkg / 'lib' / 'adf_vio' / exe, os.X_OK), exe
+    assert (pkg / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'adf_vio').exists()
+    share = pkg / 'share' / 'adf_vio'
+    assert (share / 'package.xml').exists()
+    assert list((share / 'config').glob('*.yaml'))
+    assert list((share / 'launch').glob('*.launch.py'))
+
+
+def test_built_vio_node_logs_parameters_and_exits_cleanly_on_sigint(
+    colcon_install: Path, ros_domain: int
+) -> None:
+    exe = colcon_install / 'adf_vio' / 'lib' / 'adf_vio' / 'vio_node'
+    cmd = f'. {colcon_install}/setup.bash && exec {exe}'
+    proc = subprocess.Popen(
+        ['bash', '-c', cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    try:
+        time.sleep(4.0)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+    assert 'parameter imu_topic' in out
+    assert 'Traceback' not in out
+
+
+def test_pip_wheel_puts_adf_vio_on_path_despite_setup_cfg(tmp_path: Path) -> None:
+    wheel_dir = tmp_path / 'wheels'
+    subprocess.run(
+        [sys.executable, '-m', 'pip', 'wheel', '-q', '--no-deps', '--no-build-isolation',
+         '-w', str(wheel_dir), str(REPO)],
+        check=True,
+        capture_output=True,
+    )  # fmt: skip
+    (wheel,) = wheel_dir.glob('adf_vio-*.whl')
+    prefix = tmp_path / 'prefix'
+    subprocess.run(
+        [sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--ignore-installed',
+         '--prefix', str(prefix),
+         str(wheel)],
+        check=True,
+        capture_output=True,
+    )  # fmt: skip
+    assert (prefix / 'bin' / 'adf-vio').exists()
+    assert (prefix / 'bin' / 'vio_node').exists()
