@@ -1,0 +1,113 @@
+"""The symmetric 3rd-order spherical-radial cubature rule and moment matching (METHOD.md §2).
+
+Gaussian integrals are approximated as (Särkkä 2013, *Bayesian Filtering and Smoothing*,
+Sec. 6.3, Algorithm 6.5; Arasaratnam and Haykin 2009)::
+
+    E_N(m, P)[g(x)] ~= sum_i w_i g(m + L xi_i),    L L^T = P,
+    xi_i = +sqrt(n) e_i (i = 1..n),  -sqrt(n) e_i (i = n+1..2n),  w_i = 1 / (2n),
+
+exact for every polynomial of total degree <= 3. The functions here are vectorised over
+rows: a model function takes a batch of points, shape (N, n), and returns shape (N, k).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from adf_vio.errors import NumericalError
+from adf_vio.gaussian.linalg import cholesky_psd
+
+Array = npt.NDArray[np.float64]
+
+#: A model function vectorised over rows: points (N, n) -> values (N, k).
+BatchFn = Callable[[Array], Array]
+
+
+def cubature_rule(n: int) -> tuple[Array, Array]:
+    """Unit sigma points and weights of the symmetric 3rd-order cubature rule.
+
+    Args:
+        n: Dimension, >= 1.
+
+    Returns:
+        ``(xi, w)``: unit points ``xi``, shape (2n, n), rows ``+sqrt(n) e_i`` then
+        ``-sqrt(n) e_i``; weights ``w``, shape (2n,), all ``1 / (2n)``.
+
+    Raises:
+        ValueError: ``n < 1``.
+    """
+    if n < 1:
+        msg = f'cubature_rule: dimension must be >= 1, got {n}'
+        raise ValueError(msg)
+    eye = np.sqrt(float(n)) * np.eye(n)
+    xi = np.concatenate([eye, -eye], axis=0)
+    w = np.full(2 * n, 1.0 / (2 * n))
+    return xi, w
+
+
+def sigma_points(m: Array, P: Array, name: str = 'covariance') -> Array:
+    """Cubature points ``X_i = m + L xi_i`` of ``N(m, P)`` with ``L`` the Cholesky factor.
+
+    Args:
+        m: Mean, shape (n,).
+        P: Covariance, shape (n, n).
+        name: What ``P`` is, for the error message.
+
+    Returns:
+        Points, shape (2n, n), one per row, in the order of :func:`cubature_rule`.
+
+    Raises:
+        NumericalError: ``P`` is not positive definite (see :func:`cholesky_psd`, which
+            documents the small diagonal boost tried first).
+    """
+    m = np.asarray(m, dtype=np.float64)
+    xi, _ = cubature_rule(m.shape[0])
+    L = cholesky_psd(P, name)
+    X: Array = m[None, :] + xi @ L.T
+    return X
+
+
+def moment_match(
+    g: BatchFn, m: Array, P: Array, name: str = 'covariance'
+) -> tuple[Array, Array, Array]:
+    """Moments of ``g(x)`` for ``x ~ N(m, P)`` by the cubature rule.
+
+    Computes (METHOD.md §2; Särkkä 2013, Algorithm 6.5 applied as in Algorithm 6.6)::
+
+        mu = sum_i w_i g(X_i)
+        S  = sum_i w_i (g(X_i) - mu)(g(X_i) - mu)^T       ~= Cov[g(x)]
+        C  = sum_i w_i (X_i - m)(g(X_i) - mu)^T           ~= E[(x - m)(g(x) - mu)^T]
+
+    Args:
+        g: Function vectorised over rows, (N, n) -> (N, k).
+        m: Mean, shape (n,).
+        P: Covariance, shape (n, n).
+        name: What ``P`` is, for error messages.
+
+    Returns:
+        ``(mu, S, C)`` with shapes (k,), (k, k) symmetric, and (n, k).
+
+    Raises:
+        NumericalError: ``P`` is not positive definite, or ``g`` returned non-finite values.
+        ValueError: ``g`` returned an array of the wrong shape.
+    """
+    m = np.asarray(m, dtype=np.float64)
+    n = m.shape[0]
+    X = sigma_points(m, P, name)
+    _, w = cubature_rule(n)
+    Y = np.asarray(g(X), dtype=np.float64)
+    if Y.ndim != 2 or Y.shape[0] != 2 * n:
+        msg = f'moment_match: g must map ({2 * n}, {n}) points to ({2 * n}, k), got {Y.shape}'
+        raise ValueError(msg)
+    if not np.all(np.isfinite(Y)):
+        msg = f'moment_match: the function returned non-finite values at the {name} points'
+        raise NumericalError(msg)
+    mu = w @ Y
+    dY = Y - mu[None, :]
+    dX = X - m[None, :]
+    S = (dY * w[:, None]).T @ dY
+    C = (dX * w[:, None]).T @ dY
+    return mu, 0.5 * (S + S.T), C
