@@ -13,10 +13,12 @@ from adf_vio.gaussian import (
     ekf_predict_additive,
     ekf_predict_block,
     ekf_update,
+    ekf_update_block,
     ukf_predict,
     ukf_predict_additive,
     ukf_predict_block,
     ukf_update,
+    ukf_update_block,
 )
 
 TOL = 1e-10
@@ -151,6 +153,43 @@ def test_a_block_prediction_of_a_nonlinear_model_keeps_the_static_part_and_its_c
     np.testing.assert_array_equal(m_b[2:], m[2:])
     np.testing.assert_allclose(P_b[2:, 2:], P[2:, 2:], atol=1e-14)
     assert np.linalg.eigvalsh(P_b).min() > 0
+
+
+def test_block_updates_equal_the_closed_form_posterior_on_a_linear_model(linear: dict) -> None:
+    m, P, R, y = linear['m'], linear['P'], linear['R'], linear['y']
+    idx = np.array([0, 2, 3])
+    H_a = linear['H'][:, :3]
+    H = np.zeros((2, 5))
+    H[:, idx] = H_a
+    m_post, P_post = _closed_form_posterior(m, P, H, R, y)
+    for r in (
+        ukf_update_block(lambda X: X @ H_a.T, m, P, y, R, idx),
+        ekf_update_block(lambda X: X @ H_a.T, lambda x: H_a, m, P, y, R, idx),
+        ekf_update_block(lambda X: X @ H_a.T, None, m, P, y, R, idx),
+    ):
+        np.testing.assert_allclose(r.mean, m_post, atol=1e-8)
+        np.testing.assert_allclose(r.cov, P_post, atol=1e-8)
+
+
+def test_a_block_update_of_a_nonlinear_measurement_matches_the_full_state_ekf(
+    linear: dict,
+) -> None:
+    m, P = linear['m'], linear['P']
+    R = np.array([[0.1]])
+
+    def h(X: np.ndarray) -> np.ndarray:
+        return np.c_[X[:, 0] * np.cos(X[:, 1])]
+
+    def h_full(X: np.ndarray) -> np.ndarray:
+        return h(X[:, 3:5])
+
+    blk = ekf_update_block(h, None, m, P, np.array([0.3]), R, slice(3, 5))
+    full = ekf_update(h_full, None, m, P, np.array([0.3]), R)
+    np.testing.assert_allclose(blk.mean, full.mean, atol=1e-8)
+    np.testing.assert_allclose(blk.cov, full.cov, atol=1e-8)
+    ukf = ukf_update_block(h, m, P, np.array([0.3]), R, slice(3, 5))
+    assert np.linalg.eigvalsh(ukf.cov).min() > 0
+    assert np.trace(ukf.cov) < np.trace(P)
 
 
 def test_an_update_with_an_indefinite_prior_gives_a_clear_error(linear: dict) -> None:

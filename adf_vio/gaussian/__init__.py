@@ -18,10 +18,12 @@ from adf_vio.gaussian.filters import (
     ekf_predict_additive,
     ekf_predict_block,
     ekf_update,
+    ekf_update_block,
     ukf_predict,
     ukf_predict_additive,
     ukf_predict_block,
     ukf_update,
+    ukf_update_block,
 )
 from adf_vio.gaussian.jacobian import check_jacobian, numerical_jacobian
 from adf_vio.gaussian.linalg import (
@@ -50,6 +52,7 @@ __all__ = [
     'ekf_predict_additive',
     'ekf_predict_block',
     'ekf_update',
+    'ekf_update_block',
     'moment_match',
     'numerical_jacobian',
     'psd_solve',
@@ -59,4 +62,5 @@ __all__ = [
     'ukf_predict_additive',
     'ukf_predict_block',
     'ukf_update',
+    'ukf_update_block',
 ]

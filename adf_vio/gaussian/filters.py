@@ -409,3 +409,99 @@ def ekf_predict_block(  # noqa: PLR0917 (the textbook argument order)
         raise ValueError(msg)
     P_aa = F @ P[np.ix_(a, a)] @ F.T + G @ Q @ G.T
     return _block_apply(m, P, a, (mu, P_aa, F))
+
+
+def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
+    h: BatchFn, m: Array, P: Array, y: Array, R: Array, idx: Index
+) -> GaussianUpdate:
+    """Moment-matching update for a measurement that depends on the state block ``x[idx]`` only.
+
+    The Gaussian integrals of :func:`ukf_update` involve ``h(x_a)`` only, so they are taken
+    over the marginal ``N(m_a, P_aa)`` with its 2a cubature points (the same integrals, a
+    smaller and tighter rule); the cross-covariance with the whole state follows exactly
+    from the Gaussian conditional::
+
+        mu, S_h, C_a = moments of h(x_a), x_a ~ N(m_a, P_aa)
+        S = S_h + R,   C = P[:, a] P_aa^{-1} C_a,   K = C S^{-1}
+        m = m^- + K (y - mu),   P = P^- - K S K^T
+
+    On a linear model this equals :func:`ukf_update` and :func:`ekf_update` exactly.
+
+    Args:
+        h: Measurement function of the block, vectorised: (N, a) -> (N, k).
+        m: Predicted mean, shape (d,).
+        P: Predicted covariance, shape (d, d).
+        y: Measurement, shape (k,).
+        R: Measurement noise covariance, shape (k, k).
+        idx: The block's state indices (integer array or slice).
+
+    Returns:
+        The :class:`GaussianUpdate` (``C`` and ``K`` are full-state, shape (d, k)).
+
+    Raises:
+        NumericalError: ``P_aa`` or ``S`` is not positive definite.
+    """
+    m, P, a = _block(m, P, idx, 'ukf_update_block: P')
+    y = _as_vec(y)
+    P_aa = P[np.ix_(a, a)]
+    mu, S0, C_a = moment_match(h, m[a], P_aa, 'ukf_update_block: P_aa')
+    S = symmetrize(S0 + _as_mat(R, mu.shape[0], 'ukf_update_block: R'))
+    L = cholesky_psd(P_aa, 'ukf_update_block: P_aa')
+    C = P[:, a] @ scipy.linalg.cho_solve((L, True), C_a, check_finite=False)
+    v = y - mu
+    K, m_new, nis = _gain(m, v, S, C)
+    P_new = symmetrize(P - K @ S @ K.T)
+    return GaussianUpdate(m_new, P_new, mu, v, S, C, K, nis)
+
+
+def ekf_update_block(  # noqa: PLR0917 (the textbook argument order)
+    h: BatchFn,
+    jac_h: JacFn | None,
+    m: Array,
+    P: Array,
+    y: Array,
+    R: Array,
+    idx: Index,
+) -> GaussianUpdate:
+    """EKF update for a measurement that depends on the state block ``x[idx]`` only.
+
+    With ``H_a = dh/dx_a`` at ``m_a`` (the full Jacobian is zero outside the block)::
+
+        mu = h(m_a),  C = P[:, a] H_a^T,  S = H_a P_aa H_a^T + R,  K = C S^{-1}
+        m = m^- + K (y - mu)
+        P = P^- - K C^T - C K^T + K S K^T
+
+    the last line being the Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` written
+    without forming the d x d ``I - K H``.
+
+    Args:
+        h: Measurement function of the block, vectorised: (N, a) -> (N, k).
+        jac_h: ``x_a -> H_a`` (k, a), or None for a numerical Jacobian.
+        m: Predicted mean, shape (d,).
+        P: Predicted covariance, shape (d, d).
+        y: Measurement, shape (k,).
+        R: Measurement noise covariance, shape (k, k).
+        idx: The block's state indices (integer array or slice).
+
+    Returns:
+        The :class:`GaussianUpdate`.
+
+    Raises:
+        NumericalError: ``S`` is not positive definite.
+    """
+    m, P, a = _block(m, P, idx, 'ekf_update_block: P')
+    y = _as_vec(y)
+    m_a = m[a]
+    mu = np.asarray(h(m_a[None, :]), dtype=np.float64)[0]
+    H = numerical_jacobian(h, m_a) if jac_h is None else np.asarray(jac_h(m_a), np.float64)
+    if H.shape != (mu.shape[0], a.size):
+        msg = f'ekf_update_block: H must have shape ({mu.shape[0]}, {a.size}), got {H.shape}'
+        raise ValueError(msg)
+    R = _as_mat(R, mu.shape[0], 'ekf_update_block: R')
+    C = P[:, a] @ H.T
+    S = symmetrize(H @ C[a] + R)
+    v = y - mu
+    K, m_new, nis = _gain(m, v, S, C)
+    KCt = K @ C.T
+    P_new = P - KCt - KCt.T + K @ S @ K.T
+    return GaussianUpdate(m_new, symmetrize(P_new), mu, v, S, C, K, nis)
