@@ -1,0 +1,324 @@
+"""The merged, time-ordered stream of IMU samples and stereo frames, from any source.
+
+:func:`open_dataset` accepts an EuRoC ASL folder (the folder holding ``mav0/``, or ``mav0``
+itself), a ROS 2 bag folder (sqlite3 or mcap storage) or a ROS 1 ``.bag`` file and returns a
+:class:`Dataset`. Its :meth:`Dataset.stream` yields :class:`~adf_vio.io.types.ImuSample` and
+:class:`~adf_vio.io.types.StereoFrame` in stamp order (at equal stamps the IMU sample comes
+first, so the IMU data up to a frame is always available when the frame arrives).
+
+Partial defects (missing images, malformed rows, unpaired frames, duplicate or out-of-order
+stamps, undecodable messages) are skipped, counted in :attr:`Dataset.defects` and logged as
+warnings; a summary is logged when a stream ends.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from abc import ABC, abstractmethod
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Generic, TypeVar
+
+from adf_vio.errors import DataError
+from adf_vio.io.calibration import (
+    default_calibration,
+    default_calibration_path,
+    load_calibration,
+    load_calibration_dir,
+)
+from adf_vio.io.defects import DefectReport
+from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
+
+_log = logging.getLogger(__name__)
+
+#: Default stereo pairing tolerance [ns]: 5 ms, a tenth of EuRoC's 20 Hz frame period.
+DEFAULT_PAIR_TOLERANCE_NS = 5_000_000
+
+DEFAULT_IMU_TOPIC = '/imu0'
+DEFAULT_LEFT_TOPIC = '/cam0/image_raw'
+DEFAULT_RIGHT_TOPIC = '/cam1/image_raw'
+DEFAULT_GROUNDTRUTH_TOPIC = '/groundtruth'
+
+Item = ImuSample | StereoFrame
+T = TypeVar('T')
+
+
+@dataclass(frozen=True)
+class Counts:
+    """How many items a dataset holds, known without decoding it (for progress bars).
+
+    Attributes:
+        imu: Number of IMU samples (ASL: valid rows; bags: messages on the IMU topic).
+        stereo: Number of stereo frames (ASL: pairs with both image files present; bags: the
+            smaller message count of the two image topics, an upper bound before pairing).
+    """
+
+    imu: int
+    stereo: int
+
+    @property
+    def total(self) -> int:
+        """IMU samples plus stereo frames."""
+        return self.imu + self.stereo
+
+
+class StereoPairer(Generic[T]):
+    """Pairs left and right items by stamp within a tolerance, in one pass.
+
+    Feed each camera's items in increasing stamp order (interleaved in any way); a left and a
+    right item whose stamps differ by at most ``tolerance_ns`` are paired. An item that can no
+    longer be paired (the other camera is already past it) is reported as unpaired.
+    """
+
+    def __init__(self, tolerance_ns: int, defects: DefectReport, source: str) -> None:
+        """Create a pairer.
+
+        Args:
+            tolerance_ns: Largest stamp difference of a pair [ns].
+            defects: Where unpaired frames are counted (kind ``'unpaired_frame'``).
+            source: Name used in defect messages (file or topic).
+        """
+        self.tolerance_ns = int(tolerance_ns)
+        self.defects = defects
+        self.source = source
+        self._left: deque[tuple[int, T]] = deque()
+        self._right: deque[tuple[int, T]] = deque()
+
+    def push(self, side: int, stamp_ns: int, item: T) -> list[tuple[int, T, T]]:
+        """Add a left (``side=0``) or right (``side=1``) item; return the pairs it completes.
+
+        Returns:
+            ``(left stamp, left item, right item)`` for every completed pair.
+        """
+        (self._left if side == 0 else self._right).append((stamp_ns, item))
+        out: list[tuple[int, T, T]] = []
+        while self._left and self._right:
+            (tl, left), (tr, right) = self._left[0], self._right[0]
+            if abs(tl - tr) <= self.tolerance_ns:
+                out.append((tl, left, right))
+                self._left.popleft()
+                self._right.popleft()
+            elif tl < tr:
+                self._unpaired('cam0', self._left.popleft()[0])
+            else:
+                self._unpaired('cam1', self._right.popleft()[0])
+        return out
+
+    def finish(self) -> None:
+        """Report the items left without a partner at the end."""
+        while self._left:
+            self._unpaired('cam0', self._left.popleft()[0])
+        while self._right:
+            self._unpaired('cam1', self._right.popleft()[0])
+
+    def _unpaired(self, cam: str, stamp_ns: int) -> None:
+        self.defects.add(
+            'unpaired_frame',
+            f'{self.source}: {cam} frame at {stamp_ns} ns has no partner within '
+            f'{self.tolerance_ns} ns; skipped',
+        )
+
+
+class Dataset(ABC):
+    """A stereo-inertial sequence: calibration, ground truth and the merged stream.
+
+    Attributes:
+        path: The dataset path as given to :func:`open_dataset`.
+        name: A short name (the folder or bag name without ``mav0``).
+        calibration: Stereo + IMU calibration.
+        defects: Defects found so far (at open, plus those of the latest :meth:`stream`).
+    """
+
+    def __init__(self, path: Path, name: str, calibration: Calibration) -> None:
+        self.path = path
+        self.name = name
+        self.calibration = calibration
+        self.defects = DefectReport(str(path))
+        self._open_defects: DefectReport | None = None
+
+    @property
+    @abstractmethod
+    def counts(self) -> Counts:
+        """Numbers of IMU samples and stereo frames (see :class:`Counts`)."""
+
+    @property
+    @abstractmethod
+    def duration_s(self) -> float:
+        """Time from the first to the last sensor stamp [s]."""
+
+    @property
+    @abstractmethod
+    def groundtruth(self) -> Trajectory | None:
+        """Ground-truth body poses in the world frame, or None when the dataset has none."""
+
+    @abstractmethod
+    def _items(self) -> Iterator[Item]:
+        """The stream itself (subclasses); add defects to ``self.defects``."""
+
+    def _opened(self) -> None:
+        """Subclasses call this at the end of ``__init__``: defects so far belong to open."""
+        self._open_defects = copy.deepcopy(self.defects)
+
+    def stream(self) -> Iterator[Item]:
+        """Yield IMU samples and stereo frames in stamp order (IMU first at equal stamps).
+
+        Defects met on the way are skipped, counted in :attr:`defects` (which restarts from the
+        open-time defects on each call) and summarised in the log at the end.
+
+        Yields:
+            :class:`ImuSample` and :class:`StereoFrame` items, stamps non-decreasing.
+
+        Raises:
+            DataError: The source becomes unreadable (e.g. a truncated bag).
+        """
+        if self._open_defects is not None:
+            self.defects = copy.deepcopy(self._open_defects)
+        last = None
+        for item in self._items():
+            if last is not None and item.stamp_ns < last:  # pragma: no cover - invariant
+                msg = f'{self.path}: internal error, stream not in time order'
+                raise DataError(msg)
+            last = item.stamp_ns
+            yield item
+        self.defects.log_summary()
+
+    def __repr__(self) -> str:
+        c = self.counts
+        return (
+            f'{type(self).__name__}({str(self.path)!r}, imu={c.imu}, stereo={c.stereo}, '
+            f'duration_s={self.duration_s:.3f})'
+        )
+
+
+def _has_sensor_yamls(folder: Path) -> bool:
+    return all((folder / s / 'sensor.yaml').is_file() for s in ('cam0', 'cam1', 'imu0'))
+
+
+def resolve_calibration(
+    calibration: Calibration | str | Path | None, candidates: list[Path], source: Path
+) -> Calibration:
+    """Choose a dataset's calibration: given, found next to it, or the packaged EuRoC one.
+
+    Args:
+        calibration: A :class:`Calibration`, a path to a calibration YAML or sensor.yaml
+            folder, or None to search ``candidates``.
+        candidates: Folders to search, in order, for ``calibration.yaml`` or
+            ``cam0/``, ``cam1/``, ``imu0/`` sensor.yaml files (also under ``mav0/``).
+        source: The dataset path (for the log message).
+
+    Returns:
+        The calibration.
+
+    Raises:
+        DataError: A given or found calibration file is invalid.
+    """
+    if isinstance(calibration, Calibration):
+        return calibration
+    if calibration is not None:
+        return load_calibration(calibration)
+    for folder in candidates:
+        if (folder / 'calibration.yaml').is_file():
+            _log.info('%s: calibration from %s', source, folder / 'calibration.yaml')
+            return load_calibration(folder / 'calibration.yaml')
+        for cand in (folder, folder / 'mav0'):
+            if _has_sensor_yamls(cand):
+                _log.info('%s: calibration from the sensor.yaml files in %s', source, cand)
+                return load_calibration_dir(cand)
+    _log.warning(
+        '%s: no calibration given or found next to it; using the packaged EuRoC calibration %s',
+        source,
+        default_calibration_path(),
+    )
+    return default_calibration()
+
+
+def _describe_folder(path: Path) -> str:
+    names = sorted(p.name + ('/' if p.is_dir() else '') for p in path.iterdir())
+    return ', '.join(names[:8]) + (', ...' if len(names) > 8 else '')
+
+
+def open_dataset(
+    path: str | Path,
+    *,
+    imu_topic: str = DEFAULT_IMU_TOPIC,
+    left_topic: str = DEFAULT_LEFT_TOPIC,
+    right_topic: str = DEFAULT_RIGHT_TOPIC,
+    groundtruth_topic: str = DEFAULT_GROUNDTRUTH_TOPIC,
+    calibration: Calibration | str | Path | None = None,
+    pair_tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS,
+) -> Dataset:
+    """Open an ASL folder, a ROS 2 bag folder (sqlite3 or mcap) or a ROS 1 ``.bag``.
+
+    Args:
+        path: The dataset: a folder holding ``mav0/`` (or ``mav0`` itself), a ROS 2 bag
+            folder (with ``metadata.yaml``), or a ROS 1 ``.bag`` file.
+        imu_topic: Bags: the sensor_msgs/Imu topic.
+        left_topic: Bags: the cam0 sensor_msgs/Image topic.
+        right_topic: Bags: the cam1 sensor_msgs/Image topic.
+        groundtruth_topic: Bags: the optional nav_msgs/Odometry ground-truth topic.
+        calibration: A :class:`Calibration` or a calibration YAML / sensor.yaml folder. When
+            None: ASL reads its own sensor.yaml files; a bag looks for ``calibration.yaml``
+            or sensor.yaml folders in the bag folder and next to it, else uses the packaged
+            EuRoC calibration (with a warning).
+        pair_tolerance_ns: Largest left/right stamp difference of a stereo pair [ns].
+
+    Returns:
+        The opened :class:`Dataset` (its index read and checked, no image decoded yet).
+
+    Raises:
+        DataError: The path is missing, empty or not a dataset, a bag is corrupt or lacks the
+            topics, or a required file is missing or invalid.
+    """
+    from adf_vio.io.asl import AslDataset, find_mav0
+    from adf_vio.io.bag import BagDataset
+
+    p = Path(path)
+    if not p.exists():
+        msg = f'{p}: no such file or folder'
+        raise DataError(msg)
+    if pair_tolerance_ns < 0:
+        msg = f'{p}: pair_tolerance_ns must be >= 0, got {pair_tolerance_ns}'
+        raise DataError(msg)
+    topics = {'imu_topic': imu_topic, 'left_topic': left_topic, 'right_topic': right_topic}
+    if p.is_file():
+        if p.suffix in ('.db3', '.mcap') and (p.parent / 'metadata.yaml').is_file():
+            p = p.parent
+        elif p.suffix == '.bag':
+            return BagDataset(
+                p,
+                **topics,
+                groundtruth_topic=groundtruth_topic,
+                calibration=calibration,
+                pair_tolerance_ns=pair_tolerance_ns,
+            )
+        else:
+            msg = (
+                f'{p}: not a dataset (expected an ASL folder, a ROS 2 bag folder or a ROS 1 '
+                '.bag file)'
+            )
+            raise DataError(msg)
+    if not any(p.iterdir()):
+        msg = f'{p}: empty folder (expected an ASL folder with mav0/ or a ROS 2 bag)'
+        raise DataError(msg)
+    mav0 = find_mav0(p)
+    if mav0 is not None:
+        return AslDataset(mav0, calibration=calibration, pair_tolerance_ns=pair_tolerance_ns)
+    if (p / 'metadata.yaml').is_file():
+        return BagDataset(
+            p,
+            **topics,
+            groundtruth_topic=groundtruth_topic,
+            calibration=calibration,
+            pair_tolerance_ns=pair_tolerance_ns,
+        )
+    if any(x.suffix in ('.db3', '.mcap') for x in p.iterdir()):
+        msg = f'{p}: ROS 2 bag folder without metadata.yaml (truncated or incomplete recording)'
+        raise DataError(msg)
+    msg = (
+        f'{p}: not an ASL folder (no mav0/) nor a ROS 2 bag (no metadata.yaml); '
+        f'it holds: {_describe_folder(p)}'
+    )
+    raise DataError(msg)
