@@ -1,0 +1,176 @@
+"""IMU mechanization of the HybVIO model (METHOD.md §3) and its Jacobians.
+
+One gyro + accelerometer sample ``(omega, a)`` over ``dt`` maps the IMU block
+``x_i = (p, v, q, T_a, b_a, b_w)`` and the noise ``eps = (e_v, e_th, e_ba, e_bw)``,
+``eps ~ N(0, Q dt)`` with ``Q = diag(s_a^2, s_w^2, s_ba^2, s_bw^2)`` (continuous densities
+[unit/sqrt(Hz)]), to::
+
+    a~  = T_a a - b_a,        w~ = omega - b_w
+    p'  = p + v dt
+    v'  = v + (R(q) a~ - g) dt + R(q) e_v
+    q'  = Omega(exp(w~ dt + e_th)) q          (= q * exp(w~ dt + e_th))
+    T_a' = T_a,  b_a' = b_a + e_ba,  b_w' = b_w + e_bw
+
+with ``g = (0, 0, 9.81)`` and ``R(q)`` the rotation of ``q / |q|`` (the sigma points of the
+moment-matching prediction lie slightly off the unit sphere; normalising inside ``R`` gives
+the correct shrinkage ``E[R] ~ (1 - sigma_theta^2) I`` of an uncertain rotation, which the
+plain quadratic form ``R(q)`` would underestimate four-fold). The noise enters as
+increments: ``e_v`` [m/s] is the integrated
+accelerometer noise (variance ``s_a^2 dt``) and ``e_th`` [rad] the integrated gyro noise, so
+the stated ``N(0, Q dt)`` is the correct discretisation of white noise. ``Omega`` is
+orthogonal, so a unit ``q`` stays unit in every sample.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from adf_vio.geometry.quaternion import d_quat_exp, quat_exp, quat_mul, quat_to_rot
+
+Array = npt.NDArray[np.float64]
+
+#: Noise dimension s: e_v, e_th, e_ba, e_bw (3 each).
+D_NOISE = 12
+
+
+def noise_covariance(
+    accel_noise: float, gyro_noise: float, accel_rw: float, gyro_rw: float, dt: float
+) -> Array:
+    """Diagonal ``Q dt`` of the noise increments, shape (12, 12).
+
+    Args:
+        accel_noise: Accelerometer white-noise density [m/s^2/sqrt(Hz)].
+        gyro_noise: Gyroscope white-noise density [rad/s/sqrt(Hz)].
+        accel_rw: Accelerometer bias random walk [m/s^3/sqrt(Hz)].
+        gyro_rw: Gyroscope bias random walk [rad/s^2/sqrt(Hz)].
+        dt: Sample interval [s].
+    """
+    d = np.repeat([accel_noise**2, gyro_noise**2, accel_rw**2, gyro_rw**2], 3) * dt
+    return np.diag(d)
+
+
+class ImuStep(NamedTuple):
+    """One mechanization input.
+
+    Attributes:
+        gyro: Angular rate, shape (3,) [rad/s].
+        accel: Specific force, shape (3,) [m/s^2].
+        dt: Interval [s].
+        g: Gravity magnitude [m/s^2].
+    """
+
+    gyro: Array
+    accel: Array
+    dt: float
+    g: float
+
+
+def propagate(X: Array, E: Array, u: ImuStep) -> Array:
+    """The mechanization, vectorised over rows.
+
+    Args:
+        X: IMU blocks, shape (N, 19).
+        E: Noise increments, shape (N, 12).
+        u: The sample (rates, specific force, interval, gravity).
+
+    Returns:
+        Propagated IMU blocks, shape (N, 19).
+    """
+    gyro, accel, dt, g = u
+    p, v, q = X[:, 0:3], X[:, 3:6], X[:, 6:10]
+    Ta, ba, bw = X[:, 10:13], X[:, 13:16], X[:, 16:19]
+    at = Ta * accel - ba
+    R = quat_to_rot(q) / np.sum(q * q, axis=1)[:, None, None]
+    acc = np.einsum('nij,nj->ni', R, at * dt + E[:, 0:3])
+    out = X.copy()
+    out[:, 0:3] = p + v * dt
+    out[:, 3:6] = v + acc
+    out[:, 5] -= g * dt
+    dq = quat_exp((gyro - bw) * dt + E[:, 3:6])
+    out[:, 6:10] = quat_mul(q, dq)
+    out[:, 13:16] = ba + E[:, 6:9]
+    out[:, 16:19] = bw + E[:, 9:12]
+    return out
+
+
+def propagate_mean(x: Array, u: ImuStep) -> Array:
+    """:func:`propagate` of one IMU block with zero noise, shape (19,)."""
+    out: Array = propagate(x[None, :], np.zeros((1, D_NOISE)), u)[0]
+    return out
+
+
+def _rot1(q: Array) -> Array:
+    """R(q / |q|) of one quaternion (scalar code: ~10x faster than the batched helper)."""
+    w, x, y, z = (float(c) for c in q)
+    n2 = w * w + x * x + y * y + z * z
+    return (
+        np.array(
+            [
+                [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+            ]
+        )
+        / n2
+    )
+
+
+def _omega1(p: Array) -> Array:
+    """quat_right(p) of one quaternion."""
+    w, x, y, z = (float(c) for c in p)
+    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])
+
+
+def _left1(q: Array) -> Array:
+    """quat_left(q) of one quaternion."""
+    w, x, y, z = (float(c) for c in q)
+    return np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+
+
+def _d_rotate_dq1(q: Array, v: Array) -> Array:
+    """d(R(q) v)/dq of one quaternion (quadratic form), shape (3, 4)."""
+    w, ux, uy, uz = (float(c) for c in q)
+    vx, vy, vz = (float(c) for c in v)
+    uv = ux * vx + uy * vy + uz * vz
+    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    return 2.0 * np.array(
+        [
+            [w * vx + cx, uv, ux * vy - vx * uy + w * vz, ux * vz - vx * uz - w * vy],
+            [w * vy + cy, uy * vx - vy * ux - w * vz, uv, uy * vz - vy * uz + w * vx],
+            [w * vz + cz, uz * vx - vz * ux + w * vy, uz * vy - vz * uy - w * vx, uv],
+        ]
+    )
+
+
+def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
+    """Jacobians of :func:`propagate` at ``(x, eps = 0)``.
+
+    Returns:
+        ``(F, G)``: ``df/dx`` shape (19, 19) and ``df/deps`` shape (19, 12).
+    """
+    gyro, accel, dt, _ = u
+    q = x[6:10]
+    Ta, ba, bw = x[10:13], x[13:16], x[16:19]
+    at = Ta * accel - ba
+    R = _rot1(q)
+    n2 = float(q @ q)
+    Ra = R @ at
+    F = np.eye(19)
+    F[0:3, 3:6] = dt * np.eye(3)
+    F[3:6, 6:10] = (_d_rotate_dq1(q, at) / n2 - 2.0 * np.outer(Ra, q) / n2) * dt
+    F[3:6, 10:13] = R * (accel * dt)[None, :]
+    F[3:6, 13:16] = -R * dt
+    theta = (gyro - bw) * dt
+    dq = quat_exp(theta)
+    F[6:10, 6:10] = _omega1(dq)
+    Jq = _left1(q) @ d_quat_exp(theta)  # d(q * exp(theta)) / d theta, (4, 3)
+    F[6:10, 16:19] = -Jq * dt
+    G = np.zeros((19, D_NOISE))
+    G[3:6, 0:3] = R
+    G[6:10, 3:6] = Jq
+    G[13:16, 6:9] = np.eye(3)
+    G[16:19, 9:12] = np.eye(3)
+    return F, G

@@ -1,0 +1,321 @@
+"""Typed estimator options: frozen dataclasses, loaded from one YAML (config/euroc.yaml).
+
+Every field has a documented default; the YAML mirrors the nesting. Unknown keys raise
+:class:`~adf_vio.errors.ConfigError` listing the valid ones. :func:`options_to_flat` and
+:func:`options_from_flat` map the options to dotted keys (``visual.pixel_sigma``) of plain
+scalars, for ROS parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from adf_vio.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+Scalar = bool | int | float | str
+
+
+@dataclass(frozen=True)
+class NoiseOptions:
+    """IMU noise model. Densities default to the EuRoC imu0 sensor.yaml values times ``scale``.
+
+    Attributes:
+        gyro_noise_density: Gyroscope white noise [rad/s/sqrt(Hz)]; <= 0 takes the calibration.
+        accel_noise_density: Accelerometer white noise [m/s^2/sqrt(Hz)]; <= 0: calibration.
+        gyro_random_walk: Gyro bias random walk [rad/s^2/sqrt(Hz)]; <= 0: calibration.
+        accel_random_walk: Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration.
+        noise_scale: Factor on the two white-noise densities (unmodelled vibration) [-].
+        random_walk_scale: Factor on the two random walks [-].
+        accel_scale_random_walk: Random walk of the diagonal T_a [1/s/sqrt(Hz)].
+    """
+
+    gyro_noise_density: float = -1.0
+    accel_noise_density: float = -1.0
+    gyro_random_walk: float = -1.0
+    accel_random_walk: float = -1.0
+    noise_scale: float = 2.0
+    random_walk_scale: float = 2.0
+    accel_scale_random_walk: float = 1e-5
+
+
+@dataclass(frozen=True)
+class InitOptions:
+    """Start-up.
+
+    Attributes:
+        gravity_samples: Accelerometer samples averaged for the gravity direction [-].
+        static_accel_std: Below this accel std over the window the start counts as at rest
+            [m/s^2].
+        static_gyro_norm: ... and below this mean gyro norm [rad/s].
+        velocity_std_static: Initial velocity std at rest [m/s] (the paper: var 1e-6).
+        velocity_std_moving: Initial velocity std when moving [m/s].
+        orientation_var: Initial variance of each quaternion component [-] (the paper: 1e-3).
+        yaw_var: Extra variance of the yaw-rotating quaternion direction [-].
+        gyro_bias_std: Initial gyro bias std [rad/s].
+        accel_bias_std: Initial accel bias std [m/s^2].
+        accel_scale_std: Initial std of the diagonal T_a [-].
+        gyro_bias_from_rest: Initialise the gyro bias with the mean rate when at rest.
+    """
+
+    gravity_samples: int = 20
+    static_accel_std: float = 0.3
+    static_gyro_norm: float = 0.05
+    velocity_std_static: float = 1e-3
+    velocity_std_moving: float = 1.0
+    orientation_var: float = 1e-3
+    yaw_var: float = 1e-6
+    gyro_bias_std: float = 0.01
+    accel_bias_std: float = 0.1
+    accel_scale_std: float = 0.005
+    gyro_bias_from_rest: bool = True
+
+
+@dataclass(frozen=True)
+class TrailOptions:
+    """Pose trail (HybVIO-like slots).
+
+    Attributes:
+        size: Number of past poses in the state [-] (HybVIO: 20).
+        recent: How many of them are the most recent frames; the others keep older poses at
+            growing spacing for a longer baseline [-].
+    """
+
+    size: int = 20
+    recent: int = 14
+
+
+@dataclass(frozen=True)
+class VisualOptions:
+    """Visual update.
+
+    Attributes:
+        pixel_sigma: Feature position noise std [px].
+        chi2_prob: Chi-square innovation gate probability [-] (HybVIO: 0.95).
+        max_updates: Successful track updates per frame at most [-] (HybVIO EuRoC: 20).
+        min_observations: Frames a track needs before it is used [-].
+        max_track_length: A track this long is used (and restarted) even if still tracked.
+        min_depth: Triangulated depth in every observing camera at least [m].
+        max_depth: ... at most [m].
+        min_parallax: Angle between the extreme observation rays at least [rad].
+        triangulation_iterations: Gauss-Newton iterations of the triangulation [-].
+        max_reprojection_px: Triangulated point rejected above this RMS reprojection [px].
+        use_right: Use right-camera observations (stereo) [-].
+    """
+
+    pixel_sigma: float = 1.0
+    chi2_prob: float = 0.95
+    max_updates: int = 20
+    min_observations: int = 3
+    max_track_length: int = 12
+    min_depth: float = 0.2
+    max_depth: float = 60.0
+    min_parallax: float = 0.005
+    triangulation_iterations: int = 6
+    max_reprojection_px: float = 4.0
+    use_right: bool = True
+
+
+@dataclass(frozen=True)
+class ZuptOptions:
+    """Zero-velocity detection and updates.
+
+    Attributes:
+        enabled: Apply zero-velocity pseudo-measurements when stationary.
+        pixel_threshold: Median feature motion between frames below this is still [px].
+        gyro_threshold: ... and the mean gyro norm over the frame interval below [rad/s].
+        velocity_sigma: Std of the zero-velocity pseudo-measurement [m/s].
+    """
+
+    enabled: bool = True
+    pixel_threshold: float = 0.3
+    gyro_threshold: float = 0.05
+    velocity_sigma: float = 0.01
+
+
+@dataclass(frozen=True)
+class HealthOptions:
+    """Health checks that reset the filter.
+
+    Attributes:
+        min_tracks: Fewer tracked features than this counts as 'lost' [-].
+        max_lost_s: Reset after being lost this long [s].
+        max_position_std: Reset when the position std exceeds this [m].
+    """
+
+    min_tracks: int = 8
+    max_lost_s: float = 2.0
+    max_position_std: float = 50.0
+
+
+@dataclass(frozen=True)
+class Options:
+    """All estimator options.
+
+    Attributes:
+        prediction: 'ekf' (linearisation) or 'ukf' (moment matching, cubature rule).
+        update: 'ekf', 'ukf' (moment matching of the visual measurement) or 'hybrid'
+            (ukf until ``hybrid_frames`` frames have passed, ekf after).
+        hybrid_frames: Frames of moment-matching update in hybrid mode [-].
+        gravity: Gravity magnitude [m/s^2].
+        noise, init, trail, visual, zupt, health: Sub-options.
+    """
+
+    prediction: str = 'ukf'
+    update: str = 'ekf'
+    hybrid_frames: int = 40
+    gravity: float = 9.81
+    noise: NoiseOptions = field(default_factory=NoiseOptions)
+    init: InitOptions = field(default_factory=InitOptions)
+    trail: TrailOptions = field(default_factory=TrailOptions)
+    visual: VisualOptions = field(default_factory=VisualOptions)
+    zupt: ZuptOptions = field(default_factory=ZuptOptions)
+    health: HealthOptions = field(default_factory=HealthOptions)
+
+    def __post_init__(self) -> None:
+        if self.prediction not in ('ekf', 'ukf'):
+            msg = f"options: prediction must be 'ekf' or 'ukf', got {self.prediction!r}"
+            raise ConfigError(msg)
+        if self.update not in ('ekf', 'ukf', 'hybrid'):
+            msg = f"options: update must be 'ekf', 'ukf' or 'hybrid', got {self.update!r}"
+            raise ConfigError(msg)
+        if self.trail.size < 3 or not 1 <= self.trail.recent <= self.trail.size:
+            msg = (
+                f'options: trail.size must be >= 3 and 1 <= trail.recent <= trail.size, '
+                f'got {self.trail.size} and {self.trail.recent}'
+            )
+            raise ConfigError(msg)
+        if self.visual.min_observations < 2:
+            got = self.visual.min_observations
+            msg = f'options: visual.min_observations must be >= 2, got {got}'
+            raise ConfigError(msg)
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _build(cls: type, data: dict[str, Any], where: str) -> Any:
+    hints = _hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        msg = f'{where}: unknown key(s) {", ".join(unknown)}; valid keys: {", ".join(names)}'
+        raise ConfigError(msg)
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        tp = hints[name]
+        key = f'{where}.{name}'
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                msg = f'{key}: expected a mapping, got {value!r}'
+                raise ConfigError(msg)
+            kwargs[name] = _build(typing.cast(type, tp), value, key)
+        else:
+            kwargs[name] = _coerce(tp, value, key)
+    return cls(**kwargs)
+
+
+def _coerce(tp: Any, value: Any, key: str) -> Scalar:
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ('true', 'false'):
+            return value.lower() == 'true'
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif tp is str and isinstance(value, str):
+        return value
+    msg = f'{key}: expected {tp.__name__}, got {value!r}'
+    raise ConfigError(msg)
+
+
+def options_from_dict(data: dict[str, Any], where: str = 'options') -> Options:
+    """Build :class:`Options` from a nested mapping (missing keys keep their defaults).
+
+    Raises:
+        ConfigError: An unknown key (the message lists the valid ones) or a wrong type.
+    """
+    opts: Options = _build(Options, data, where)
+    return opts
+
+
+def load_options(path: str | Path) -> Options:
+    """Load options from a YAML file (config/euroc.yaml layout).
+
+    Raises:
+        ConfigError: The file is missing, not YAML, not a mapping, or has bad keys/values.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        msg = f'{path}: cannot read the config file ({exc.strerror})'
+        raise ConfigError(msg) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        msg = f'{path}: not valid YAML ({str(exc).splitlines()[0]})'
+        raise ConfigError(msg) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        msg = f'{path}: expected a mapping at the top level'
+        raise ConfigError(msg)
+    return options_from_dict(data, str(path))
+
+
+def options_to_dict(opts: Any) -> dict[str, Any]:
+    """Nested plain dict of the options (for printing and JSON)."""
+    return dataclasses.asdict(opts)
+
+
+def options_to_flat(opts: Any, prefix: str = '') -> dict[str, Scalar]:
+    """Flatten options to dotted keys of scalars, e.g. ``{'visual.pixel_sigma': 1.0}``."""
+    flat: dict[str, Scalar] = {}
+    for f in dataclasses.fields(opts):
+        value = getattr(opts, f.name)
+        key = f'{prefix}{f.name}'
+        if dataclasses.is_dataclass(value):
+            flat.update(options_to_flat(value, key + '.'))
+        else:
+            flat[key] = value
+    return flat
+
+
+def options_from_flat(flat: dict[str, Scalar], base: Options | None = None) -> Options:
+    """Apply dotted-key overrides to ``base`` (default options).
+
+    Raises:
+        ConfigError: An unknown dotted key (the message lists the valid ones) or a bad type.
+    """
+    base = Options() if base is None else base
+    data = options_to_dict(base)
+    valid = options_to_flat(base)
+    for key, value in flat.items():
+        if key not in valid:
+            msg = f'options: unknown key {key!r}; valid keys: {", ".join(sorted(valid))}'
+            raise ConfigError(msg)
+        node = data
+        parts = key.split('.')
+        for part in parts[:-1]:
+            node = node[part]
+        node[parts[-1]] = value
+    return options_from_dict(data)
+
+
+def format_options(opts: Options) -> str:
+    """The effective configuration, one ``key: value`` per line."""
+    return '\n'.join(f'{k}: {v}' for k, v in options_to_flat(opts).items())

@@ -1,0 +1,170 @@
+"""Prediction (time update) per IMU sample: EKF or moment matching with the trail shortcut.
+
+Both act on the IMU block ``x_i`` (19) of :class:`~adf_vio.vio.state.FilterState` and leave
+the trail ``x_t`` untouched (``f`` does not change it). Write ``P = [[P_ii, P_it],
+[P_ti, P_tt]]``.
+
+EKF (METHOD.md §2; Särkkä 2013, Alg. 5.4)::
+
+    m_i' = f(m_i, 0),  P_ii' = F P_ii F^T + G (Q dt) G^T,  P_it' = F P_it,  P_tt' = P_tt
+
+Moment matching, the full augmented rule (METHOD.md §2): the cubature rule over
+``z = (x_i, x_t, eps) ~ N((m_i, m_t, 0), blkdiag(P, Q dt))``, ``n = d_i + d_t + s``, with the
+Cholesky factor ``L`` of that covariance. Ordered this way, ``L = [[L_i, 0, 0],
+[P_ti L_i^-T, L_t|i, 0], [0, 0, L_Q]]``, so of the ``2n`` points
+
+- the ``2 d_i`` along the IMU columns move ``x_i`` by ``+-sqrt(n) L_i e_j`` (``eps = 0``),
+- the ``2 s`` along the noise columns move ``eps`` by ``+-sqrt(n) L_Q e_j`` (``x_i = m_i``),
+- the ``2 d_t`` along the trail columns keep ``x_i = m_i, eps = 0``: all give ``f(m_i, 0)``.
+
+Hence, exactly (to rounding), with ``w = 1 / (2n)`` and ``f_0 = f(m_i, 0)``::
+
+    m_i'  = w sum_k f_k + (d_t / n) f_0                         (2(d_i + s) + 1 evaluations)
+    P_ii' = w sum_k (f_k - m_i')(.)^T + (d_t / n)(f_0 - m_i')(.)^T
+    P_ti' = sum_k w (z_t,k - m_t)(f_k - m_i')^T = P_ti L_i^-T L_i^-1 C_if = P_ti P_ii^-1 C_if
+
+since the trail columns come in +- pairs with equal ``f`` (they cancel), and the IMU columns
+move the trail by ``+-sqrt(n) P_ti L_i^-T e_j``. ``C_if = w sum_k (x_i,k - m_i)(f_k - m_i')^T``
+is the IMU-block cross-covariance, so ``P_it' = A P_it`` with the statistical-linearisation
+regression matrix ``A = C_if^T P_ii^-1 = D L_i^-1 / (2 sqrt(n))``, ``D[:, j] = f_{+j} - f_{-j}``.
+Like the EKF's ``F``, ``A`` depends only on the IMU block, so the products ``A_k ... A_1``
+are accumulated over a frame interval in ``FilterState.Phi`` and applied once per frame
+(exact). The cost per sample is ``2(19 + 12) + 1 = 63`` evaluations of ``f`` instead of
+``2(19 + 7 S + 12)`` (342 with S = 20), and a 19 x 19 product instead of 19 x 19 x 140.
+
+The mean quaternion after moment matching is not unit: it is renormalised and the
+covariance projected with the Jacobian of the normalisation, ``J = (I - q q^T) / |q|``
+(applied to the q rows and columns of ``P_ii`` and to the q rows of ``Phi``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from adf_vio.gaussian.linalg import cholesky_psd
+from adf_vio.geometry.quaternion import d_normalize
+from adf_vio.vio.imu import D_NOISE, ImuStep, jacobians, propagate
+from adf_vio.vio.state import D_IMU, Q_, FilterState
+
+Array = npt.NDArray[np.float64]
+
+#: Diagonal regularisation [state units^2] of P_ii for its Cholesky factor in the
+#: moment-matching prediction: the 4-number quaternion block has a zero variance along q
+#: (after normalisation), so a tiny floor keeps the factor defined. 1e-14 moves the sigma
+#: points by ~1e-6 at sqrt(n) ~ 13, far below every modelled noise.
+UKF_JITTER = 1e-14
+
+
+def normalize_quaternion(state: FilterState) -> None:
+    """Renormalise the mean q and project P_ii and the deferred map with ``d(q/|q|)/dq``."""
+    q = state.x[Q_]
+    J = d_normalize(q)
+    state.x[Q_] = q / np.linalg.norm(q)
+    P = state.P
+    P[Q_, :D_IMU] = J @ P[Q_, :D_IMU]
+    P[:D_IMU, Q_] = P[:D_IMU, Q_] @ J.T
+    state.Phi[Q_, :] = J @ state.Phi[Q_, :]
+
+
+def ekf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
+    """EKF prediction of the IMU block, in place; the cross terms are deferred in ``Phi``.
+
+    Args:
+        state: The belief (changed in place).
+        u: The IMU sample (rates, specific force, interval, gravity).
+        Qd: Noise covariance ``Q dt``, shape (12, 12).
+    """
+    xi = state.x[:D_IMU]
+    F, G = jacobians(xi, u)
+    state.x[:D_IMU] = propagate(xi[None, :], np.zeros((1, D_NOISE)), u)[0]
+    Pii = state.P[:D_IMU, :D_IMU]
+    Pn = F @ Pii @ F.T + G @ Qd @ G.T
+    state.P[:D_IMU, :D_IMU] = 0.5 * (Pn + Pn.T)
+    state.Phi = F @ state.Phi
+    state.phi_dirty = True
+    normalize_quaternion(state)
+
+
+def ukf_moments(
+    m_i: Array, P_ii: Array, Qd: Array, u: ImuStep, *, d_trail: int, jitter: float = UKF_JITTER
+) -> tuple[Array, Array, Array]:
+    """Moment matching of the IMU block with the trail shortcut (module docstring).
+
+    Args:
+        m_i: IMU-block mean, shape (19,).
+        P_ii: IMU-block covariance, shape (19, 19).
+        Qd: Noise covariance ``Q dt``, shape (12, 12), diagonal.
+        u: The IMU sample.
+        d_trail: Trail dimension ``d_t`` (7 S) of the full rule being reproduced.
+        jitter: Diagonal floor of ``P_ii`` for its Cholesky factor.
+
+    Returns:
+        ``(m', P_ii', A)``: shapes (19,), (19, 19), and the regression matrix (19, 19).
+    """
+    d, s = D_IMU, D_NOISE
+    n = d + d_trail + s
+    r = np.sqrt(float(n))
+    L = cholesky_psd(P_ii + jitter * np.eye(d), 'IMU-block covariance')
+    lq = np.sqrt(np.diag(Qd))
+    X = np.repeat(m_i[None, :], 2 * (d + s) + 1, axis=0)
+    E = np.zeros((2 * (d + s) + 1, s))
+    X[:d] += r * L.T
+    X[d : 2 * d] -= r * L.T
+    E[2 * d : 2 * d + s] = r * np.diag(lq)
+    E[2 * d + s : 2 * (d + s)] = -r * np.diag(lq)
+    # one hemisphere for the sigma-point quaternions
+    flip = X[:, 6:10] @ m_i[6:10] < 0.0
+    X[flip, 6:10] *= -1.0
+    Y = propagate(X, E, u)
+    w = 1.0 / (2 * n)
+    w0 = d_trail / n
+    mu = w * Y[:-1].sum(axis=0) + w0 * Y[-1]
+    dY = Y - mu[None, :]
+    P = w * dY[:-1].T @ dY[:-1] + w0 * np.outer(dY[-1], dY[-1])
+    D = Y[:d] - Y[d : 2 * d]  # (d, 19): row j = f_{+j} - f_{-j}
+    # A = D^T L^-1 / (2 r):  solve L^T A^T = D / (2 r)
+    A = (D.T / (2.0 * r)) @ np.linalg.inv(L)
+    return mu, 0.5 * (P + P.T), A
+
+
+def ukf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
+    """Moment-matching prediction of the IMU block, in place (cross terms deferred in Phi).
+
+    Args: as :func:`ekf_predict`.
+    """
+    xi = state.x[:D_IMU]
+    d_trail = state.n - D_IMU
+    mu, Pn, A = ukf_moments(xi, state.P[:D_IMU, :D_IMU], Qd, u, d_trail=d_trail)
+    state.x[:D_IMU] = mu
+    state.P[:D_IMU, :D_IMU] = Pn
+    state.Phi = A @ state.Phi
+    state.phi_dirty = True
+    normalize_quaternion(state)
+
+
+def ukf_predict_full(x: Array, P: Array, u: ImuStep, Qd: Array) -> tuple[Array, Array]:
+    """Reference: the full augmented 2(d + s)-point cubature prediction of the whole state.
+
+    Uses :func:`adf_vio.gaussian.cubature.moment_match` on ``z = (x, eps)``; costs
+    ``2(d + s)`` evaluations and an (n x n) Cholesky factor. No quaternion renormalisation.
+
+    Returns:
+        ``(m', P')``, shapes (d,), (d, d).
+    """
+    from adf_vio.gaussian.cubature import moment_match
+
+    d = x.shape[0]
+    s = Qd.shape[0]
+    m = np.concatenate([x, np.zeros(s)])
+    Pa = np.zeros((d + s, d + s))
+    Pa[:d, :d] = P
+    Pa[d:, d:] = Qd
+
+    def g_fn(Z: Array) -> Array:
+        out = Z[:, :d].copy()
+        out[:, :D_IMU] = propagate(Z[:, :D_IMU], Z[:, d:], u)
+        return out
+
+    mu, S, _ = moment_match(g_fn, m, Pa, 'augmented covariance')
+    return mu, S

@@ -1,0 +1,143 @@
+"""The HybVIO state layout, the filter belief N(x, P) and the pose trail with its slots.
+
+State (METHOD.md §3), all in one vector::
+
+    x = (p[3], v[3], q[4], T_a[3], b_a[3], b_w[3],  p_1[3], q_1[4], ..., p_S[3], q_S[4])
+
+- ``p``, ``v``: body (IMU) position and velocity in the world frame (z up) [m], [m/s];
+- ``q``: q_BtoW, 4 numbers (w, x, y, z) in the mean and in the covariance;
+- ``T_a``: the diagonal of the multiplicative accelerometer correction [-];
+- ``b_a``, ``b_w``: accelerometer [m/s^2] and gyroscope [rad/s] biases;
+- ``(p_j, q_j)``: the trail, body poses at earlier frames (slot ``j``).
+
+The first 19 entries are the IMU block, which the prediction changes; the trail is changed
+only by the visual update and by :meth:`FilterState.augment`. The prediction defers the
+cross-covariance ``P_it`` (IMU block x trail): it accumulates the linear map ``Phi`` with
+``P_it <- Phi P_it`` over the frame interval and applies it once in
+:meth:`FilterState.flush` (exact, see :mod:`adf_vio.vio.predict`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from adf_vio.geometry.quaternion import quat_right
+
+Array = npt.NDArray[np.float64]
+
+P_ = slice(0, 3)
+V_ = slice(3, 6)
+Q_ = slice(6, 10)
+TA_ = slice(10, 13)
+BA_ = slice(13, 16)
+BW_ = slice(16, 19)
+PQ_ = slice(0, 10)  # p, v, q (the pose rows are P_ and Q_)
+D_IMU = 19
+D_SLOT = 7
+#: Indices of the IMU pose (p, q) inside the IMU block.
+POSE_IDX = np.r_[0:3, 6:10]
+
+
+class FilterState:
+    """The Gaussian belief over the VIO state and the trail bookkeeping.
+
+    Attributes:
+        x: Mean, shape (n,), n = 19 + 7 S.
+        P: Covariance, shape (n, n).
+        Phi: Deferred map on the IMU x trail cross-covariance, shape (19, 19).
+        slot_frame: Frame index held in each trail slot, -1 when unused, shape (S,).
+        slot_stamp: Stamp [ns] of each slot, shape (S,).
+    """
+
+    def __init__(self, n_slots: int, recent: int) -> None:
+        self.n_slots = n_slots
+        self.recent = recent
+        self.n = D_IMU + D_SLOT * n_slots
+        self.x = np.zeros(self.n)
+        self.x[6] = 1.0
+        self.x[TA_] = 1.0
+        self.P = np.zeros((self.n, self.n))
+        self.Phi = np.eye(D_IMU)
+        self.phi_dirty = False
+        self.slot_frame = np.full(n_slots, -1, dtype=np.int64)
+        self.slot_stamp = np.zeros(n_slots, dtype=np.int64)
+
+    def slot_index(self, j: int) -> npt.NDArray[np.intp]:
+        """State indices of slot ``j``'s (p, q), shape (7,)."""
+        s = D_IMU + D_SLOT * j
+        return np.arange(s, s + D_SLOT)
+
+    def slot_pose(self, j: int) -> tuple[Array, Array]:
+        """Mean (p (3,), q (4,)) of slot ``j``."""
+        s = D_IMU + D_SLOT * j
+        return self.x[s : s + 3], self.x[s + 3 : s + 7]
+
+    def flush(self) -> None:
+        """Apply the deferred prediction map to the cross-covariance: ``P_it <- Phi P_it``."""
+        if not self.phi_dirty:
+            return
+        cross = self.Phi @ self.P[:D_IMU, D_IMU:]
+        self.P[:D_IMU, D_IMU:] = cross
+        self.P[D_IMU:, :D_IMU] = cross.T
+        self.Phi = np.eye(D_IMU)
+        self.phi_dirty = False
+
+    def choose_slot(self, frame: int) -> int:
+        """The slot a new pose at ``frame`` replaces (HybVIO-like 'keep some older' slots).
+
+        Unused slots first. Otherwise the newest ``recent`` poses are kept; among the older
+        ones, the pose whose removal leaves the smallest gap relative to its age goes, so
+        older poses thin out roughly geometrically (the effect of HybVIO's Hanoi slots).
+        """
+        free = np.flatnonzero(self.slot_frame < 0)
+        if free.size:
+            return int(free[0])
+        order = np.argsort(-self.slot_frame)  # newest first
+        old = order[self.recent :]
+        if old.size <= 1:
+            return int(order[-1])
+        frames = self.slot_frame[old]  # descending
+        best, best_cost = int(old[-1]), np.inf
+        newest_old = int(self.slot_frame[order[self.recent - 1]]) if self.recent else frame
+        for k, j in enumerate(old):
+            newer = newest_old if k == 0 else int(frames[k - 1])
+            older = int(frames[k + 1]) if k + 1 < frames.size else None
+            age = frame - int(frames[k])
+            if older is None:
+                cost = (newer - int(frames[k])) / age * 0.999 if age > 4 * self.n_slots else np.inf
+            else:
+                cost = (newer - older) / age
+            if cost < best_cost:
+                best, best_cost = int(j), cost
+        return best
+
+    def augment(self, frame: int, stamp_ns: int) -> int:
+        """Copy the current pose (p, q) into a trail slot, mean and covariance; return it."""
+        self.flush()
+        j = self.choose_slot(frame)
+        idx = self.slot_index(j)
+        self.x[idx] = self.x[POSE_IDX]
+        rows = self.P[POSE_IDX, :]
+        self.P[idx, :] = rows
+        self.P[:, idx] = rows.T
+        self.P[np.ix_(idx, idx)] = self.P[np.ix_(POSE_IDX, POSE_IDX)]
+        self.slot_frame[j] = frame
+        self.slot_stamp[j] = stamp_ns
+        return j
+
+    def pose_covariance(self) -> Array:
+        """6x6 covariance of (position, orientation error) of the current body pose.
+
+        The orientation error is the world-frame rotation vector ``dtheta`` with
+        ``q_true = exp(dtheta) * q_est``; ``dtheta = 2 Omega(q)[:, 1:]^T dq`` maps the
+        4-number quaternion covariance to it (``Omega`` as in :func:`quat_right`).
+        """
+        self.flush()
+        q = self.x[Q_]
+        M = np.zeros((6, 10))
+        M[:3, :3] = np.eye(3)
+        M[3:, 6:10] = 2.0 * quat_right(q)[:, 1:].T
+        Ppq = self.P[:10, :10]
+        C = M @ Ppq @ M.T
+        return 0.5 * (C + C.T)

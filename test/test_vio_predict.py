@@ -1,0 +1,119 @@
+"""IMU mechanization and the EKF / moment-matching predictions, with the trail shortcut."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from vio_minisim import trajectory
+
+from adf_vio.gaussian.jacobian import check_jacobian
+from adf_vio.geometry.quaternion import quat_exp, quat_normalize, rotation_angle
+from adf_vio.vio import imu, predict
+from adf_vio.vio.state import D_IMU, FilterState
+
+RNG = np.random.default_rng(7)
+G = 9.81
+
+
+def random_imu_block() -> np.ndarray:
+    x = np.zeros(D_IMU)
+    x[0:6] = RNG.standard_normal(6)
+    x[6:10] = quat_normalize(RNG.standard_normal(4))
+    x[10:13] = 1.0 + 0.01 * RNG.standard_normal(3)
+    x[13:19] = 0.05 * RNG.standard_normal(6)
+    return x
+
+
+def random_state(n_slots: int) -> FilterState:
+    st = FilterState(n_slots, n_slots)
+    st.x[:D_IMU] = random_imu_block()
+    for j in range(n_slots):
+        idx = st.slot_index(j)
+        st.x[idx[:3]] = RNG.standard_normal(3)
+        st.x[idx[3:]] = quat_normalize(RNG.standard_normal(4))
+    A = RNG.standard_normal((st.n, st.n)) * 0.005
+    st.P = A @ A.T + 1e-4 * np.eye(st.n)
+    return st
+
+
+def test_mechanization_jacobians_match_central_differences() -> None:
+    x = random_imu_block()
+    gyro, accel, dt = np.array([0.3, -0.2, 0.5]), np.array([0.5, 0.2, 9.7]), 0.005
+    u = imu.ImuStep(gyro, accel, dt, G)
+    F, Gm = imu.jacobians(x, u)
+    z = np.zeros(imu.D_NOISE)
+    check_jacobian(lambda X: imu.propagate(X, np.zeros((X.shape[0], 12)), u), F, x, name='F')
+    check_jacobian(
+        lambda E: imu.propagate(np.repeat(x[None], E.shape[0], 0), E, u),
+        Gm,
+        z,
+        name='G',
+    )
+
+
+@pytest.mark.parametrize('kind', ['ekf', 'ukf'])
+def test_dead_reckoning_on_noiseless_imu_reproduces_the_trajectory(kind: str) -> None:
+    seq = trajectory(10.0)
+    st = FilterState(4, 4)
+    st.x[0:3], st.x[3:6], st.x[6:10] = seq.p[0], seq.v[0], seq.q[0]
+    st.P[:D_IMU, :D_IMU] = 1e-12 * np.eye(D_IMU)
+    Qd = 1e-14 * np.eye(imu.D_NOISE)
+    step = predict.ekf_predict if kind == 'ekf' else predict.ukf_predict
+    for k in range(len(seq.stamps_ns) - 1):
+        step(st, imu.ImuStep(seq.gyro[k], seq.accel[k], seq.dt, G), Qd)
+    k = len(seq.stamps_ns) - 1
+    assert np.linalg.norm(st.x[0:3] - seq.p[k]) < 1e-6
+    assert np.linalg.norm(st.x[3:6] - seq.v[k]) < 1e-6
+    assert float(rotation_angle(st.x[6:10], seq.q[k])) < 1e-6
+    assert np.all(np.linalg.eigvalsh(st.P[:D_IMU, :D_IMU]) > -1e-12)
+
+
+def test_moment_matching_shortcut_equals_the_full_augmented_rule() -> None:
+    st = random_state(3)
+    gyro, accel, dt = np.array([0.8, -0.4, 1.2]), np.array([1.5, -0.7, 9.0]), 0.005
+    Qd = imu.noise_covariance(2e-2, 1e-2, 3e-2, 2e-3, dt) * 100
+    u = imu.ImuStep(gyro, accel, dt, G)
+    m_full, P_full = predict.ukf_predict_full(st.x, st.P, u, Qd)
+    mu, P_ii, A = predict.ukf_moments(
+        st.x[:D_IMU], st.P[:D_IMU, :D_IMU], Qd, u, d_trail=st.n - D_IMU, jitter=0.0
+    )
+    assert np.allclose(mu, m_full[:D_IMU], atol=1e-12, rtol=0)
+    assert np.allclose(P_ii, P_full[:D_IMU, :D_IMU], atol=1e-12, rtol=0)
+    cross = A @ st.P[:D_IMU, D_IMU:]
+    assert np.allclose(cross, P_full[:D_IMU, D_IMU:], atol=1e-12, rtol=0)
+    assert np.allclose(P_full[D_IMU:, D_IMU:], st.P[D_IMU:, D_IMU:], atol=1e-12)
+    assert np.allclose(m_full[D_IMU:], st.x[D_IMU:], atol=1e-12)
+
+
+def test_deferred_cross_covariance_over_a_frame_equals_per_sample_updates() -> None:
+    gyro, accel, dt = np.array([0.8, -0.4, 1.2]), np.array([1.5, -0.7, 9.0]), 0.005
+    Qd = imu.noise_covariance(2e-3, 2e-4, 3e-3, 2e-5, dt)
+    for step in (predict.ekf_predict, predict.ukf_predict):
+        st = random_state(4)
+        ref = FilterState(4, 4)
+        ref.x, ref.P = st.x.copy(), st.P.copy()
+        for _ in range(10):
+            step(st, imu.ImuStep(gyro, accel, dt, G), Qd)
+            step(ref, imu.ImuStep(gyro, accel, dt, G), Qd)
+            ref.flush()
+        st.flush()
+        assert np.allclose(st.P, ref.P, atol=1e-12)
+        assert np.allclose(st.x, ref.x, atol=1e-14)
+
+
+def test_moment_matching_captures_the_rotation_uncertainty_the_ekf_linearises() -> None:
+    # velocity after a step with a very uncertain attitude: E[R(q) a] shrinks toward zero,
+    # the EKF keeps R(m) a; the cubature rule matches a Monte Carlo reference better.
+    x = random_imu_block()
+    x[6:10] = quat_exp(np.array([0.0, 0.0, 0.0]))
+    P = np.zeros((D_IMU, D_IMU))
+    P[6:10, 6:10] = np.diag([0.0, 0.01, 0.01, 0.0])
+    P += 1e-12 * np.eye(D_IMU)
+    accel, gyro, dt = np.array([0.0, 0.0, 9.81]), np.zeros(3), 0.1
+    Qd = np.diag(np.full(12, 1e-12))
+    u = imu.ImuStep(gyro, accel, dt, G)
+    mu, _, _ = predict.ukf_moments(x, P, Qd, u, d_trail=0)
+    samples = RNG.multivariate_normal(x, P, size=100000)
+    mc = imu.propagate(samples, np.zeros((100000, 12)), u).mean(0)
+    ekf = imu.propagate_mean(x, u)
+    assert abs(mu[5] - mc[5]) < 0.3 * abs(ekf[5] - mc[5])
