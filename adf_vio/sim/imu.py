@@ -1,0 +1,89 @@
+"""Synthetic IMU: exact angular rate and specific force from the motion, plus EuRoC's noise model.
+
+Discrete-time model at rate ``f = 1 / dt`` (Kalibr / EuRoC IMU noise model, continuous
+densities from imu0/sensor.yaml):
+
+    gyro_k  = omega_B(t_k) + b_g,k + n_g,k,    n_g ~ N(0, (sigma_g * sqrt(f))^2 I)
+    accel_k = f_B(t_k)     + b_a,k + n_a,k,    n_a ~ N(0, (sigma_a * sqrt(f))^2 I)
+    b_k+1 = b_k + sigma_b * sqrt(dt) * w_k,    w_k ~ N(0, I)
+
+with ``f_B = R_BtoW^T (a_W + g_up)``. The IMU frame is the body frame (EuRoC imu0 T_BS = I).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adf_vio.io.types import FloatArray, ImuCalibration
+from adf_vio.sim.motion import SplineMotion
+
+
+@dataclass(frozen=True)
+class ImuData:
+    """IMU samples with their true biases.
+
+    Attributes:
+        t: Sample times in the motion's window [s], shape (N,).
+        gyro: Measured angular rate, shape (N, 3) [rad/s].
+        accel: Measured specific force, shape (N, 3) [m/s^2].
+        gyro_bias: True gyroscope bias, shape (N, 3) [rad/s].
+        accel_bias: True accelerometer bias, shape (N, 3) [m/s^2].
+    """
+
+    t: FloatArray
+    gyro: FloatArray
+    accel: FloatArray
+    gyro_bias: FloatArray
+    accel_bias: FloatArray
+
+
+def synthesize_imu(
+    motion: SplineMotion,
+    t: FloatArray,
+    imu: ImuCalibration,
+    rng: np.random.Generator | None = None,
+    *,
+    noise: bool = True,
+    gyro_bias0: FloatArray | None = None,
+    accel_bias0: FloatArray | None = None,
+) -> ImuData:
+    """Sample the IMU along the motion.
+
+    Args:
+        motion: The body motion.
+        t: Sample times [s], shape (N,), uniformly spaced at ``1 / imu.rate_hz``.
+        imu: Noise densities and random walks.
+        rng: Noise generator (required when ``noise``).
+        noise: Add white noise and bias random walks; False gives the exact values
+            plus the constant initial biases.
+        gyro_bias0: Initial gyroscope bias, shape (3,) [rad/s] (default zero).
+        accel_bias0: Initial accelerometer bias, shape (3,) [m/s^2] (default zero).
+
+    Returns:
+        The samples and the true biases.
+
+    Raises:
+        ValueError: ``noise`` without a generator.
+    """
+    n = t.shape[0]
+    bg0 = np.zeros(3) if gyro_bias0 is None else np.asarray(gyro_bias0, dtype=np.float64)
+    ba0 = np.zeros(3) if accel_bias0 is None else np.asarray(accel_bias0, dtype=np.float64)
+    omega = motion.angular_velocity(t)
+    force = motion.specific_force(t)
+    if not noise:
+        return ImuData(t, omega + bg0, force + ba0, np.tile(bg0, (n, 1)), np.tile(ba0, (n, 1)))
+    if rng is None:
+        msg = 'synthesize_imu: a random generator is needed when noise=True'
+        raise ValueError(msg)
+    dt = 1.0 / imu.rate_hz
+    steps_g = rng.normal(0.0, imu.gyro_random_walk * np.sqrt(dt), size=(n, 3))
+    steps_a = rng.normal(0.0, imu.accel_random_walk * np.sqrt(dt), size=(n, 3))
+    steps_g[0] = 0.0
+    steps_a[0] = 0.0
+    bg = bg0 + np.cumsum(steps_g, axis=0)
+    ba = ba0 + np.cumsum(steps_a, axis=0)
+    ng = rng.normal(0.0, imu.gyro_noise_density / np.sqrt(dt), size=(n, 3))
+    na = rng.normal(0.0, imu.accel_noise_density / np.sqrt(dt), size=(n, 3))
+    return ImuData(t, omega + bg + ng, force + ba + na, bg, ba)

@@ -1,0 +1,343 @@
+"""The stereo renderer: vectorised ray casting of a textured :class:`Scene` through EuRoC cameras.
+
+Per camera the undistorted unit ray of every (distorted) pixel is computed once
+(:func:`adf_vio.sim.camera.pixel_rays`), so the rendered images carry the calibration's
+radial-tangential distortion exactly. Per frame the rays are rotated into the world, the nearest
+surface is found by ray casting (room exit + slab test per box, boxes culled by their projected
+bounding rectangle), and the texture is sampled mipmap-style: each pixel's footprint on the
+surface (distance x pixel angle / cos(incidence)) picks a blend of two levels of a Gaussian
+pyramid, sampled bilinearly with ``cv2.remap``, which avoids aliasing at a distance. A slight
+optical blur (sigma 0.6 px) and vignetting finish the image.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from adf_vio.io.types import Calibration, CameraCalibration, FloatArray
+from adf_vio.sim.camera import pixel_rays
+from adf_vio.sim.scene import N_TEXTURES, Scene, _box_hit, _room_exit
+
+logger = logging.getLogger(__name__)
+
+TEXTURE_SIZE = 2048
+"""Texture side [texels]."""
+TEXEL = 0.01
+"""Texel size on the surfaces [m] (a texture spans 20.48 m before it repeats)."""
+LEVELS = 7
+"""Pyramid levels of each texture."""
+
+
+@dataclass(frozen=True)
+class Photometric:
+    """Optional photometric effects.
+
+    Attributes:
+        noise: Standard deviation of additive Gaussian pixel noise [grey levels].
+        exposure: Relative amplitude of slow exposure changes (0.3: gain 0.7 .. 1.3).
+        blur: Exposure time for motion blur [s] (0: none); rendered as sub-frames.
+    """
+
+    noise: float = 0.0
+    exposure: float = 0.0
+    blur: float = 0.0
+
+
+@dataclass
+class _CameraTables:
+    rays: NDArray[np.float32]  # (3, N) unit rays in the camera frame
+    xn: NDArray[np.float32]  # (N,) x / z of the rays
+    yn: NDArray[np.float32]
+    row_ymin: FloatArray  # (H,)
+    row_ymax: FloatArray
+    angle: NDArray[np.float32]  # (N,) angular pixel size [rad]
+    vignette: NDArray[np.float32]  # (N,)
+
+
+def _camera_tables(camera: CameraCalibration) -> _CameraTables:
+    rays = pixel_rays(camera)
+    du = np.linalg.norm(np.gradient(rays, axis=1), axis=2)
+    dv = np.linalg.norm(np.gradient(rays, axis=0), axis=2)
+    angle = np.sqrt(du * dv)
+    xn = rays[..., 0] / rays[..., 2]
+    yn = rays[..., 1] / rays[..., 2]
+    cos_axis = rays[..., 2]
+    vignette = 0.55 + 0.45 * cos_axis**4
+    return _CameraTables(
+        rays=np.ascontiguousarray(rays.reshape(-1, 3).T.astype(np.float32)),
+        xn=xn.ravel().astype(np.float32),
+        yn=yn.ravel().astype(np.float32),
+        row_ymin=yn.min(axis=1),
+        row_ymax=yn.max(axis=1),
+        angle=angle.ravel().astype(np.float32),
+        vignette=vignette.ravel().astype(np.float32),
+    )
+
+
+class StereoRenderer:
+    """Render the scene as the stereo pair of a calibrated rig.
+
+    Args:
+        scene: The world.
+        calibration: cam0/cam1 intrinsics, distortion and T_BS.
+    """
+
+    def __init__(self, scene: Scene, calibration: Calibration) -> None:
+        self.scene = scene
+        self.calibration = calibration
+        self.faces = scene.faces()
+        self.pyramids = textures(scene.seed)
+        self._tables = [_camera_tables(calibration.cam0), _camera_tables(calibration.cam1)]
+        self._corners = [scene.box_corners(i) for i in range(scene.n_boxes)]
+
+    def render_radiance(self, T_WC: FloatArray, cam_index: int) -> NDArray[np.float32]:
+        """Render one camera: linear brightness in [0, 1] before gain and noise.
+
+        Args:
+            T_WC: Camera-to-world pose, shape (4, 4).
+            cam_index: 0 (left, cam0) or 1 (right, cam1).
+
+        Returns:
+            Image, shape (height, width), float32.
+        """
+        cam = self.calibration.cam0 if cam_index == 0 else self.calibration.cam1
+        tab = self._tables[cam_index]
+        R = T_WC[:3, :3]
+        o = T_WC[:3, 3].astype(np.float64)
+        dirs = R.astype(np.float32) @ tab.rays  # (3, N)
+        t, face = _room_exit(o, dirs, self.scene.room_lo, self.scene.room_hi)
+        W = cam.width
+        for i, corners in enumerate(self._corners):
+            rect = _clipped_rect((corners - o) @ R)
+            if rect is None:
+                continue
+            x0, x1, y0, y1 = rect
+            rows = np.flatnonzero((tab.row_ymax >= y0) & (tab.row_ymin <= y1))
+            if rows.size == 0:
+                continue
+            s0, s1 = int(rows[0]) * W, (int(rows[-1]) + 1) * W
+            xn, yn = tab.xn[s0:s1], tab.yn[s0:s1]
+            m = (xn >= x0) & (xn <= x1) & (yn >= y0) & (yn <= y1)
+            idx = np.flatnonzero(m) + s0
+            _box_hit(o, dirs, self.scene, i, idx, t, face)
+        img = self._shade(o, dirs, t, face, tab)
+        return img.reshape(cam.height, cam.width)
+
+    def _shade(
+        self,
+        o: FloatArray,
+        dirs: NDArray[np.float32],
+        t: NDArray[np.floating],
+        face: NDArray[np.int64],
+        tab: _CameraTables,
+    ) -> NDArray[np.float32]:
+        F = self.faces
+        # u = (o + t d - O_f) . U_f = t (d . U_f) + (o - O_f) . U_f, the last term per face.
+        cu = ((o - F.origin) * F.u_axis).sum(axis=1).astype(np.float32)
+        cv = ((o - F.origin) * F.v_axis).sum(axis=1).astype(np.float32)
+        U = F.u_axis.astype(np.float32)[face]
+        V = F.v_axis.astype(np.float32)[face]
+        Nf = F.normal.astype(np.float32)[face]
+        tt = t.astype(np.float32)
+        u = tt * np.einsum('ij,ji->i', U, dirs) + cu[face]
+        v = tt * np.einsum('ij,ji->i', V, dirs) + cv[face]
+        cos = np.abs(np.einsum('ij,ji->i', Nf, dirs))
+        foot = tt * tab.angle / np.maximum(cos, 0.25) / np.float32(TEXEL)
+        level = np.clip(np.log2(np.maximum(foot, 1.0)), 0.0, LEVELS - 1.0)
+        tex = F.texture[face]
+        albedo = np.zeros(dirs.shape[1], dtype=np.float32)
+        order = np.argsort(tex, kind='stable')
+        counts = np.bincount(tex, minlength=N_TEXTURES)
+        starts = np.r_[0, np.cumsum(counts)]
+        for k in range(N_TEXTURES):
+            if counts[k] == 0:
+                continue
+            idx = order[starts[k] : starts[k + 1]]
+            albedo[idx] = _sample(self.pyramids[k], u[idx], v[idx], level[idx])
+        return np.asarray(albedo * F.shade.astype(np.float32)[face] * tab.vignette)
+
+
+_BOX_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if (i ^ j) in (1, 2, 4)]
+_NEAR = 0.05
+
+
+def _clipped_rect(pc: FloatArray) -> tuple[float, float, float, float] | None:
+    """Bounding rectangle in normalised coordinates of a box clipped at z = 5 cm.
+
+    Args:
+        pc: The 8 box corners in the camera frame, shape (8, 3) (order of
+            :meth:`Scene.box_corners`).
+
+    Returns:
+        (x_min, x_max, y_min, y_max) of the x/z, y/z projections, or None when the box is
+        behind the near plane.
+    """
+    z = pc[:, 2]
+    front = z >= _NEAR
+    if not np.any(front):
+        return None
+    pts = [pc[front]]
+    if not np.all(front):
+        for i, j in _BOX_EDGES:
+            if front[i] != front[j]:
+                a = (_NEAR - z[i]) / (z[j] - z[i])
+                pts.append((pc[i] + a * (pc[j] - pc[i]))[None])
+    q = np.concatenate(pts)
+    xs, ys = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
+    return float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
+
+
+def _sample(
+    pyramid: list[NDArray[np.float32]], u: FloatArray, v: FloatArray, level: FloatArray
+) -> NDArray[np.float32]:
+    """Trilinear (mipmap) sample of a texture pyramid at surface coordinates (u, v) [m]."""
+    l0 = np.floor(level).astype(np.int64)
+    w = (level - l0).astype(np.float32)
+    out = np.zeros(u.shape[0], dtype=np.float32)
+    for lv, tex in enumerate(pyramid):
+        weight = np.where(l0 == lv, 1.0 - w, np.where(l0 + 1 == lv, w, 0.0))
+        sel = np.flatnonzero(weight > 0)
+        if sel.size == 0:
+            continue
+        size = tex.shape[0]
+        scale = 1.0 / (TEXEL * 2.0**lv)
+        n = sel.size
+        cols = 1024  # cv2.remap needs map sides < 32767: fold the list into rows
+        mx = np.zeros(-(-n // cols) * cols, dtype=np.float32)
+        my = np.zeros_like(mx)
+        mx[:n] = np.mod(u[sel] * scale - 0.5, size)
+        my[:n] = np.mod(v[sel] * scale - 0.5, size)
+        val = cv2.remap(
+            tex,
+            mx.reshape(-1, cols),
+            my.reshape(-1, cols),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_WRAP,
+        )
+        out[sel] += weight[sel].astype(np.float32) * val.reshape(-1)[:n]
+    return out
+
+
+def finish(
+    radiance: NDArray[np.float32], gain: float, noise: float, rng: np.random.Generator
+) -> NDArray[np.uint8]:
+    """Optics blur, gain, noise and 8-bit quantisation of a rendered image.
+
+    Args:
+        radiance: Linear brightness in [0, 1], shape (H, W).
+        gain: Exposure gain (1: nominal).
+        noise: Gaussian noise standard deviation [grey levels].
+        rng: Noise generator.
+
+    Returns:
+        mono8 image, shape (H, W).
+    """
+    img = cv2.GaussianBlur(radiance, (0, 0), 0.6) * np.float32(235.0 * gain)
+    if noise > 0.0:
+        img = img + rng.normal(0.0, noise, size=img.shape).astype(np.float32)
+    return np.asarray(np.clip(np.rint(img), 0, 255), dtype=np.uint8)
+
+
+# ----------------------------------------------------------------------------- textures
+
+
+@functools.lru_cache(maxsize=2)
+def textures(seed: int) -> list[list[NDArray[np.float32]]]:
+    """The scene's procedural textures as Gaussian pyramids (cached per seed).
+
+    Index 0-1: walls (posters, panels, noise), 2: floor (tiles, stains), 3: ceiling (panels),
+    4..: box surfaces (noise, stripes, labels). Values in [0, 1].
+
+    Args:
+        seed: Seed.
+
+    Returns:
+        ``N_TEXTURES`` pyramids of ``LEVELS`` float32 images, level l of side
+        ``TEXTURE_SIZE / 2**l``.
+    """
+    rng = np.random.default_rng(seed + 12345)
+    kinds = ['wall', 'wall', 'floor', 'ceiling'] + ['box'] * (N_TEXTURES - 4)
+    out = []
+    for kind in kinds:
+        img = _texture(kind, rng, TEXTURE_SIZE)
+        pyr = [np.asarray(cv2.GaussianBlur(img, (0, 0), 0.6), dtype=np.float32)]
+        for _ in range(LEVELS - 1):
+            pyr.append(np.asarray(cv2.pyrDown(pyr[-1]), dtype=np.float32))
+        out.append(pyr)
+    return out
+
+
+def _noise(rng: np.random.Generator, size: int, cells: int) -> NDArray[np.float32]:
+    """Smooth value noise in [-1, 1] with about ``cells`` blobs per side."""
+    grid = rng.uniform(-1.0, 1.0, size=(cells, cells)).astype(np.float32)
+    return np.asarray(cv2.resize(grid, (size, size), interpolation=cv2.INTER_CUBIC))
+
+
+def _fractal(rng: np.random.Generator, size: int, octaves: tuple[int, ...]) -> FloatArray:
+    acc = np.zeros((size, size), dtype=np.float32)
+    for i, c in enumerate(octaves):
+        acc += _noise(rng, size, c) * (0.75**i)
+    return np.asarray(acc / np.abs(acc).max(), dtype=np.float64)
+
+
+def _shapes(
+    img: NDArray[np.float32], rng: np.random.Generator, n: int, smin: int, smax: int
+) -> None:
+    """Draw random filled rectangles, discs and triangles (anti-aliased) of random grey."""
+    size = img.shape[0]
+    for _ in range(n):
+        g = float(rng.uniform(0.05, 0.95))
+        x, y = (int(c) for c in rng.integers(0, size, 2))
+        s = int(rng.integers(smin, smax))
+        kind = rng.uniform()
+        if kind < 0.5:
+            w, h = s, int(s * rng.uniform(0.4, 1.6))
+            cv2.rectangle(img, (x, y), (x + w, y + h), g, -1, cv2.LINE_AA)
+        elif kind < 0.75:
+            cv2.circle(img, (x, y), s // 2, g, -1, cv2.LINE_AA)
+        else:
+            pts = (np.array([x, y]) + rng.integers(-s, s, size=(3, 2))).astype(np.int32)
+            cv2.fillPoly(img, [pts], g, cv2.LINE_AA)
+
+
+def _texture(kind: str, rng: np.random.Generator, size: int) -> NDArray[np.float32]:
+    """One procedural texture."""
+    base = float(rng.uniform(0.35, 0.6))
+    img = (base + 0.18 * _fractal(rng, size, (4, 9, 20, 45, 100, 220))).astype(np.float32)
+    if kind == 'floor':
+        tile = int(rng.integers(40, 70))
+        tiles = rng.uniform(-0.12, 0.12, size=(size // tile + 2, size // tile + 2))
+        yy, xx = np.mgrid[0:size, 0:size] // tile
+        img += tiles[yy, xx].astype(np.float32)
+        for i in range(0, size, tile):
+            cv2.line(img, (i, 0), (i, size), 0.15, 2, cv2.LINE_AA)
+            cv2.line(img, (0, i), (size, i), 0.15, 2, cv2.LINE_AA)
+        _shapes(img, rng, 250, 8, 60)
+    elif kind == 'ceiling':
+        panel = int(rng.integers(55, 65))
+        for i in range(0, size, panel):
+            cv2.line(img, (i, 0), (i, size), 0.2, 3, cv2.LINE_AA)
+            cv2.line(img, (0, i), (size, i), 0.2, 3, cv2.LINE_AA)
+        _shapes(img, rng, 150, 10, 50)
+    elif kind == 'wall':
+        _shapes(img, rng, 900, 10, 90)
+        for _ in range(60):  # posters with their own content
+            x, y = (int(c) for c in rng.integers(0, size - 200, 2))
+            w, h = (int(c) for c in rng.integers(60, 200, 2))
+            cv2.rectangle(img, (x, y), (x + w, y + h), float(rng.uniform(0.7, 0.95)), -1)
+            sub = img[y : y + h, x : x + w]
+            _shapes(sub, rng, 12, 6, max(8, min(w, h) // 2))
+            cv2.rectangle(img, (x, y), (x + w, y + h), 0.1, 2, cv2.LINE_AA)
+    else:
+        _shapes(img, rng, 1400, 6, 60)
+        for _ in range(40):
+            y = int(rng.integers(0, size))
+            cv2.line(img, (0, y), (size, y), float(rng.uniform(0.1, 0.9)), int(rng.integers(2, 9)))
+    img += 0.05 * _noise(rng, size, 400)
+    return np.clip(img, 0.0, 1.0).astype(np.float32)

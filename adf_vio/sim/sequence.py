@@ -1,0 +1,371 @@
+"""A synthetic EuRoC-like stereo-inertial sequence in memory: :func:`make_sequence`.
+
+The sequence holds the motion (splines), the scene (room + boxes), the calibration, the IMU
+samples at 200 Hz with their true biases, the 20 Hz camera stamps, and renders the stereo
+images lazily. Tests can also get true 3D landmarks and their projections without rendering
+(:meth:`SimSequence.observations`).
+
+Stamps: IMU sample k at ``t0_ns + k * 5_000_000`` ns, frame j at ``t0_ns + j * 50_000_000`` ns
+(every 10th IMU stamp, as on EuRoC); ``t = 0`` is the window start.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adf_vio.errors import DataError
+from adf_vio.io.types import Calibration, CameraCalibration, FloatArray, ImuSample, StereoFrame
+from adf_vio.io.types import Trajectory as TrajectoryT
+from adf_vio.sim.camera import T_WC, project_camera, world_to_camera
+from adf_vio.sim.imu import ImuData, synthesize_imu
+from adf_vio.sim.motion import SplineMotion, procedural_room_bounds
+from adf_vio.sim.render import Photometric, StereoRenderer, finish
+from adf_vio.sim.scene import Scene
+
+logger = logging.getLogger(__name__)
+
+GYRO_BIAS_SIGMA = 0.003
+"""Standard deviation of the random initial gyroscope bias per axis [rad/s]."""
+ACCEL_BIAS_SIGMA = 0.03
+"""Standard deviation of the random initial accelerometer bias per axis [m/s^2]."""
+PROCEDURAL_T0_NS = 1_700_000_000_000_000_000
+"""First stamp of a procedural sequence [ns] (2023-11-14, a plausible recording time)."""
+
+
+@dataclass(frozen=True)
+class FrameObservations:
+    """Landmarks seen in one stereo frame (true, or with added pixel noise).
+
+    Attributes:
+        frame_index: Index of the frame in the sequence.
+        stamp_ns: Frame stamp [ns].
+        ids: Landmark indices seen in both images and not occluded, shape (n,).
+        left: Their cam0 pixels, shape (n, 2) [px].
+        right: Their cam1 pixels, shape (n, 2) [px].
+    """
+
+    frame_index: int
+    stamp_ns: int
+    ids: NDArray[np.int64]
+    left: FloatArray
+    right: FloatArray
+
+
+@dataclass
+class SimSequence:
+    """A generated sequence; see :func:`make_sequence`.
+
+    Attributes:
+        motion: Body motion over ``[0, duration]`` s.
+        scene: The room and its boxes.
+        calibration: Stereo + IMU calibration used.
+        imu: IMU samples and true biases at ``imu_stamps_ns``.
+        imu_stamps_ns: shape (N,) [ns].
+        frame_times: Frame times in the window, shape (M,) [s].
+        frame_stamps_ns: shape (M,) [ns].
+        photometric: Photometric effects of the rendered images.
+        seed: The seed.
+        render: Whether :meth:`stream` yields stereo frames.
+        name: A short name (used for the bag folder).
+    """
+
+    motion: SplineMotion
+    scene: Scene
+    calibration: Calibration
+    imu: ImuData
+    imu_stamps_ns: NDArray[np.int64]
+    frame_times: FloatArray
+    frame_stamps_ns: NDArray[np.int64]
+    photometric: Photometric = field(default_factory=Photometric)
+    seed: int = 0
+    render: bool = True
+    name: str = 'sim'
+    _renderer: StereoRenderer | None = field(default=None, repr=False)
+
+    @property
+    def duration(self) -> float:
+        """Window length [s]."""
+        return self.motion.duration
+
+    @property
+    def renderer(self) -> StereoRenderer:
+        """The (lazily built) renderer."""
+        if self._renderer is None:
+            self._renderer = StereoRenderer(self.scene, self.calibration)
+        return self._renderer
+
+    def groundtruth(self) -> TrajectoryT:
+        """Body poses and velocities at the IMU stamps (EuRoC's 200 Hz ground truth)."""
+        return self.motion.trajectory(self.imu.t)
+
+    def imu_samples(self) -> Iterator[ImuSample]:
+        """The IMU samples in time order."""
+        for k in range(self.imu_stamps_ns.shape[0]):
+            yield ImuSample(int(self.imu_stamps_ns[k]), self.imu.gyro[k], self.imu.accel[k])
+
+    def camera(self, cam_index: int) -> CameraCalibration:
+        """cam0 (0) or cam1 (1)."""
+        return self.calibration.cam0 if cam_index == 0 else self.calibration.cam1
+
+    def camera_poses(self, cam_index: int, t: FloatArray | None = None) -> FloatArray:
+        """``T_WC`` (camera to world) at frame times (or times ``t`` [s]), shape (M, 4, 4)."""
+        times = self.frame_times if t is None else np.atleast_1d(t)
+        return T_WC(self.motion.pose_matrix(times), self.camera(cam_index))
+
+    def gain(self, t: float) -> float:
+        """Exposure gain at time ``t`` [s] (1 without the exposure effect)."""
+        a = self.photometric.exposure
+        if a == 0.0:
+            return 1.0
+        phase = (self.seed % 97) * 0.37
+        return float(
+            1.0
+            + a * (0.7 * np.sin(2 * np.pi * t / 7.0 + phase) + 0.3 * np.sin(2 * np.pi * t / 2.3))
+        )
+
+    def render_frame(self, index: int) -> StereoFrame:
+        """Render stereo frame ``index`` (with the photometric effects).
+
+        Args:
+            index: Frame index, 0 .. M-1.
+
+        Returns:
+            The stereo frame, stamp ``frame_stamps_ns[index]``.
+        """
+        t = float(self.frame_times[index])
+        rng = np.random.default_rng([self.seed, index, 7])
+        blur = self.photometric.blur
+        sub = [t] if blur <= 0.0 else list(t + np.linspace(-0.5 * blur, 0.5 * blur, 5))
+        images = []
+        for cam in (0, 1):
+            poses = self.camera_poses(cam, np.array(sub))
+            rad = sum(self.renderer.render_radiance(T, cam) for T in poses) / len(sub)
+            images.append(
+                finish(np.asarray(rad, np.float32), self.gain(t), self.photometric.noise, rng)
+            )
+        return StereoFrame(int(self.frame_stamps_ns[index]), images[0], images[1])
+
+    def frames(self) -> Iterator[StereoFrame]:
+        """Rendered stereo frames in time order."""
+        for j in range(self.frame_stamps_ns.shape[0]):
+            yield self.render_frame(j)
+
+    def stream(self) -> Iterator[ImuSample | StereoFrame]:
+        """The merged time-ordered stream (IMU first at equal stamps), as the dataset readers
+        give it; without stereo frames when ``render`` is False."""
+        j, m = 0, self.frame_stamps_ns.shape[0] if self.render else 0
+        for sample in self.imu_samples():
+            while j < m and self.frame_stamps_ns[j] < sample.stamp_ns:
+                yield self.render_frame(j)
+                j += 1
+            yield sample
+        while j < m:
+            yield self.render_frame(j)
+            j += 1
+
+    def project(
+        self, points_W: FloatArray, frame_index: int, cam_index: int, *, occlusion: bool = True
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Project world points into one image of one frame.
+
+        Args:
+            points_W: World points, shape (n, 3) [m].
+            frame_index: Frame index.
+            cam_index: 0 (cam0, left) or 1 (cam1, right).
+            occlusion: Also require that no surface is in front of the point.
+
+        Returns:
+            (pixels (u, v), shape (n, 2) [px]; visible: in front (z > 0.1 m), inside the image,
+            and unoccluded when asked, shape (n,)).
+        """
+        cam = self.camera(cam_index)
+        T = self.camera_poses(cam_index, self.frame_times[frame_index : frame_index + 1])[0]
+        pc = world_to_camera(np.asarray(points_W, dtype=np.float64), T)
+        front = pc[:, 2] > 0.1
+        uv = np.full((pc.shape[0], 2), np.nan)
+        uv[front] = project_camera(pc[front], cam)
+        inside = (
+            front
+            & (uv[:, 0] >= 0.0)
+            & (uv[:, 0] <= cam.width - 1.0)
+            & (uv[:, 1] >= 0.0)
+            & (uv[:, 1] <= cam.height - 1.0)
+        )
+        if occlusion and np.any(inside):
+            idx = np.flatnonzero(inside)
+            rel = points_W[idx] - T[:3, 3]
+            dist = np.linalg.norm(rel, axis=1)
+            t_hit, _ = self.scene.intersect(T[:3, 3], rel / dist[:, None])
+            inside[idx] = t_hit >= dist - 1e-4 - 1e-4 * dist
+        return uv, inside
+
+    def landmarks(self, n: int, seed: int = 0) -> FloatArray:
+        """True 3D points on the scene's surfaces, shape (n, 3) [m]."""
+        return self.scene.sample_surface_points(n, seed)
+
+    def observations(
+        self,
+        points_W: FloatArray,
+        *,
+        pixel_noise: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> list[FrameObservations]:
+        """Stereo observations of known landmarks in every frame, without rendering.
+
+        Args:
+            points_W: Landmarks, shape (L, 3) [m] (e.g. from :meth:`landmarks`).
+            pixel_noise: Standard deviation of Gaussian noise added to the pixels [px].
+            rng: Generator for the noise (default: seeded from the sequence seed).
+
+        Returns:
+            One entry per frame.
+        """
+        rng = np.random.default_rng([self.seed, 11]) if rng is None else rng
+        out = []
+        for j in range(self.frame_stamps_ns.shape[0]):
+            uvl, vl = self.project(points_W, j, 0)
+            uvr, vr = self.project(points_W, j, 1)
+            ids = np.flatnonzero(vl & vr)
+            left, right = uvl[ids], uvr[ids]
+            if pixel_noise > 0.0:
+                left = left + rng.normal(0.0, pixel_noise, size=left.shape)
+                right = right + rng.normal(0.0, pixel_noise, size=right.shape)
+            out.append(FrameObservations(j, int(self.frame_stamps_ns[j]), ids, left, right))
+        return out
+
+    def save_truth(self, path: str | Path) -> None:
+        """Write the true scene, camera poses and IMU biases to an ``.npz`` file.
+
+        Arrays: room_lo, room_hi, box_centers, box_half, box_yaw, seed (the :class:`Scene`);
+        frame_stamps_ns (M,), T_WC0 and T_WC1 (M, 4, 4) camera-to-world poses;
+        imu_stamps_ns (N,), gyro_bias and accel_bias (N, 3).
+        """
+        s = self.scene
+        np.savez_compressed(
+            path,
+            room_lo=s.room_lo,
+            room_hi=s.room_hi,
+            box_centers=s.box_centers,
+            box_half=s.box_half,
+            box_yaw=s.box_yaw,
+            seed=np.array(s.seed),
+            frame_stamps_ns=self.frame_stamps_ns,
+            T_WC0=self.camera_poses(0),
+            T_WC1=self.camera_poses(1),
+            imu_stamps_ns=self.imu_stamps_ns,
+            gyro_bias=self.imu.gyro_bias,
+            accel_bias=self.imu.accel_bias,
+        )
+
+
+def make_sequence(
+    trajectory: TrajectoryT | str | Path | None = None,
+    *,
+    start: float = 0.0,
+    duration: float = 10.0,
+    seed: int = 0,
+    calibration: Calibration | None = None,
+    imu_noise: bool = True,
+    initial_bias: bool = True,
+    photometric: Photometric | None = None,
+    render: bool = True,
+    name: str | None = None,
+) -> SimSequence:
+    """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
+
+    Args:
+        trajectory: A ground-truth trajectory (or a TUM / EuRoC state CSV file) to follow; None:
+            the built-in procedural flight (:meth:`SplineMotion.procedural`).
+        start: Window start after the trajectory's first pose [s] (ignored when procedural).
+        duration: Window length [s].
+        seed: Seed of the IMU noise, biases, scene layout, textures and the procedural flight.
+        calibration: Camera + IMU calibration; default the packaged EuRoC calibration.
+        imu_noise: Add EuRoC's white noise and bias random walks.
+        initial_bias: Start from random biases (sigma ``GYRO_BIAS_SIGMA``,
+            ``ACCEL_BIAS_SIGMA``); False: zero initial biases.
+        photometric: Image noise, exposure changes, motion blur (default none).
+        render: Whether :meth:`SimSequence.stream` includes rendered stereo frames.
+        name: Short name; default the trajectory file's stem or ``procedural``.
+
+    Returns:
+        The sequence.
+
+    Raises:
+        DataError: the trajectory file is unreadable or the window lies outside it.
+    """
+    if calibration is None:
+        from adf_vio.io.calibration import default_calibration
+
+        calibration = default_calibration()
+    if duration <= 0.0:
+        msg = f'simulate: duration must be positive, got {duration:g} s'
+        raise DataError(msg)
+    room: tuple[FloatArray, FloatArray] | None = None
+    if trajectory is None:
+        motion = SplineMotion.procedural(duration, seed, t0_ns=PROCEDURAL_T0_NS)
+        room = procedural_room_bounds()
+        name = name or 'procedural'
+    else:
+        source = 'trajectory'
+        if isinstance(trajectory, (str, Path)):
+            from adf_vio.io.trajectory import read_trajectory
+
+            source = str(trajectory)
+            name = name or Path(trajectory).stem
+            trajectory = read_trajectory(trajectory)
+        motion = SplineMotion.from_trajectory(trajectory, start, duration, source=source)
+        name = name or 'sim'
+    imu_cal = calibration.imu
+    dt_ns = round(1e9 / imu_cal.rate_hz)
+    cam_dt_ns = round(1e9 / calibration.cam0.rate_hz)
+    n_imu = round(duration * 1e9 / dt_ns)
+    imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
+    n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
+    frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
+    rng = np.random.default_rng(seed)
+    bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
+    ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
+    imu = synthesize_imu(
+        motion,
+        np.asarray(imu_stamps * 1e-9, dtype=np.float64),
+        imu_cal,
+        rng,
+        noise=imu_noise,
+        gyro_bias0=bg0,
+        accel_bias0=ba0,
+    )
+    t_path = np.arange(-0.1, duration + 0.1, 0.01)
+    body = motion.pose_matrix(t_path)
+    path_pts = [body[:, :3, 3]]
+    for cam in (calibration.cam0, calibration.cam1):
+        path_pts.append(T_WC(body, cam)[:, :3, 3])
+    scene = Scene.around_path(np.concatenate(path_pts), seed, room=room)
+    logger.info(
+        'simulated %s: %.1f s, %d IMU samples, %d stereo frames, %d boxes in a %.1f x %.1f x '
+        '%.1f m room',
+        name,
+        duration,
+        n_imu,
+        n_frames,
+        scene.n_boxes,
+        *(scene.room_hi - scene.room_lo),
+    )
+    return SimSequence(
+        motion=motion,
+        scene=scene,
+        calibration=calibration,
+        imu=imu,
+        imu_stamps_ns=motion.t0_ns + imu_stamps,
+        frame_times=np.asarray(frame_offsets * 1e-9, dtype=np.float64),
+        frame_stamps_ns=motion.t0_ns + frame_offsets,
+        photometric=photometric or Photometric(),
+        seed=seed,
+        render=render,
+        name=name,
+    )
