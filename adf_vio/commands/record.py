@@ -9,11 +9,24 @@ HELP = 'record ROS 2 topics into a bag with rosbags'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
+    parser.add_argument('topics', nargs='+', help='topics to record, e.g. /vio/odometry')
+    parser.add_argument('--out', required=True, help='ROS 2 bag folder to create')
+    parser.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    parser.add_argument('--duration', type=float, default=None, help='stop after this long [s]')
+    parser.add_argument('--count', type=int, default=None, help='stop after this many messages')
+    parser.add_argument('--wait', type=float, default=10.0, help='wait for the topics [s]')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not built yet: see issue 6."""
-    import logging
+    """Record until Ctrl-C (or --duration / --count); returns 0."""
+    from adf_vio.ros.record import record
 
-    logging.getLogger(__name__).error('adf-vio record is not built yet (issue 6)')
-    return 2
+    record(
+        args.topics,
+        args.out,
+        storage=args.storage,
+        duration_s=args.duration,
+        count=args.count,
+        wait_s=args.wait,
+    )
+    return 0

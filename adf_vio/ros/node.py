@@ -1,47 +1,590 @@
-"""The ``vio_node`` executable: an rclpy node around the ROS-free estimator."""
+"""The ``vio_node`` executable: an rclpy node around the ROS-free estimator.
+
+It converts messages to :mod:`adf_vio.io.types`, orders them (:mod:`adf_vio.ros.pairing`) and
+forwards them to the same :class:`~adf_vio.vio.estimator.Estimator` that ``adf-vio run``
+uses; it adds no estimation logic. Callbacks only convert and queue; one worker thread feeds
+the estimator and publishes, so a slow estimator shows up as counted drops of the bounded
+queue, never as unbounded memory or silent DDS loss.
+
+Topics (relative names, remap with ``--ros-args -r``):
+    in:  ``imu_topic`` (sensor_msgs/Imu), ``left_topic`` / ``right_topic`` (sensor_msgs/Image)
+    out: ``vio/odometry`` (nav_msgs/Odometry, per stereo frame), ``vio/path`` (nav_msgs/Path),
+         ``vio/status`` (std_msgs/String, JSON, per frame), ``vio/odometry_imu`` (optional,
+         IMU rate), ``vio/debug_image`` (optional), ``/tf`` and ``/tf_static`` (when tf2_msgs
+         is importable)
+    service: ``vio/reset`` (std_srvs/Trigger)
+"""
 
 from __future__ import annotations
 
+import json
 import sys
+import threading
+import time
+from collections import Counter, deque
 from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import rclpy
+from nav_msgs.msg import Odometry, Path
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from sensor_msgs.msg import Image, Imu
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
-#: ROS parameter name -> default.
+from adf_vio.errors import AdfVioError, ConfigError
+from adf_vio.io.types import Calibration, ImuSample, StereoFrame
+from adf_vio.ros import convert
+from adf_vio.ros.pairing import Sequencer, StereoPairer
+from adf_vio.ros.qos import describe_qos, latched_qos, publishers_description, sensor_qos
+
+#: Node parameter name -> default (the estimator options are added from adf_vio.vio.options).
 PARAMETERS: dict[str, object] = {
     'imu_topic': '/imu0',
     'left_topic': '/cam0/image_raw',
     'right_topic': '/cam1/image_raw',
     'odom_frame': 'odom',
     'base_frame': 'base_link',
+    'cam0_frame': 'cam0',
+    'cam1_frame': 'cam1',
+    # Calibration: a calibration YAML or a sensor.yaml folder, or the three sensor.yaml files;
+    # empty: the packaged EuRoC calibration.
+    'calibration': '',
+    'cam0_yaml': '',
+    'cam1_yaml': '',
+    'imu_yaml': '',
+    # Estimator options file (config/euroc.yaml layout); the ROS parameters override it.
+    'options_file': '',
+    'publish_tf': True,
+    'publish_imu_odometry': False,
+    'publish_debug_image': False,
+    'path_max_length': 2000,
+    # QoS of the subscriptions: auto (reliable, best effort once a best-effort publisher is
+    # seen), reliable or best_effort.
+    'qos_reliability': 'auto',
+    'qos_depth': 100,
+    # Ordering and bounded queues.
+    'stereo_sync_tolerance_s': 0.005,
+    'imu_timeout_s': 0.5,
+    'image_delay_s': 0.1,
+    'max_pending_frames': 4,
+    'max_pending_imu': 4000,
+    'wait_warning_s': 5.0,
 }
 
 
-class VioNode(Node):
-    """Subscribes to IMU + stereo, publishes odometry (filled in by the node issue)."""
+def _topic_type(msg_type: Any) -> str:
+    mod = msg_type.__module__.split('.')[0]
+    return f'{mod}/msg/{msg_type.__name__}'
 
-    def __init__(self) -> None:
-        super().__init__('vio_node')
+
+class VioNode(Node):
+    """Subscribes to IMU + stereo, feeds the estimator in stamp order, publishes its outputs."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('vio_node', **kwargs)
+        log = self.get_logger()
         for name, default in PARAMETERS.items():
             self.declare_parameter(name, default)
+        self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
         for name in PARAMETERS:
-            value = self.get_parameter(name).value
-            self.get_logger().info(f'parameter {name} = {value!r}')
+            log.info(f'parameter {name} = {self.p[name]!r}')
+        self.options = self._declare_options()
+        self.calibration = self._load_calibration()
+        self.estimator = self._make_estimator()
+
+        self.counts: Counter[str] = Counter()
+        self.drops: Counter[str] = Counter()
+        self.lock = threading.Condition()
+        tol_ns = int(float(self.p['stereo_sync_tolerance_s']) * 1e9)
+        self.pairer = StereoPairer(tolerance_ns=tol_ns, max_pending=8, counts=self.drops)
+        self.sequencer = Sequencer(
+            imu_timeout_s=float(self.p['imu_timeout_s']),
+            image_delay_s=float(self.p['image_delay_s']),
+            max_frames=int(self.p['max_pending_frames']),
+            max_imu=int(self.p['max_pending_imu']),
+            counts=self.drops,
+        )
+        self._reset_requested: str | None = None
+        self._warned: set[str] = set()
+        self._last_rx: dict[str, float] = {}
+        self._started = time.monotonic()
+        self._arrival: dict[int, float] = {}
+        self._last_gyro: np.ndarray | None = None
+
+        # Publishers.
+        self.odom_pub = self.create_publisher(Odometry, 'vio/odometry', 100)
+        self.path_pub = self.create_publisher(Path, 'vio/path', 10)
+        self.status_pub = self.create_publisher(String, 'vio/status', 100)
+        self.imu_odom_pub = (
+            self.create_publisher(Odometry, 'vio/odometry_imu', 100)
+            if self.p['publish_imu_odometry']
+            else None
+        )
+        self.debug_pub = (
+            self.create_publisher(Image, 'vio/debug_image', 5)
+            if self.p['publish_debug_image']
+            else None
+        )
+        self.path = Path()
+        self.path.header.frame_id = str(self.p['odom_frame'])
+        self._poses: deque[Any] = deque(maxlen=max(1, int(self.p['path_max_length'])))
+        self.tf_pub = None
+        self._setup_tf()
+
+        # Subscriptions (created and, in auto mode, re-created best effort).
+        mode = str(self.p['qos_reliability'])
+        if mode not in ('auto', 'reliable', 'best_effort'):
+            msg = f'parameter qos_reliability must be auto, reliable or best_effort, got {mode!r}'
+            raise ConfigError(msg)
+        self.topics = {
+            'imu': (str(self.p['imu_topic']), Imu),
+            'left': (str(self.p['left_topic']), Image),
+            'right': (str(self.p['right_topic']), Image),
+        }
+        self.subs: dict[str, Any] = {}
+        self.reliable: dict[str, bool] = {}
+        self._switch: set[str] = set()
+        for key in self.topics:
+            self._subscribe(key, reliable=mode != 'best_effort')
+
+        self.create_service(Trigger, 'vio/reset', self._on_reset)
+        self.create_timer(0.2, self._housekeeping)
+        self.create_timer(float(self.p['wait_warning_s']), self._diagnose)
+        self._running = True
+        self.worker = threading.Thread(target=self._work, name='vio_worker', daemon=True)
+        self.worker.start()
+        log.info(
+            f'waiting for {self.topics["imu"][0]}, {self.topics["left"][0]} and '
+            f'{self.topics["right"][0]}; publishing vio/odometry, vio/path, vio/status'
+        )
+
+    # ----------------------------------------------------------------------------- setup
+    def _declare_options(self) -> Any:
+        from adf_vio.vio.options import (
+            Options,
+            load_options,
+            options_from_flat,
+            options_to_flat,
+        )
+
+        path = str(self.p['options_file'])
+        base = load_options(path) if path else Options()
+        flat = options_to_flat(base)
+        clash = sorted(set(flat) & set(PARAMETERS))
+        if clash:  # pragma: no cover - a programming error
+            msg = f'estimator options clash with node parameters: {clash}'
+            raise ConfigError(msg)
+        values = {}
+        log = self.get_logger()
+        for key, default in flat.items():
+            self.declare_parameter(key, default)
+            value = self.get_parameter(key).value
+            if isinstance(default, float) and isinstance(value, int):
+                value = float(value)
+            values[key] = value
+            if value != default:
+                log.info(f'parameter {key} = {value!r} (override; default {default!r})')
+            else:
+                log.info(f'parameter {key} = {value!r}')
+        return options_from_flat(values, base)
+
+    def _load_calibration(self) -> Calibration:
+        from adf_vio.io.calibration import (
+            default_calibration,
+            default_calibration_path,
+            load_calibration,
+            load_sensor_yaml,
+        )
+        from adf_vio.io.types import CameraCalibration, ImuCalibration
+
+        log = self.get_logger()
+        path = str(self.p['calibration'])
+        files = [str(self.p[k]) for k in ('cam0_yaml', 'cam1_yaml', 'imu_yaml')]
+        if path:
+            log.info(f'calibration from {path}')
+            return load_calibration(path)
+        if any(files):
+            if not all(files):
+                msg = 'parameters cam0_yaml, cam1_yaml and imu_yaml must be given together'
+                raise ConfigError(msg)
+            cam0, cam1, imu = (load_sensor_yaml(f) for f in files)
+            if not (
+                isinstance(cam0, CameraCalibration)
+                and isinstance(cam1, CameraCalibration)
+                and isinstance(imu, ImuCalibration)
+            ):
+                msg = f'{files}: expected two camera sensor.yaml files and one IMU sensor.yaml'
+                raise ConfigError(msg)
+            log.info(f'calibration from {", ".join(files)}')
+            return Calibration(cam0=cam0, cam1=cam1, imu=imu)
+        log.warning(
+            f'no calibration parameter given: using the packaged EuRoC calibration '
+            f'{default_calibration_path()}'
+        )
+        return default_calibration()
+
+    def _make_estimator(self) -> Any:
+        from adf_vio.vio.estimator import Estimator
+
+        return Estimator(self.options, self.calibration)
+
+    def _setup_tf(self) -> None:
+        if not self.p['publish_tf']:
+            return
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.get_logger().warning(
+                'tf2_msgs is not importable (it has no PyPI wheel): not publishing /tf and '
+                '/tf_static; vio/odometry carries the same pose'
+            )
+            return
+        self._tf_type = TFMessage
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
+        static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
+        base = str(self.p['base_frame'])
+        transforms = []
+        for cam, frame in (
+            (self.calibration.cam0, 'cam0_frame'),
+            (self.calibration.cam1, 'cam1_frame'),
+        ):
+            T = np.asarray(cam.T_BS)
+            q = convert.rotation_to_quat_wxyz(T[:3, :3])
+            transforms.append(convert.transform_stamped(0, base, str(self.p[frame]), T[:3, 3], q))
+        static.publish(TFMessage(transforms=transforms))
+        self._tf_static = static
+
+    def _subscribe(self, key: str, reliable: bool) -> None:
+        topic, msg_type = self.topics[key]
+        if key in self.subs:
+            self.destroy_subscription(self.subs.pop(key))
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda _e, k=key: self._on_incompatible(k),
+            message_lost=lambda e, k=key: self._on_lost(k, e),
+        )
+        qos = sensor_qos(reliable, int(self.p['qos_depth']))
+        cb = self._on_imu if key == 'imu' else (lambda m, k=key: self._on_image(k, m))
+        self.subs[key] = self.create_subscription(msg_type, topic, cb, qos, event_callbacks=events)
+        self.reliable[key] = reliable
+        self.get_logger().info(
+            f'subscribed to {topic} ({_topic_type(msg_type)}, {describe_qos(qos)})'
+        )
+
+    # ---------------------------------------------------------------------- callbacks
+    def _on_incompatible(self, key: str) -> None:
+        if str(self.p['qos_reliability']) == 'auto' and self.reliable.get(key):
+            self._switch.add(key)
+        else:
+            self._warn_once(
+                f'incompatible:{key}',
+                f'{self.topics[key][0]}: a publisher has incompatible QoS '
+                f'({publishers_description(self, self.topics[key][0])})',
+            )
+
+    def _on_lost(self, key: str, event: Any) -> None:
+        n = int(getattr(event, 'total_count_change', 1))
+        with self.lock:
+            self.drops[f'dds_lost_{key}'] += n
+
+    def _on_imu(self, msg: Imu) -> None:
+        self._last_rx['imu'] = time.monotonic()
+        self.counts['imu_in'] += 1
+        try:
+            sample = convert.imu_to_sample(msg)
+        except convert.NonFiniteError as exc:
+            with self.lock:
+                self.drops['imu_nonfinite'] += 1
+            self._warn_once('imu_nonfinite', f'{self.topics["imu"][0]}: {exc}; skipped (counted)')
+            return
+        with self.lock:
+            self.sequencer.push_imu(sample)
+            self.lock.notify()
+
+    def _on_image(self, key: str, msg: Image) -> None:
+        now = time.monotonic()
+        self._last_rx[key] = now
+        self.counts[f'{key}_in'] += 1
+        topic = self.topics[key][0]
+        try:
+            img = convert.image_to_mono8(msg)
+        except convert.EncodingError as exc:
+            with self.lock:
+                self.drops['bad_encoding'] += 1
+            self._warn_once(
+                f'enc:{key}:{msg.encoding}',
+                f'{topic}: {exc}; frames dropped (counted)',
+                error=True,
+            )
+            return
+        cam = self.calibration.cam0 if key == 'left' else self.calibration.cam1
+        if img.shape != (cam.height, cam.width):
+            with self.lock:
+                self.drops['bad_size'] += 1
+            self._warn_once(
+                f'size:{key}',
+                f'{topic}: image size {img.shape[1]}x{img.shape[0]} differs from the calibration '
+                f'{cam.width}x{cam.height}; frames dropped (counted)',
+                error=True,
+            )
+            return
+        stamp = convert.stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            frame = self.pairer.add(key, stamp, img)
+            if frame is not None:
+                self.counts['frames_in'] += 1
+                self._arrival[frame.stamp_ns] = now
+                if len(self._arrival) > 64:
+                    self._arrival.pop(next(iter(self._arrival)))
+                self.sequencer.push_frame(frame)
+                self.lock.notify()
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        with self.lock:
+            self._reset_requested = 'reset service'
+            self.lock.notify()
+        response.success = True
+        response.message = 'reset requested'
+        self.get_logger().info('reset requested through vio/reset')
+        return response
+
+    # ---------------------------------------------------------------------- worker
+    def _work(self) -> None:
+        while self._running:
+            with self.lock:
+                if self._reset_requested is not None:
+                    reason, self._reset_requested = self._reset_requested, None
+                    self.sequencer.clear()
+                    self.pairer.clear()
+                    item: Any = ('reset', reason)
+                elif self.sequencer.jumped_back:
+                    self.sequencer.jumped_back = False
+                    self.pairer.clear()
+                    item = ('reset', 'time jumped back (bag loop?)')
+                else:
+                    item = self.sequencer.pop()
+                if item is None:
+                    self.lock.wait(timeout=0.01)
+                    continue
+            try:
+                self._process(item)
+            except AdfVioError as exc:
+                self.get_logger().error(f'estimator: {exc}; resetting')
+                self._safe_reset(str(exc))
+            except Exception as exc:  # keep the node alive, say what happened
+                self.get_logger().error(
+                    f'estimator failed: {type(exc).__name__}: {exc}; resetting'
+                )
+                self._safe_reset(f'{type(exc).__name__}')
+
+    def _safe_reset(self, reason: str) -> None:
+        self.counts['resets_node'] += 1
+        try:
+            self.estimator.reset(reason)
+        except Exception as exc:  # pragma: no cover - last resort
+            self.get_logger().error(f'reset failed ({exc}); re-creating the estimator')
+            self.estimator = self._make_estimator()
+
+    def _process(self, item: Any) -> None:
+        if isinstance(item, tuple):
+            self.get_logger().warning(f'resetting the estimator: {item[1]}')
+            self._safe_reset(item[1])
+            return
+        if isinstance(item, ImuSample):
+            self.counts['imu_processed'] += 1
+            self._last_gyro = item.gyro
+            out = self.estimator.feed_imu(item)
+            if out is not None and self.imu_odom_pub is not None:
+                odom = self._odometry(out)
+                if odom is not None:
+                    self.imu_odom_pub.publish(odom)
+            return
+        frame: StereoFrame = item
+        t0 = time.perf_counter()
+        out = self.estimator.feed_stereo(frame)
+        self.counts['frames_processed'] += 1
+        odom = self._odometry(out) if out is not None else None
+        if odom is not None:
+            self.odom_pub.publish(odom)
+            self._publish_path(odom)
+            self._publish_tf(out)
+        if self.debug_pub is not None:
+            self._publish_debug(frame)
+        arrival = self._arrival.pop(frame.stamp_ns, None)
+        self._publish_status(frame.stamp_ns, out, odom is not None, t0, arrival)
+
+    def _odometry(self, out: Any) -> Odometry | None:
+        position = np.asarray(out.position, dtype=np.float64)
+        q = np.asarray(out.orientation_wxyz, dtype=np.float64)
+        velocity = getattr(out, 'velocity', None)
+        cov = getattr(out, 'pose_covariance', None)
+        vcov = getattr(out, 'velocity_covariance', None)
+        gyro_bias = getattr(out, 'gyro_bias', None)
+        if gyro_bias is None and getattr(out, 'biases', None) is not None:
+            b = np.asarray(out.biases, dtype=np.float64).reshape(-1)
+            gyro_bias = b[3:6] if b.size >= 6 else None
+        omega = None
+        if self._last_gyro is not None:
+            omega = self._last_gyro - (np.asarray(gyro_bias) if gyro_bias is not None else 0.0)
+        imu = self.calibration.imu
+        omega_cov = np.eye(3) * (imu.gyro_noise_density**2 * imu.rate_hz)
+        arrays = [position, q] + [
+            np.asarray(a, dtype=np.float64) for a in (velocity, cov, vcov) if a is not None
+        ]
+        if not all(np.all(np.isfinite(a)) for a in arrays) or np.linalg.norm(q) < 1e-9:
+            with self.lock:
+                self.drops['nonfinite_output'] += 1
+            self._warn_once(
+                'nonfinite_output', 'estimator output is not finite: not published, resetting'
+            )
+            self._safe_reset('non-finite output')
+            return None
+        odom = convert.odometry_message(
+            int(out.stamp_ns),
+            position,
+            q,
+            velocity_world=None if velocity is None else np.asarray(velocity, dtype=np.float64),
+            pose_covariance=None if cov is None else np.asarray(cov, dtype=np.float64),
+            frame_id=str(self.p['odom_frame']),
+            child_frame_id=str(self.p['base_frame']),
+            velocity_covariance_world=None if vcov is None else np.asarray(vcov, dtype=np.float64),
+            angular_velocity_body=omega,
+            angular_velocity_covariance=omega_cov,
+        )
+        if not convert.odometry_is_finite(odom):  # pragma: no cover - guarded above
+            return None
+        return odom
+
+    def _publish_path(self, odom: Odometry) -> None:
+        self._poses.append(convert.pose_stamped(odom))
+        self.path.header.stamp = odom.header.stamp
+        self.path.poses = list(self._poses)
+        self.path_pub.publish(self.path)
+
+    def _publish_tf(self, out: Any) -> None:
+        if self.tf_pub is None:
+            return
+        tf = convert.transform_stamped(
+            int(out.stamp_ns),
+            str(self.p['odom_frame']),
+            str(self.p['base_frame']),
+            np.asarray(out.position, dtype=np.float64),
+            np.asarray(out.orientation_wxyz, dtype=np.float64),
+        )
+        self.tf_pub.publish(self._tf_type(transforms=[tf]))
+
+    def _publish_debug(self, frame: StereoFrame) -> None:
+        features = getattr(self.estimator, 'last_features', None)
+        if features is None:
+            img = frame.left
+            msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']))
+        else:
+            from adf_vio.vio.frontend import draw_tracks
+
+            img = draw_tracks(frame, features, getattr(self.estimator, 'previous_features', None))
+            msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']), 'bgr8')
+        self.debug_pub.publish(msg)
+
+    def _publish_status(
+        self, stamp_ns: int, out: Any, published: bool, t0: float, arrival: float | None
+    ) -> None:
+        now = time.monotonic()
+        with self.lock:
+            drops = dict(self.drops)
+            pending_imu, pending_frames = self.sequencer.pending
+        status = {
+            'stamp_ns': int(stamp_ns),
+            'published': published,
+            'state': str(getattr(out, 'status', 'no output')) if out is not None else 'no output',
+            'n_tracks': int(getattr(out, 'n_tracks', 0) or 0) if out is not None else 0,
+            'timings_ms': {
+                k: round(float(v), 3) for k, v in (getattr(out, 'timings_ms', None) or {}).items()
+            },
+            'resets': int(getattr(out, 'resets', 0) or 0) if out is not None else None,
+            'process_ms': round((time.perf_counter() - t0) * 1e3, 3),
+            'queue_ms': None if arrival is None else round((now - arrival) * 1e3, 3),
+            'counts': dict(self.counts),
+            'drops': drops,
+            'dropped_total': int(sum(drops.values())),
+            'pending': {'imu': pending_imu, 'frames': pending_frames},
+        }
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+    # -------------------------------------------------------------------- diagnostics
+    def _warn_once(self, key: str, text: str, error: bool = False) -> None:
+        if key in self._warned:
+            return
+        self._warned.add(key)
+        (self.get_logger().error if error else self.get_logger().warning)(text)
+
+    def _housekeeping(self) -> None:
+        for key in sorted(self._switch):
+            self._switch.discard(key)
+            topic = self.topics[key][0]
+            self.get_logger().warning(
+                f'{topic}: a best-effort publisher appeared; re-subscribing best effort '
+                f'({publishers_description(self, topic)})'
+            )
+            self._subscribe(key, reliable=False)
+
+    def _diagnose(self) -> None:
+        now = time.monotonic()
+        wait = float(self.p['wait_warning_s'])
+        log = self.get_logger()
+        waiting = [k for k in self.topics if k not in self._last_rx]
+        if waiting:
+            for key in waiting:
+                topic, msg_type = self.topics[key]
+                qos = 'reliable' if self.reliable[key] else 'best effort'
+                log.warning(
+                    f'nothing received on {topic} ({_topic_type(msg_type)}, subscribed {qos}) '
+                    f'after {now - self._started:.0f} s; {publishers_description(self, topic)}'
+                )
+        for key, t in self._last_rx.items():
+            if now - t > wait:
+                topic = self.topics[key][0]
+                extra = ' (propagating on IMU only)' if key != 'imu' else ''
+                log.warning(f'no message on {topic} for {now - t:.1f} s{extra}')
+        with self.lock:
+            drops = {k: v for k, v in self.drops.items() if v}
+        if drops and drops != getattr(self, '_last_drops', None):
+            self._last_drops = drops
+            log.warning(f'dropped so far: {json.dumps(drops)}')
+
+    def shutdown(self) -> None:
+        """Stop the worker and log a summary."""
+        self._running = False
+        with self.lock:
+            self.lock.notify_all()
+        self.worker.join(timeout=5.0)
+        self.get_logger().info(
+            f'summary: counts {json.dumps(dict(self.counts))}, '
+            f'drops {json.dumps(dict(self.drops))}'
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT; returns 0 on a clean shutdown."""
+    """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error."""
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
+    node = None
+    code = 0
     try:
         node = VioNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except AdfVioError as exc:
+        rclpy.logging.get_logger('vio_node').error(str(exc))
+        code = 1
     finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':

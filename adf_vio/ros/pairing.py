@@ -1,0 +1,237 @@
+"""Stereo pairing by stamp and the bounded reorder buffer between ROS callbacks and the estimator.
+
+Plain Python (no rclpy), so that the ordering rules are tested without DDS.
+
+Ordering rule (what makes the node feed the estimator in the same order as the offline run):
+items leave the :class:`Sequencer` in stamp order, IMU before a frame on equal stamps.
+- A stereo frame at ``t`` leaves once IMU with a stamp >= ``t`` has arrived (so every IMU
+  sample up to ``t`` is in), or ``imu_timeout_s`` of wall time after it arrived (IMU gap
+  or no IMU stream).
+- An IMU sample at ``s`` leaves when a pending frame is later than ``s``, or when it is
+  older than the newest IMU by more than ``image_delay_s`` (no frame for ``s`` can still
+  come: camera missing or slower than that).
+- Late items (older than what already left) are dropped and counted; so are duplicates and
+  overflow of the bounded buffers. A jump back in time by more than ``jump_back_s`` (a bag
+  replayed in a loop) clears the buffers and is reported so that the node resets.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adf_vio.io.types import ImuSample, StereoFrame
+
+
+@dataclass
+class StereoPairer:
+    """Pair left and right images whose stamps differ by at most ``tolerance_ns``.
+
+    Attributes:
+        tolerance_ns: Largest left/right stamp difference of a pair [ns].
+        max_pending: Unpaired images kept per side; older ones are dropped and counted.
+        counts: Drop counters (``unpaired_left``, ``unpaired_right``, ``duplicate_image``).
+    """
+
+    tolerance_ns: int = 1_000_000
+    max_pending: int = 8
+    counts: Counter[str] = field(default_factory=Counter)
+    _pending: dict[str, dict[int, NDArray[np.uint8]]] = field(
+        default_factory=lambda: {'left': {}, 'right': {}}
+    )
+
+    def add(self, side: str, stamp_ns: int, image: NDArray[np.uint8]) -> StereoFrame | None:
+        """Add one image; returns the stereo frame it completes, or None.
+
+        Args:
+            side: 'left' or 'right'.
+            stamp_ns: Image stamp [ns].
+            image: Grey image, shape (H, W), uint8.
+
+        Returns:
+            The paired frame (stamped with the left stamp) or None.
+        """
+        if side not in self._pending:
+            msg = f"side must be 'left' or 'right', got {side!r}"
+            raise ValueError(msg)
+        other = 'right' if side == 'left' else 'left'
+        mine, theirs = self._pending[side], self._pending[other]
+        if stamp_ns in mine:
+            self.counts['duplicate_image'] += 1
+            return None
+        best = min(theirs, key=lambda s: abs(s - stamp_ns), default=None)
+        if best is not None and abs(best - stamp_ns) <= self.tolerance_ns:
+            partner = theirs.pop(best)
+            left_stamp = stamp_ns if side == 'left' else best
+            self._drop_older(left_stamp)
+            left, right = (image, partner) if side == 'left' else (partner, image)
+            return StereoFrame(stamp_ns=left_stamp, left=left, right=right)
+        mine[stamp_ns] = image
+        while len(mine) > self.max_pending:
+            del mine[min(mine)]
+            self.counts[f'unpaired_{side}'] += 1
+        return None
+
+    def _drop_older(self, stamp_ns: int) -> None:
+        for side, pending in self._pending.items():
+            for s in [s for s in pending if s < stamp_ns - self.tolerance_ns]:
+                del pending[s]
+                self.counts[f'unpaired_{side}'] += 1
+
+    def clear(self) -> None:
+        """Forget every pending image (not counted: used on resets)."""
+        for pending in self._pending.values():
+            pending.clear()
+
+    @property
+    def pending(self) -> int:
+        """Number of images waiting for their partner."""
+        return sum(len(p) for p in self._pending.values())
+
+
+Item = ImuSample | StereoFrame
+
+
+@dataclass
+class Sequencer:
+    """Bounded reorder buffer: IMU samples and stereo frames out in stamp order.
+
+    Attributes:
+        imu_timeout_s: Wall time a frame waits for IMU covering its stamp [s].
+        image_delay_s: How far (in stamps) IMU may run ahead of the newest frame before it is
+            released without a frame [s].
+        max_frames: Pending frames kept; the oldest is dropped and counted beyond it.
+        max_imu: Pending IMU samples kept; the oldest is released beyond it.
+        jump_back_s: A stamp this much older than the last released one is a time jump [s].
+        counts: Drop counters (``imu_late``, ``imu_duplicate``, ``frame_late``,
+            ``frame_duplicate``, ``frame_overflow``) and ``frame_timeout`` (released on timeout).
+        clock: Wall clock [s] (monotonic).
+    """
+
+    imu_timeout_s: float = 0.5
+    image_delay_s: float = 0.1
+    max_frames: int = 4
+    max_imu: int = 4000
+    jump_back_s: float = 1.0
+    counts: Counter[str] = field(default_factory=Counter)
+    clock: Callable[[], float] = time.monotonic
+    _imu: list[tuple[int, int, ImuSample]] = field(default_factory=list)
+    _frames: list[tuple[int, float, StereoFrame]] = field(default_factory=list)
+    _seq: int = 0
+    _last_out_ns: int | None = None
+    _last_imu_ns: int | None = None
+    _last_frame_ns: int | None = None
+    _newest_imu_ns: int | None = None
+    jumped_back: bool = False
+
+    def _check_jump(self, stamp_ns: int) -> None:
+        if self._last_out_ns is not None and stamp_ns < self._last_out_ns - int(
+            self.jump_back_s * 1e9
+        ):
+            self.clear()
+            self.jumped_back = True
+
+    def push_imu(self, sample: ImuSample) -> None:
+        """Add an IMU sample (late or duplicate samples are dropped and counted)."""
+        self._check_jump(sample.stamp_ns)
+        s = sample.stamp_ns
+        if self._last_imu_ns is not None and s <= self._last_imu_ns:
+            key = 'imu_duplicate' if s == self._last_imu_ns else 'imu_late'
+            self.counts[key] += 1
+            return
+        if self._last_frame_ns is not None and s <= self._last_frame_ns:
+            self.counts['imu_late'] += 1
+            return
+        if any(item[0] == s for item in self._imu):
+            self.counts['imu_duplicate'] += 1
+            return
+        self._seq += 1
+        heapq.heappush(self._imu, (s, self._seq, sample))
+        if self._newest_imu_ns is None or s > self._newest_imu_ns:
+            self._newest_imu_ns = s
+
+    def push_frame(self, frame: StereoFrame) -> None:
+        """Add a stereo frame (late, duplicate or overflowing frames are dropped and counted)."""
+        self._check_jump(frame.stamp_ns)
+        s = frame.stamp_ns
+        if s == self._last_frame_ns:
+            self.counts['frame_duplicate'] += 1
+            return
+        if (self._last_frame_ns is not None and s < self._last_frame_ns) or (
+            self._last_imu_ns is not None and s < self._last_imu_ns
+        ):
+            self.counts['frame_late'] += 1
+            return
+        if any(f[0] == s for f in self._frames):
+            self.counts['frame_duplicate'] += 1
+            return
+        self._frames.append((s, self.clock(), frame))
+        self._frames.sort(key=lambda f: f[0])
+        while len(self._frames) > self.max_frames:
+            self._frames.pop(0)
+            self.counts['frame_overflow'] += 1
+
+    def pop(self) -> Item | None:
+        """The next item that is ready, in stamp order, or None."""
+        now = self.clock()
+        frame = self._frames[0] if self._frames else None
+        if self._imu:
+            s = self._imu[0][0]
+            ready = frame is not None and s <= frame[0]
+            delay = int(self.image_delay_s * 1e9)
+            stale = self._newest_imu_ns is not None and self._newest_imu_ns - s > delay
+            if ready or (frame is None and stale) or len(self._imu) > self.max_imu:
+                return self._release_imu()
+        if frame is not None:
+            covered = self._newest_imu_ns is not None and self._newest_imu_ns >= frame[0]
+            timed_out = now - frame[1] >= self.imu_timeout_s
+            if covered or timed_out:
+                if not covered:
+                    self.counts['frame_timeout'] += 1
+                self._frames.pop(0)
+                self._mark_frame(frame[0])
+                return frame[2]
+        return None
+
+    def _release_imu(self) -> ImuSample:
+        s, _, sample = heapq.heappop(self._imu)
+        self._last_imu_ns = s
+        self._last_out_ns = s if self._last_out_ns is None else max(self._last_out_ns, s)
+        # A frame older than this sample can no longer be processed in order.
+        while self._frames and self._frames[0][0] < s:
+            self._frames.pop(0)
+            self.counts['frame_late'] += 1
+        return sample
+
+    def _mark_frame(self, s: int) -> None:
+        self._last_frame_ns = s
+        self._last_out_ns = s if self._last_out_ns is None else max(self._last_out_ns, s)
+
+    def flush(self) -> list[Item]:
+        """Everything pending, in stamp order (IMU first on ties), as at the end of a stream."""
+        out: list[Item] = []
+        while self._imu or self._frames:
+            if self._imu and (not self._frames or self._imu[0][0] <= self._frames[0][0]):
+                out.append(self._release_imu())
+            else:
+                s, _, frame = self._frames.pop(0)
+                self._mark_frame(s)
+                out.append(frame)
+        return out
+
+    def clear(self) -> None:
+        """Forget pending items and the stream position (after a reset or a time jump)."""
+        self._imu.clear()
+        self._frames.clear()
+        self._last_out_ns = self._last_imu_ns = self._last_frame_ns = self._newest_imu_ns = None
+
+    @property
+    def pending(self) -> tuple[int, int]:
+        """(IMU samples, frames) waiting."""
+        return len(self._imu), len(self._frames)

@@ -1,0 +1,184 @@
+"""Message conversions: images in every accepted encoding, IMU, odometry, stamps (no DDS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip('rclpy')
+
+from sensor_msgs.msg import Image
+
+from adf_vio.io.types import ImuSample
+from adf_vio.ros import convert
+
+RNG = np.random.default_rng(7)
+
+
+def _image(encoding: str, arr: np.ndarray, step_pad: int = 0, bigendian: int = 0) -> Image:
+    msg = Image()
+    msg.height, msg.width = int(arr.shape[0]), int(arr.shape[1])
+    msg.encoding = encoding
+    msg.is_bigendian = bigendian
+    rows = arr.reshape(arr.shape[0], -1).view(np.uint8)
+    if step_pad:
+        rows = np.hstack([rows, np.zeros((rows.shape[0], step_pad), np.uint8)])
+    msg.step = int(rows.shape[1])
+    msg.data = rows.tobytes()
+    return msg
+
+
+def test_mono8_round_trips_through_an_image_message() -> None:
+    img = RNG.integers(0, 256, (48, 64), dtype=np.uint8)
+    msg = convert.mono8_to_image(img, 1_234_567_890_123, 'cam0')
+    assert msg.header.frame_id == 'cam0'
+    assert convert.stamp_to_ns(msg.header.stamp) == 1_234_567_890_123
+    np.testing.assert_array_equal(convert.image_to_mono8(msg), img)
+
+
+def test_padded_rows_are_cropped_to_the_width() -> None:
+    img = RNG.integers(0, 256, (10, 13), dtype=np.uint8)
+    np.testing.assert_array_equal(convert.image_to_mono8(_image('mono8', img, step_pad=3)), img)
+
+
+def test_mono16_keeps_the_high_byte_in_both_endiannesses() -> None:
+    img16 = RNG.integers(0, 65536, (8, 9), dtype=np.uint16)
+    little = _image('mono16', img16.astype('<u2'))
+    big = _image('mono16', img16.astype('>u2'), bigendian=1)
+    expected = (img16 >> 8).astype(np.uint8)
+    np.testing.assert_array_equal(convert.image_to_mono8(little), expected)
+    np.testing.assert_array_equal(convert.image_to_mono8(big), expected)
+
+
+def test_rgb8_and_bgr8_become_the_same_grey() -> None:
+    rgb = RNG.integers(0, 256, (12, 16, 3), dtype=np.uint8)
+    grey_rgb = convert.image_to_mono8(_image('rgb8', rgb))
+    grey_bgr = convert.image_to_mono8(_image('bgr8', rgb[:, :, ::-1].copy()))
+    np.testing.assert_array_equal(grey_rgb, grey_bgr)
+    expected = 0.299 * rgb[..., 0] + 0.587 * rgb[..., 1] + 0.114 * rgb[..., 2]
+    assert np.max(np.abs(grey_rgb - expected)) <= 1.0
+
+
+def test_an_unsupported_encoding_is_rejected_with_the_supported_list() -> None:
+    msg = _image('mono8', np.zeros((4, 4), np.uint8))
+    msg.encoding = 'yuv422'
+    with pytest.raises(convert.EncodingError, match=r"'yuv422'.*mono8, mono16, rgb8, bgr8"):
+        convert.image_to_mono8(msg)
+
+
+def test_data_shorter_than_the_size_is_rejected() -> None:
+    msg = _image('mono8', np.zeros((4, 4), np.uint8))
+    msg.height = 40
+    with pytest.raises(convert.EncodingError, match='does not fit its 16 data bytes'):
+        convert.image_to_mono8(msg)
+
+
+def test_imu_round_trips_and_non_finite_values_are_refused() -> None:
+    sample = ImuSample(5_000_000_123, np.array([0.1, -0.2, 0.3]), np.array([0.0, 0.1, 9.81]))
+    back = convert.imu_to_sample(convert.sample_to_imu(sample))
+    assert back.stamp_ns == sample.stamp_ns
+    np.testing.assert_array_equal(back.gyro, sample.gyro)
+    np.testing.assert_array_equal(back.accel, sample.accel)
+    bad = convert.sample_to_imu(sample)
+    bad.linear_acceleration.y = float('nan')
+    with pytest.raises(convert.NonFiniteError, match='non-finite'):
+        convert.imu_to_sample(bad)
+
+
+def test_odometry_has_the_twist_in_the_child_frame_and_symmetric_covariances() -> None:
+    yaw = np.pi / 2  # body x axis points along world y
+    q = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    A = RNG.normal(size=(6, 6))
+    cov = A @ A.T
+    vcov = np.diag([1.0, 2.0, 3.0])
+    msg = convert.odometry_message(
+        7,
+        np.array([1.0, 2.0, 3.0]),
+        q,
+        velocity_world=np.array([0.0, 1.0, 0.0]),
+        pose_covariance=cov,
+        frame_id='odom',
+        child_frame_id='base_link',
+        velocity_covariance_world=vcov,
+        angular_velocity_body=np.array([0.0, 0.0, 0.5]),
+        angular_velocity_covariance=np.eye(3) * 1e-4,
+    )
+    assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
+    lin = msg.twist.twist.linear
+    np.testing.assert_allclose([lin.x, lin.y, lin.z], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(np.reshape(msg.pose.covariance, (6, 6)), cov, atol=1e-12)
+    tw = np.reshape(msg.twist.covariance, (6, 6))
+    np.testing.assert_allclose(np.diag(tw)[:3], [2.0, 1.0, 3.0], atol=1e-12)
+    np.testing.assert_allclose(np.diag(tw)[3:], [1e-4] * 3)
+    o = msg.pose.pose.orientation
+    np.testing.assert_allclose([o.w, o.x, o.y, o.z], q)
+    stamp, p, q_back = convert.odometry_to_arrays(msg)
+    assert stamp == 7
+    np.testing.assert_allclose(p, [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(q_back, q)
+    assert convert.odometry_is_finite(msg)
+    msg.pose.pose.position.x = float('inf')
+    assert not convert.odometry_is_finite(msg)
+
+
+def test_rotation_and_quaternion_conversions_are_inverse() -> None:
+    for _ in range(20):
+        q = RNG.normal(size=4)
+        q /= np.linalg.norm(q)
+        q = q if q[0] >= 0 else -q
+        back = convert.rotation_to_quat_wxyz(convert.quat_wxyz_to_rotation(q))
+        np.testing.assert_allclose(back, q, atol=1e-12)
+
+
+def test_negative_and_large_stamps_round_trip() -> None:
+    for ns in (0, 1, 999_999_999, 1_700_000_000_123_456_789, -1):
+        assert convert.stamp_to_ns(convert.ns_to_stamp(ns)) == ns
+
+
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    encoding=st.sampled_from(['mono8', 'mono16', 'rgb8', 'bgr8', 'rgba8', '8UC1', '', 'MONO8']),
+    height=st.integers(-1, 6),
+    width=st.integers(-1, 6),
+    step=st.integers(-1, 40),
+    data=st.binary(max_size=200),
+    bigendian=st.integers(0, 1),
+)
+def test_fuzzed_image_messages_convert_or_raise_an_encoding_error(
+    *, encoding: str, height: int, width: int, step: int, data: bytes, bigendian: int
+) -> None:
+    msg = Image()
+    msg.encoding = encoding
+    msg.height, msg.width = max(height, 0), max(width, 0)
+    msg.step = max(step, 0)
+    msg.is_bigendian = bigendian
+    msg.data = data
+    try:
+        out = convert.image_to_mono8(msg)
+    except convert.EncodingError:
+        return
+    assert out.dtype == np.uint8
+    assert out.shape == (msg.height, msg.width)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(values=st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=6, max_size=6))
+def test_fuzzed_imu_messages_convert_to_finite_samples_or_raise(values: list[float]) -> None:
+    sample = ImuSample(1, np.zeros(3), np.zeros(3))
+    msg = convert.sample_to_imu(sample)
+    g, a = msg.angular_velocity, msg.linear_acceleration
+    g.x, g.y, g.z, a.x, a.y, a.z = values
+    try:
+        out = convert.imu_to_sample(msg)
+    except convert.NonFiniteError:
+        assert not np.all(np.isfinite(values))
+        return
+    assert np.all(np.isfinite(out.gyro))
+    assert np.all(np.isfinite(out.accel))

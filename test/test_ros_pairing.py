@@ -1,0 +1,166 @@
+"""Stereo pairing by stamp and the reorder buffer that orders IMU and frames (no DDS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.ros.pairing import Sequencer, StereoPairer
+
+MS = 1_000_000
+IMG = np.zeros((2, 2), np.uint8)
+
+
+class FakeClock:
+    """A settable monotonic clock [s]."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _imu(stamp_ns: int) -> ImuSample:
+    return ImuSample(stamp_ns, np.zeros(3), np.zeros(3))
+
+
+def _frame(stamp_ns: int) -> StereoFrame:
+    return StereoFrame(stamp_ns, IMG, IMG)
+
+
+def _drain(seq: Sequencer) -> list[tuple[str, int]]:
+    out = []
+    while (item := seq.pop()) is not None:
+        out.append(('imu' if isinstance(item, ImuSample) else 'frame', item.stamp_ns))
+    return out
+
+
+def test_left_and_right_pair_in_any_arrival_order_within_the_tolerance() -> None:
+    pairer = StereoPairer(tolerance_ns=MS)
+    assert pairer.add('right', 100 * MS, IMG) is None
+    frame = pairer.add('left', 100 * MS + MS // 2, IMG + 1)
+    assert frame is not None
+    assert frame.stamp_ns == 100 * MS + MS // 2  # the left stamp
+    assert frame.left[0, 0] == 1
+    assert pairer.pending == 0
+    assert pairer.add('left', 150 * MS, IMG) is None
+    assert pairer.add('right', 152 * MS, IMG) is None  # 2 ms apart: no pair
+
+
+def test_images_that_can_no_longer_pair_are_dropped_and_counted() -> None:
+    pairer = StereoPairer(tolerance_ns=MS, max_pending=2)
+    pairer.add('left', 0, IMG)  # its right image never comes
+    pairer.add('right', 50 * MS, IMG)
+    assert pairer.add('left', 50 * MS, IMG) is not None
+    assert pairer.counts['unpaired_left'] == 1
+    for k in range(1, 5):  # a missing right camera: the pending left images stay bounded
+        pairer.add('left', 100 * MS * k, IMG)
+    assert pairer.pending == 2
+    assert pairer.counts['unpaired_left'] == 3
+    pairer.add('left', 400 * MS, IMG)
+    assert pairer.counts['duplicate_image'] == 1
+    with pytest.raises(ValueError, match="side must be 'left' or 'right'"):
+        pairer.add('middle', 0, IMG)
+
+
+def test_a_frame_waits_for_imu_up_to_its_stamp_and_ties_put_imu_first() -> None:
+    clock = FakeClock()
+    seq = Sequencer(clock=clock)
+    for k in range(5):
+        seq.push_imu(_imu(k * 5 * MS))
+    seq.push_frame(_frame(25 * MS))  # IMU only up to 20 ms so far
+    assert _drain(seq) == [
+        ('imu', 0),
+        ('imu', 5 * MS),
+        ('imu', 10 * MS),
+        ('imu', 15 * MS),
+        ('imu', 20 * MS),
+    ]
+    seq.push_imu(_imu(25 * MS))
+    seq.push_imu(_imu(30 * MS))
+    assert _drain(seq) == [('imu', 25 * MS), ('frame', 25 * MS)]
+    assert seq.pending == (1, 0)  # 30 ms waits: a frame for it may still come
+
+
+def test_reordered_imu_is_sorted_and_late_or_duplicate_samples_are_counted() -> None:
+    clock = FakeClock()
+    seq = Sequencer(clock=clock, image_delay_s=0.01)
+    for s in (10, 0, 5, 5, 30):
+        seq.push_imu(_imu(s * MS))
+    assert _drain(seq) == [('imu', 0), ('imu', 5 * MS), ('imu', 10 * MS)]
+    seq.push_imu(_imu(2 * MS))  # older than what left already
+    seq.push_imu(_imu(10 * MS))
+    assert seq.counts == {'imu_duplicate': 2, 'imu_late': 1}
+
+
+def test_a_frame_is_released_on_timeout_when_the_imu_stops() -> None:
+    clock = FakeClock()
+    seq = Sequencer(clock=clock, imu_timeout_s=0.5)
+    seq.push_imu(_imu(0))
+    seq.push_frame(_frame(50 * MS))
+    assert _drain(seq) == [('imu', 0)]
+    clock.t = 0.6
+    assert _drain(seq) == [('frame', 50 * MS)]
+    assert seq.counts['frame_timeout'] == 1
+    seq.push_imu(_imu(20 * MS))  # arrives after the frame: late
+    assert seq.counts['imu_late'] == 1
+
+
+def test_without_a_camera_imu_flows_after_the_image_delay() -> None:
+    seq = Sequencer(clock=FakeClock(), image_delay_s=0.1)
+    for k in range(30):
+        seq.push_imu(_imu(k * 5 * MS))
+    out = _drain(seq)
+    assert [s for _, s in out] == [
+        k * 5 * MS for k in range(30) if 145 * MS - k * 5 * MS > 100 * MS
+    ]
+
+
+def test_frames_overflowing_the_bounded_queue_are_dropped_and_counted() -> None:
+    seq = Sequencer(clock=FakeClock(), max_frames=3)
+    for k in range(10):
+        seq.push_frame(_frame(k * 50 * MS))
+    assert seq.pending == (0, 3)
+    assert seq.counts['frame_overflow'] == 7
+    seq.push_frame(_frame(450 * MS))
+    assert seq.counts['frame_duplicate'] == 1
+
+
+def test_a_frame_older_than_released_imu_is_late() -> None:
+    seq = Sequencer(clock=FakeClock())
+    seq.push_imu(_imu(0))
+    seq.push_frame(_frame(10 * MS))
+    seq.push_imu(_imu(20 * MS))
+    assert _drain(seq) == [('imu', 0), ('frame', 10 * MS)]
+    seq.push_frame(_frame(5 * MS))
+    assert seq.counts['frame_late'] == 1
+
+
+def test_a_jump_back_in_time_clears_the_buffer_and_is_flagged() -> None:
+    seq = Sequencer(clock=FakeClock(), jump_back_s=1.0)
+    seq.push_imu(_imu(5_000 * MS))
+    seq.push_frame(_frame(5_000 * MS))
+    assert len(_drain(seq)) == 2
+    seq.push_imu(_imu(0))
+    assert seq.jumped_back
+    assert seq.counts['imu_late'] == 0
+    assert seq.pending == (1, 0)
+
+
+def test_flush_returns_everything_in_stamp_order_like_the_offline_stream() -> None:
+    rng = np.random.default_rng(3)
+    seq = Sequencer(clock=FakeClock(), max_imu=10_000, max_frames=100)
+    imu = [k * 5 * MS for k in range(100)]
+    frames = [k * 50 * MS for k in range(10)]
+    items = [('imu', s) for s in imu] + [('frame', s) for s in frames]
+    for i in rng.permutation(len(items)):
+        kind, s = items[i]
+        if kind == 'imu':
+            seq.push_imu(_imu(s))
+        else:
+            seq.push_frame(_frame(s))
+    out = [('imu' if isinstance(x, ImuSample) else 'frame', x.stamp_ns) for x in seq.flush()]
+    expected = sorted(items, key=lambda it: (it[1], it[0] != 'imu'))
+    assert out == expected
