@@ -1,0 +1,688 @@
+"""The visual front end: KLT tracks on cam0, RANSAC on the tracks, left->right stereo matches.
+
+METHOD.md §4 "Front end". Per stereo frame:
+
+1. optional histogram equalisation / CLAHE of both images;
+2. pyramidal Lucas-Kanade (Bouguet 2001; ``cv2.calcOpticalFlowPyrLK``) of the live cam0 tracks
+   from the previous cam0 image, with a forward-backward check (Kalal et al. 2010);
+3. RANSAC on the temporal tracks: the 5-point essential-matrix solver (Nistér 2004;
+   ``cv2.findEssentialMat``) on undistorted normalized coordinates, threshold in pixels
+   divided by the focal length. HybVIO uses a gyro-aided 2-point or a 5-point RANSAC; the front
+   end has no IMU, so it uses the 5-point one, which needs no rotation prior. It is skipped
+   when the median flow is below ``ransac_min_parallax_px``: with (near) zero motion every
+   epipolar geometry fits and RANSAC only rejects noise;
+4. new Shi-Tomasi corners (``cv2.goodFeaturesToTrack``) away from the live tracks
+   (``min_distance_px``), bucketed on a grid so that they spread over the image, until
+   ``max_features`` tracks are live;
+5. left->right matching of every track by LK seeded with the projection into cam1 of the
+   point at a guessed depth (the track's last stereo depth, else the median depth of the
+   previous frame, else ``stereo_depth_guess_m``), then a right->left LK consistency check and
+   an epipolar check on undistorted coordinates with the calibrated essential matrix, and a
+   positive-depth check.
+
+Bad images never raise (except a size that does not match the calibration): a black, blank,
+frozen (identical to the previous) or blurred frame gives few or no features, and the stats
+say why (``low_texture``, ``frozen``). A frozen frame returns no features and the tracks that
+continue after it get new ids, so a consumer can treat a missing id as an ended track.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from adf_vio.errors import ConfigError, DataError
+from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
+from adf_vio.io.types import Calibration, StereoFrame
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ['FrameFeatures', 'FrontEnd', 'FrontEndOptions', 'draw_tracks']
+
+_EQUALIZE = ('none', 'hist', 'clahe')
+
+
+@dataclass(frozen=True)
+class FrontEndOptions:
+    """Options of the visual front end (defaults tuned on EuRoC 752x480 at 20 Hz).
+
+    Attributes:
+        max_features: Target number of live tracks [-].
+        min_distance_px: Minimum distance between a new corner and any other track [px].
+        quality_level: Shi-Tomasi quality relative to the best corner of the image [-].
+        min_corner_eigenvalue: Absolute floor on the Shi-Tomasi score of a new corner, as
+            ``cv2.cornerMinEigenVal`` computes it on the detection image (8-bit input; 2e-4
+            keeps the carpet texture of EuRoC and rejects flat, black or blurred areas) [-].
+        block_size: Shi-Tomasi block size [px].
+        detect_level: Pyramid level the corners are detected on (0: full resolution, 1: half,
+            about 4x faster; the corners are then tracked at full resolution) [-].
+        grid_cols: Columns of the detection grid (bucketing) [-].
+        grid_rows: Rows of the detection grid (bucketing) [-].
+        detect_threshold: Detect new corners when fewer than this fraction of
+            ``max_features`` tracks are live [-] (1.0: every frame).
+        border_px: Tracks closer than this to the image border are dropped [px].
+        lk_window_px: Lucas-Kanade window side [px] (odd).
+        lk_levels: Pyramid levels above the full image [-].
+        lk_max_iterations: LK iterations per level [-].
+        lk_epsilon: LK convergence threshold on the update [px].
+        lk_min_eigenvalue: LK minimum eigenvalue of the spatial gradient matrix (OpenCV
+            ``minEigThreshold``, normalised by the window area) [-].
+        fb_threshold_px: Forward-backward error above which a temporal track is dropped [px].
+        ransac: Run the temporal 5-point RANSAC.
+        ransac_threshold_px: RANSAC inlier threshold (distance to the epipolar line, in
+            undistorted pixels) [px].
+        ransac_confidence: RANSAC confidence [-].
+        ransac_min_parallax_px: Skip RANSAC when the median track flow is smaller [px].
+        stereo: Match tracks into cam1.
+        stereo_lk_levels: Pyramid levels of the stereo LK of tracks without a stereo depth,
+            run from each depth hypothesis in turn (a 1D search along the epipolar line; on
+            EuRoC 0 levels and several hypotheses match ~30% more points than 2-3 levels from
+            one seed, which get lost on the repeated texture) [-].
+        stereo_lk_levels_seeded: Pyramid levels of the stereo LK for tracks matched before,
+            whose seed is the projection at their last stereo depth [-].
+        stereo_lk_window_px: Window side of the stereo LK [px] (odd).
+        stereo_lk_max_iterations: Iterations per level of the stereo LK (its seed is close, and
+            the points that do not converge are occluded or out of view: capping the
+            iterations bounds their cost) [-].
+        stereo_depth_guess_m: Depth used to seed the stereo LK when nothing better is known [m].
+        stereo_depth_hypotheses_m: Further depths tried, in order, for a track without a
+            stereo depth that the median-depth seed did not match [m].
+        stereo_retry_interval: A track whose stereo matching failed in 2 or more consecutive
+            frames is only retried every this many frames (saves time on points occluded in or
+            out of cam1's view) [frames].
+        stereo_epipolar_threshold_px: Maximum distance of a cam1 match to the epipolar line of
+            its cam0 point, in undistorted cam1 pixels [px].
+        stereo_lr_threshold_px: Maximum left->right->left error [px].
+        stereo_min_depth_m: Matches triangulated closer than this are rejected [m].
+        equalize: Image equalisation, one of 'none', 'hist' (global), 'clahe'.
+        clahe_clip_limit: CLAHE clip limit [-].
+        low_texture_std: Image intensity standard deviation below which a frame is flagged
+            ``low_texture`` (black, blank or blurred to nothing) [gray levels].
+    """
+
+    max_features: int = 180
+    min_distance_px: float = 20.0
+    quality_level: float = 0.001
+    min_corner_eigenvalue: float = 2e-4
+    block_size: int = 3
+    detect_level: int = 1
+    grid_cols: int = 8
+    grid_rows: int = 5
+    detect_threshold: float = 0.95
+    border_px: int = 5
+    lk_window_px: int = 21
+    lk_levels: int = 3
+    lk_max_iterations: int = 20
+    lk_epsilon: float = 0.03
+    lk_min_eigenvalue: float = 1e-4
+    fb_threshold_px: float = 0.5
+    ransac: bool = True
+    ransac_threshold_px: float = 1.0
+    ransac_confidence: float = 0.99
+    ransac_min_parallax_px: float = 1.0
+    stereo: bool = True
+    stereo_lk_levels: int = 0
+    stereo_lk_levels_seeded: int = 0
+    stereo_lk_window_px: int = 21
+    stereo_lk_max_iterations: int = 10
+    stereo_depth_guess_m: float = 3.0
+    stereo_depth_hypotheses_m: tuple[float, ...] = (0.6, 1.2, 6.0)
+    stereo_retry_interval: int = 4
+    stereo_epipolar_threshold_px: float = 1.5
+    stereo_lr_threshold_px: float = 1.0
+    stereo_min_depth_m: float = 0.1
+    equalize: str = 'none'
+    clahe_clip_limit: float = 2.0
+    low_texture_std: float = 3.0
+
+    def __post_init__(self) -> None:
+        """Validate the options.
+
+        Raises:
+            ConfigError: On a value out of range, naming the option.
+        """
+        checks = (
+            ('max_features', self.max_features >= 1),
+            ('min_distance_px', self.min_distance_px >= 0),
+            ('quality_level', 0 < self.quality_level < 1),
+            ('block_size', self.block_size >= 1),
+            ('detect_level', 0 <= self.detect_level <= 3),
+            ('stereo_lk_levels', 0 <= self.stereo_lk_levels <= 8),
+            ('stereo_lk_levels_seeded', 0 <= self.stereo_lk_levels_seeded <= 8),
+            (
+                'stereo_lk_window_px',
+                self.stereo_lk_window_px >= 3 and self.stereo_lk_window_px % 2 == 1,
+            ),
+            ('stereo_lk_max_iterations', self.stereo_lk_max_iterations >= 1),
+            ('grid_cols', self.grid_cols >= 1),
+            ('grid_rows', self.grid_rows >= 1),
+            ('detect_threshold', 0 < self.detect_threshold <= 1),
+            ('border_px', self.border_px >= 0),
+            ('lk_window_px', self.lk_window_px >= 3 and self.lk_window_px % 2 == 1),
+            ('lk_levels', 0 <= self.lk_levels <= 8),
+            ('lk_max_iterations', self.lk_max_iterations >= 1),
+            ('lk_epsilon', self.lk_epsilon > 0),
+            ('fb_threshold_px', self.fb_threshold_px > 0),
+            ('ransac_threshold_px', self.ransac_threshold_px > 0),
+            ('ransac_confidence', 0 < self.ransac_confidence < 1),
+            ('stereo_depth_guess_m', self.stereo_depth_guess_m > 0),
+            ('stereo_depth_hypotheses_m', all(d > 0 for d in self.stereo_depth_hypotheses_m)),
+            ('stereo_retry_interval', self.stereo_retry_interval >= 1),
+            ('stereo_epipolar_threshold_px', self.stereo_epipolar_threshold_px > 0),
+            ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
+            ('equalize', self.equalize in _EQUALIZE),
+            ('clahe_clip_limit', self.clahe_clip_limit > 0),
+        )
+        for name, ok in checks:
+            if not ok:
+                msg = f'front end option {name}={getattr(self, name)!r} is out of range'
+                if name == 'equalize':
+                    msg += f' (one of {", ".join(_EQUALIZE)})'
+                raise ConfigError(msg)
+
+
+@dataclass(frozen=True)
+class FrameFeatures:
+    """The tracked features of one stereo frame.
+
+    Attributes:
+        stamp_ns: Frame stamp [ns].
+        ids: Persistent track ids, shape (M,), unique; a track keeps its id while tracked.
+        left_px: Distorted cam0 pixels, shape (M, 2) [px].
+        left_norm: Undistorted normalized cam0 coordinates (x/z, y/z), shape (M, 2).
+        right_px: cam1 pixels, shape (M, 2) [px], NaN where there is no stereo match.
+        right_norm: Undistorted normalized cam1 coordinates, shape (M, 2), NaN where none.
+        stats: Diagnostics: n_features, n_tracked, n_new, n_stereo, n_lost_flow, n_lost_fb,
+            n_ransac_rejected, ransac_skipped, n_stereo_rejected, parallax_px (median
+            frame-to-frame flow of the tracked points, in undistorted pixels), mean_track_length
+            (frames), image_mean, image_std, low_texture, frozen (0/1 flags), time_ms.
+    """
+
+    stamp_ns: int
+    ids: NDArray[np.int64]
+    left_px: FloatArray
+    left_norm: FloatArray
+    right_px: FloatArray
+    right_norm: FloatArray
+    stats: dict[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+
+def _empty_features(stamp_ns: int, stats: dict[str, float]) -> FrameFeatures:
+    z = np.zeros((0, 2))
+    return FrameFeatures(
+        stamp_ns, np.zeros(0, dtype=np.int64), z, z.copy(), z.copy(), z.copy(), stats
+    )
+
+
+class FrontEnd:
+    """KLT + stereo front end; feed it stereo frames in time order.
+
+    Args:
+        calibration: The stereo calibration (cam0 left, cam1 right).
+        options: Front end options.
+    """
+
+    def __init__(self, calibration: Calibration, options: FrontEndOptions | None = None) -> None:
+        self.options = options or FrontEndOptions()
+        self.stereo = StereoGeometry.from_calibration(calibration)
+        self.cam0 = self.stereo.cam0
+        self.cam1 = self.stereo.cam1
+        self._size0 = (calibration.cam0.height, calibration.cam0.width)
+        self._size1 = (calibration.cam1.height, calibration.cam1.width)
+        o = self.options
+        self._win = (o.lk_window_px, o.lk_window_px)
+        self._criteria = (
+            cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
+            o.lk_max_iterations,
+            o.lk_epsilon,
+        )
+        self._stereo_win = (o.stereo_lk_window_px, o.stereo_lk_window_px)
+        self._stereo_criteria = (
+            cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
+            o.stereo_lk_max_iterations,
+            o.lk_epsilon,
+        )
+        self._clahe = (
+            cv2.createCLAHE(clipLimit=o.clahe_clip_limit, tileGridSize=(8, 8))
+            if o.equalize == 'clahe'
+            else None
+        )
+        self._next_id = 0
+        self._warned: set[str] = set()
+        self.reset()
+
+    def reset(self) -> None:
+        """Drop every track and the previous image; ids keep increasing (never reused)."""
+        self._prev_raw: NDArray[np.uint8] | None = None
+        self._prev_pyr: NDArray[np.uint8] | None = None
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._px = np.zeros((0, 2), dtype=np.float32)
+        self._age = np.zeros(0, dtype=np.int64)
+        self._depth = np.zeros(0)
+        self._fails = np.zeros(0, dtype=np.int64)
+        self._median_depth = float('nan')
+        self._renumber = False
+
+    # --- image handling -----------------------------------------------------------------------
+
+    def _check_image(
+        self, img: object, which: str, size: tuple[int, int], stamp: int
+    ) -> NDArray[np.uint8]:
+        arr = np.asarray(img)
+        if arr.ndim == 3 and arr.shape[2] in (3, 4):
+            self._warn_once('color', f'stereo frame {stamp}: {which} image is colour, using gray')
+            arr = cv2.cvtColor(
+                arr, cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+            )
+        elif arr.ndim == 3 and arr.shape[2] == 1:
+            arr = arr[:, :, 0]
+        if arr.ndim != 2 or arr.shape != size:
+            msg = (
+                f'stereo frame {stamp}: {which} image has shape {arr.shape}, the calibration '
+                f'says {size[1]}x{size[0]} (width x height) mono'
+            )
+            raise DataError(msg)
+        if arr.dtype == np.uint16:
+            self._warn_once('u16', f'stereo frame {stamp}: {which} image is 16 bit, using >> 8')
+            arr = (arr >> 8).astype(np.uint8)
+        elif arr.dtype != np.uint8:
+            msg = f'stereo frame {stamp}: {which} image has dtype {arr.dtype}, expected uint8'
+            raise DataError(msg)
+        return np.ascontiguousarray(arr)
+
+    def _warn_once(self, key: str, msg: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            logger.warning(msg)
+
+    def _equalize(self, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        if self._clahe is not None:
+            return np.asarray(self._clahe.apply(img), dtype=np.uint8)
+        if self.options.equalize == 'hist':
+            return np.asarray(cv2.equalizeHist(img), dtype=np.uint8)
+        return img
+
+    def _lk(
+        self,
+        pyr_a: NDArray[np.uint8],
+        pyr_b: NDArray[np.uint8],
+        pts: NDArray[np.float32],
+        *,
+        guess: NDArray[np.float32] | None = None,
+        stereo: bool = False,
+        levels: int | None = None,
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        o = self.options
+        flags = 0
+        nxt = None
+        if guess is not None:
+            flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+            nxt = guess.reshape(-1, 1, 2).copy()
+        out, status, _ = cv2.calcOpticalFlowPyrLK(
+            pyr_a,
+            pyr_b,
+            pts.reshape(-1, 1, 2),
+            nxt,
+            winSize=self._stereo_win if stereo else self._win,
+            maxLevel=(o.stereo_lk_levels if stereo else o.lk_levels) if levels is None else levels,
+            criteria=self._stereo_criteria if stereo else self._criteria,
+            flags=flags,
+            minEigThreshold=o.lk_min_eigenvalue,
+        )
+        ok = status.reshape(-1).astype(bool) & np.all(np.isfinite(out.reshape(-1, 2)), axis=1)
+        return out.reshape(-1, 2).astype(np.float32), ok
+
+    def _inside(self, px: NDArray[np.float32], size: tuple[int, int]) -> NDArray[np.bool_]:
+        b = self.options.border_px
+        h, w = size
+        inside: NDArray[np.bool_] = (
+            (px[:, 0] >= b) & (px[:, 1] >= b) & (px[:, 0] <= w - 1 - b) & (px[:, 1] <= h - 1 - b)
+        )
+        return inside
+
+    # --- main entry ----------------------------------------------------------------------------
+
+    def process(self, frame: StereoFrame) -> FrameFeatures:
+        """Track, detect and stereo-match one frame.
+
+        Args:
+            frame: The stereo pair (uint8 mono images of the calibrated size).
+
+        Returns:
+            The live tracks of this frame.
+
+        Raises:
+            DataError: If an image does not have the calibrated size or is not 8/16 bit.
+        """
+        t0 = time.perf_counter()
+        o = self.options
+        stamp = int(frame.stamp_ns)
+        left_raw = self._check_image(frame.left, 'left', self._size0, stamp)
+        right_raw = (
+            self._check_image(frame.right, 'right', self._size1, stamp) if o.stereo else None
+        )
+        stats: dict[str, float] = dict.fromkeys(
+            (
+                'n_features', 'n_tracked', 'n_new', 'n_stereo', 'n_lost_flow', 'n_lost_fb',
+                'n_ransac_rejected', 'ransac_skipped', 'n_stereo_rejected', 'n_stereo_skipped',
+                'parallax_px',
+                'mean_track_length', 'low_texture', 'frozen',
+            ),
+            0.0,
+        )  # fmt: skip
+        small = left_raw[::4, ::4]
+        stats['image_mean'] = float(small.mean())
+        stats['image_std'] = float(small.std())
+        low_texture = stats['image_std'] < o.low_texture_std
+        stats['low_texture'] = float(low_texture)
+
+        if self._prev_raw is not None and np.array_equal(left_raw, self._prev_raw):
+            # A repeated image carries no new information; report nothing, keep the tracks,
+            # and give them new ids when they continue (a gap ends a track for the consumer).
+            self._renumber = True
+            stats['frozen'] = 1.0
+            self._warn_once(
+                'frozen', f'stereo frame {stamp}: left image identical to the previous'
+            )
+            stats['time_ms'] = (time.perf_counter() - t0) * 1e3
+            return _empty_features(stamp, stats)
+        self._prev_raw = left_raw
+
+        pyr = self._equalize(left_raw)
+        ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
+        n_prev = int(ids.shape[0])
+
+        # 1. temporal tracking with a forward-backward check
+        if n_prev > 0 and self._prev_pyr is not None:
+            fwd, ok = self._lk(self._prev_pyr, pyr, px)
+            ok &= self._inside(fwd, self._size0)
+            stats['n_lost_flow'] = float(n_prev - ok.sum())
+            if np.any(ok):
+                back, ok_b = self._lk(pyr, self._prev_pyr, fwd[ok], guess=px[ok])
+                fb_ok = ok_b & (np.linalg.norm(back - px[ok], axis=1) < o.fb_threshold_px)
+                stats['n_lost_fb'] = float((~fb_ok).sum())
+                ok[np.flatnonzero(ok)[~fb_ok]] = False
+            prev_px = px[ok].astype(np.float64)
+            ids, px, age, depth, fails = ids[ok], fwd[ok], age[ok] + 1, depth[ok], fails[ok]
+            # 2. RANSAC on the temporal tracks
+            if ids.shape[0] > 0:
+                prev_n = self.cam0.undistort(prev_px)
+                cur_n = self.cam0.undistort(px.astype(np.float64))
+                flow = np.linalg.norm(cur_n - prev_n, axis=1) * self.cam0.fu
+                stats['parallax_px'] = float(np.median(flow))
+                keep = self._ransac(prev_n, cur_n, stats)
+                ids, px, age = ids[keep], px[keep], age[keep]
+                depth, fails = depth[keep], fails[keep]
+        else:
+            ids, px, age, depth, fails = ids[:0], px[:0], age[:0], depth[:0], fails[:0]
+        if self._renumber and ids.shape[0] > 0:
+            ids = np.arange(self._next_id, self._next_id + ids.shape[0], dtype=np.int64)
+            self._next_id += int(ids.shape[0])
+            age = np.ones_like(age)
+        self._renumber = False
+        stats['n_tracked'] = float(ids.shape[0])
+
+        # 3. new corners
+        if ids.shape[0] < o.detect_threshold * o.max_features and not low_texture:
+            new = self._detect(pyr, px, o.max_features - int(ids.shape[0]))
+            n_new = int(new.shape[0])
+            stats['n_new'] = float(n_new)
+            if n_new:
+                ids = np.concatenate(
+                    [ids, np.arange(self._next_id, self._next_id + n_new, dtype=np.int64)]
+                )
+                self._next_id += n_new
+                px = np.vstack([px, new])
+                age = np.concatenate([age, np.ones(n_new, dtype=np.int64)])
+                depth = np.concatenate([depth, np.full(n_new, np.nan)])
+                fails = np.concatenate([fails, np.zeros(n_new, dtype=np.int64)])
+
+        left_px = px.astype(np.float64)
+        left_norm = self.cam0.undistort(left_px)
+        right_px = np.full_like(left_px, np.nan)
+        right_norm = np.full_like(left_px, np.nan)
+
+        # 4. stereo matching
+        if right_raw is not None and ids.shape[0] > 0 and not low_texture:
+            right_pyr = self._equalize(right_raw)
+            depth, fails = self._stereo(
+                pyr,
+                right_pyr,
+                px=px,
+                left_norm=left_norm,
+                depth=depth,
+                fails=fails,
+                right_px=right_px,
+                right_norm=right_norm,
+                stats=stats,
+            )
+
+        self._ids, self._px, self._age, self._depth, self._fails = ids, px, age, depth, fails
+        self._prev_pyr = pyr
+        stats['n_features'] = float(ids.shape[0])
+        stats['mean_track_length'] = float(age.mean()) if age.shape[0] else 0.0
+        stats['time_ms'] = (time.perf_counter() - t0) * 1e3
+        if low_texture:
+            self._warn_once(
+                'texture', f'stereo frame {stamp}: image without texture (black/blank)'
+            )
+        return FrameFeatures(stamp, ids.copy(), left_px, left_norm, right_px, right_norm, stats)
+
+    # --- stages --------------------------------------------------------------------------------
+
+    def _ransac(
+        self, prev_n: FloatArray, cur_n: FloatArray, stats: dict[str, float]
+    ) -> NDArray[np.bool_]:
+        o = self.options
+        keep: NDArray[np.bool_] = np.all(np.isfinite(prev_n), axis=1) & np.all(
+            np.isfinite(cur_n), axis=1
+        )
+        if not o.ransac or keep.sum() < 8 or stats['parallax_px'] < o.ransac_min_parallax_px:
+            stats['ransac_skipped'] = 1.0
+            return keep
+        idx = np.flatnonzero(keep)
+        found: Any = cv2.findEssentialMat(
+            prev_n[idx],
+            cur_n[idx],
+            np.eye(3),
+            method=cv2.RANSAC,
+            prob=o.ransac_confidence,
+            threshold=o.ransac_threshold_px / self.cam0.fu,
+        )
+        E, mask = found if found is not None else (None, None)
+        if E is None or mask is None:
+            stats['ransac_skipped'] = 1.0
+            return keep
+        inl = mask.reshape(-1).astype(bool)
+        stats['n_ransac_rejected'] = float((~inl).sum())
+        keep[idx[~inl]] = False
+        return keep
+
+    def _detect(
+        self, img: NDArray[np.uint8], px: NDArray[np.float32], n_want: int
+    ) -> NDArray[np.float32]:
+        o = self.options
+        if n_want <= 0:
+            return np.zeros((0, 2), dtype=np.float32)
+        scale = 2**o.detect_level
+        small = img
+        for _ in range(o.detect_level):
+            small = np.asarray(cv2.pyrDown(small), dtype=np.uint8)
+        h, w = small.shape
+        mask = np.zeros((h, w), dtype=np.uint8)
+        b = max(1, int(np.ceil(o.border_px / scale)))
+        mask[b : h - b, b : w - b] = 255
+        r = max(1, round(o.min_distance_px / scale))
+        for x, y in (px + 0.5) / scale - 0.5:
+            cv2.circle(mask, (round(float(x)), round(float(y))), r, 0, -1)
+        corners: Any = cv2.goodFeaturesToTrack(
+            small,
+            maxCorners=4 * n_want,
+            qualityLevel=o.quality_level,
+            minDistance=o.min_distance_px / scale,
+            mask=mask,
+            blockSize=o.block_size,
+        )
+        if corners is None:
+            return np.zeros((0, 2), dtype=np.float32)
+        cand: NDArray[np.float32] = np.asarray(corners, dtype=np.float32).reshape(-1, 2)
+        if o.min_corner_eigenvalue > 0:
+            eig = cv2.cornerMinEigenVal(small, o.block_size)
+            ij = np.round(cand).astype(np.int64)
+            cand = cand[eig[ij[:, 1], ij[:, 0]] >= o.min_corner_eigenvalue]
+        cand = ((cand + 0.5) * scale - 0.5).astype(np.float32)
+        if cand.shape[0] <= n_want:
+            return cand
+        # Bucketing: fill the emptiest grid cells first, strongest corners first in each cell.
+        H, W = img.shape
+        gc, gr = o.grid_cols, o.grid_rows
+
+        def cell_of(p: NDArray[np.float32]) -> NDArray[np.int64]:
+            cx = np.clip((p[:, 0] * gc / W).astype(np.int64), 0, gc - 1)
+            cy = np.clip((p[:, 1] * gr / H).astype(np.int64), 0, gr - 1)
+            return cy * gc + cx  # type: ignore[no-any-return]
+
+        occupancy = np.bincount(cell_of(px), minlength=gc * gr)
+        cells = cell_of(cand)
+        # rank of each candidate within its cell (goodFeaturesToTrack sorts by quality)
+        order = np.argsort(cells, kind='stable')
+        sorted_cells = cells[order]
+        starts = np.searchsorted(sorted_cells, sorted_cells, side='left')
+        rank = np.empty_like(cells)
+        rank[order] = np.arange(cells.shape[0]) - starts
+        level = occupancy[cells] + rank
+        pick = np.lexsort((np.arange(cells.shape[0]), level))[:n_want]
+        return cand[np.sort(pick)]
+
+    def _stereo(
+        self,
+        left_img: NDArray[np.uint8],
+        right_img: NDArray[np.uint8],
+        *,
+        px: NDArray[np.float32],
+        left_norm: FloatArray,
+        depth: FloatArray,
+        fails: NDArray[np.int64],
+        right_px: FloatArray,
+        right_norm: FloatArray,
+        stats: dict[str, float],
+    ) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Match the tracks into cam1; fills right_px / right_norm in place.
+
+        Returns:
+            The updated per-track depth [m] (last stereo depth, NaN if never matched) and
+            count of consecutive stereo failures.
+        """
+        o = self.options
+        R = self.stereo.T_C1C0[:3, :3]
+        t = self.stereo.T_C1C0[:3, 3]
+        n = px.shape[0]
+        valid = np.all(np.isfinite(left_norm), axis=1)
+        rays = np.hstack([left_norm, np.ones((n, 1))])
+        rays[~valid] = [0.0, 0.0, 1.0]
+        # tracks that failed repeatedly (occluded, out of cam1's view) are retried periodically
+        retry = (fails < 2) | (fails % o.stereo_retry_interval == 0)
+        todo = valid & retry
+        stats['n_stereo_skipped'] = float((valid & ~retry).sum())
+        wh = np.array([self._size1[1] - 1, self._size1[0] - 1], dtype=np.float64)
+
+        def seed(idx: NDArray[np.int64], d: FloatArray) -> NDArray[np.float32]:
+            g = self.cam1.project(rays[idx] * d[:, None] @ R.T + t)
+            bad = ~np.all(np.isfinite(g), axis=1)
+            g[bad] = px[idx][bad]
+            return np.clip(g, 0.0, wh).astype(np.float32)
+
+        new_depth = np.full(n, np.nan)
+
+        def match(idx: NDArray[np.int64], guess: NDArray[np.float32], levels: int) -> None:
+            """LK into cam1, LK back, epipolar and depth checks; fills the outputs."""
+            if idx.shape[0] == 0:
+                return
+            m, ok = self._lk(left_img, right_img, px[idx], guess=guess, stereo=True, levels=levels)
+            ok &= self._inside(m, self._size1)
+            idx, m = idx[ok], m[ok]
+            if idx.shape[0] == 0:
+                return
+            back, ok = self._lk(right_img, left_img, m, guess=px[idx], stereo=True, levels=levels)
+            ok &= np.linalg.norm(back - px[idx], axis=1) < o.stereo_lr_threshold_px
+            idx, m = idx[ok], m[ok]
+            n1 = self.cam1.undistort(m.astype(np.float64))
+            epi = epipolar_distance(self.stereo.E, left_norm[idx], n1) * self.cam1.fu
+            # depth along the cam0 ray: [x1]x (R x0 d + t) = 0 in least squares
+            x1 = np.hstack([n1, np.ones((n1.shape[0], 1))])
+            a = np.cross(x1, rays[idx] @ R.T)
+            b = np.cross(x1, np.broadcast_to(t, x1.shape))
+            with np.errstate(divide='ignore', invalid='ignore'):
+                d = -np.sum(a * b, axis=1) / np.sum(a * a, axis=1)
+            good = (epi < o.stereo_epipolar_threshold_px) & (d > o.stereo_min_depth_m)
+            idx = idx[good]
+            right_px[idx] = m[good]
+            right_norm[idx] = n1[good]
+            new_depth[idx] = d[good]
+
+        # Tracks with a stereo depth: a close seed, few pyramid levels (robust on repeated
+        # texture). The others: the full stereo pyramid from each depth hypothesis in turn.
+        seeded = np.flatnonzero(todo & np.isfinite(depth))
+        match(seeded, seed(seeded, depth[seeded]), o.stereo_lk_levels_seeded)
+        default = self._median_depth if np.isfinite(self._median_depth) else o.stereo_depth_guess_m
+        for hyp in (default, *o.stereo_depth_hypotheses_m):
+            rest = np.flatnonzero(todo & ~np.isfinite(new_depth) & ~np.isfinite(depth))
+            if rest.shape[0] == 0:
+                break
+            match(rest, seed(rest, np.full(rest.shape[0], hyp)), o.stereo_lk_levels)
+        matched = np.isfinite(new_depth)
+        n_stereo = int(matched.sum())
+        stats['n_stereo'] = float(n_stereo)
+        stats['n_stereo_rejected'] = float(todo.sum() - n_stereo)
+        if n_stereo:
+            self._median_depth = float(np.median(new_depth[matched]))
+        fails = np.where(matched, 0, fails + 1)
+        return np.where(matched, new_depth, depth), fails
+
+
+def draw_tracks(
+    frame: StereoFrame, features: FrameFeatures, previous: FrameFeatures | None = None
+) -> NDArray[np.uint8]:
+    """A debug image: cam0 with the tracks (green: stereo match, orange: mono only).
+
+    Args:
+        frame: The stereo frame the features belong to.
+        features: The features of that frame.
+        previous: The previous frame's features; when given, each track's flow since then is
+            drawn as a line.
+
+    Returns:
+        BGR image, shape (H, W, 3), uint8.
+    """
+    left = np.asarray(frame.left)
+    img = cv2.cvtColor(left, cv2.COLOR_GRAY2BGR) if left.ndim == 2 else left.copy()
+    prev_pos: dict[int, FloatArray] = {}
+    if previous is not None:
+        prev_pos = {int(i): p for i, p in zip(previous.ids, previous.left_px, strict=True)}
+    stereo = np.all(np.isfinite(features.right_px), axis=1)
+    for i, p, s in zip(features.ids, features.left_px, stereo, strict=True):
+        colour = (0, 220, 0) if s else (0, 140, 255)
+        c = (round(float(p[0])), round(float(p[1])))
+        q = prev_pos.get(int(i))
+        if q is not None:
+            q_int = (round(float(q[0])), round(float(q[1])))
+            cv2.line(img, q_int, c, (255, 180, 0), 1, cv2.LINE_AA)
+        cv2.circle(img, c, 3, colour, 1, cv2.LINE_AA)
+    st = features.stats
+    text = (
+        f'tracks {len(features)}  stereo {int(st.get("n_stereo", 0))}  '
+        f'new {int(st.get("n_new", 0))}  {st.get("time_ms", 0.0):.1f} ms'
+    )
+    cv2.putText(img, text, (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 255, 255), 1, cv2.LINE_AA)
+    return np.asarray(img, dtype=np.uint8)
