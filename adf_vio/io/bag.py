@@ -200,6 +200,7 @@ class BagDataset(Dataset):
                 if have[topic] != msgtype:
                     msg = f'{path}: topic {topic} has type {have[topic]}, expected {msgtype}'
                     raise DataError(msg)
+            self._msgcounts = {t: int(info[t].msgcount) for t in want}
             self._counts = Counts(
                 imu=int(info[imu_topic].msgcount),
                 stereo=min(int(info[left_topic].msgcount), int(info[right_topic].msgcount)),
@@ -230,7 +231,7 @@ class BagDataset(Dataset):
             for conn, _, raw in reader.messages(connections=conns):
                 out.append(reader.deserialize(raw, conn.msgtype))
         except Exception as err:  # corrupt bag data
-            msg = f'{path}: cannot read ground-truth messages ({err})'
+            msg = f'{path}: bag is corrupt or truncated (reading ground truth: {err})'
             raise DataError(msg) from None
         return out
 
@@ -283,6 +284,7 @@ class BagDataset(Dataset):
         emitted = -(2**63)
         messages = reader.messages(connections=conns)
         n = 0
+        read = dict.fromkeys((imu_t, left_t, right_t), 0)
         while True:
             try:
                 conn, _, raw = next(messages)
@@ -293,6 +295,7 @@ class BagDataset(Dataset):
                 raise DataError(msg) from None
             n += 1
             topic = conn.topic
+            read[topic] += 1
             try:
                 m = reader.deserialize(raw, conn.msgtype)
                 stamp = stamp_to_ns(m.header.stamp)
@@ -331,6 +334,13 @@ class BagDataset(Dataset):
             newest = max(newest, stamp)
             while heap and heap[0][0] <= newest - REORDER_WINDOW_NS:
                 emitted = yield from self._emit(heapq.heappop(heap), emitted)
+        for topic, count in read.items():
+            if count < self._msgcounts[topic]:
+                self.defects.add(
+                    'lost_messages',
+                    f'{src}:{topic}: the bag index lists {self._msgcounts[topic]} messages but '
+                    f'only {count} could be read (corrupt or truncated bag)',
+                )
         pairer.finish()
         while heap:
             emitted = yield from self._emit(heapq.heappop(heap), emitted)

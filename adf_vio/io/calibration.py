@@ -374,8 +374,10 @@ def load_calibration(path: str | Path) -> Calibration:
     """Load a calibration from any supported source.
 
     Args:
-        path: The project's calibration YAML file, or a folder with EuRoC sensor.yaml files
-            (``mav0``, its parent, or a folder with ``cam0/``, ``cam1/``, ``imu0/``).
+        path: The project's calibration YAML file, a folder holding ``calibration.yaml``
+            (as :class:`~adf_vio.io.BagWriter` leaves in a bag folder), or a folder with EuRoC
+            sensor.yaml files (``mav0``, its parent, or one with ``cam0/``, ``cam1/``,
+            ``imu0/``).
 
     Returns:
         The :class:`Calibration`.
@@ -385,6 +387,8 @@ def load_calibration(path: str | Path) -> Calibration:
     """
     p = Path(path)
     if p.is_dir():
+        if (p / 'calibration.yaml').is_file():
+            return load_calibration_yaml(p / 'calibration.yaml')
         return load_calibration_dir(p)
     if not p.exists():
         msg = f'{p}: calibration file or folder not found'

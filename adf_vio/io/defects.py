@@ -33,15 +33,15 @@ class DefectReport:
 
         Args:
             kind: Short snake_case name of the defect (e.g. ``'unpaired_frame'``).
-            message: One line naming the file or topic and the problem.
+            message: One line naming the file or topic and the problem (logged as is).
         """
         n = self.counts.get(kind, 0) + 1
         self.counts[kind] = n
         if n <= MAX_EXAMPLES:
             self.examples.setdefault(kind, []).append(message)
-            _log.warning('%s: %s', self.source, message)
+            _log.warning('%s', message)
         elif n == MAX_EXAMPLES + 1:
-            _log.warning('%s: more %s defects; counting them silently', self.source, kind)
+            _log.warning('%s: more %s defects; counting them quietly', self.source, kind)
 
     @property
     def total(self) -> int:
