@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -76,6 +77,16 @@ PARAMETERS: dict[str, object] = {
 }
 
 
+_DYNAMIC = ParameterDescriptor(dynamic_typing=True)
+
+
+def _coerce(value: Any, default: Any) -> Any:
+    """An int given for a float parameter becomes a float (``-p imu_timeout_s:=1``)."""
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
 def _topic_type(msg_type: Any) -> str:
     mod = msg_type.__module__.split('.')[0]
     return f'{mod}/msg/{msg_type.__name__}'
@@ -88,8 +99,15 @@ class VioNode(Node):
         super().__init__('vio_node', **kwargs)
         log = self.get_logger()
         for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
+            self.declare_parameter(name, default, _DYNAMIC)
+        self.p = {}
+        for name, default in PARAMETERS.items():
+            value = _coerce(self.get_parameter(name).value, default)
+            if type(value) is not type(default):
+                kind = type(default).__name__
+                msg = f'parameter {name} must be a {kind}, got {value!r}'
+                raise ConfigError(msg)
+            self.p[name] = value
         for name in PARAMETERS:
             log.info(f'parameter {name} = {self.p[name]!r}')
         self.options = self._declare_options()
@@ -181,10 +199,8 @@ class VioNode(Node):
         values = {}
         log = self.get_logger()
         for key, default in flat.items():
-            self.declare_parameter(key, default)
-            value = self.get_parameter(key).value
-            if isinstance(default, float) and isinstance(value, int):
-                value = float(value)
+            self.declare_parameter(key, default, _DYNAMIC)
+            value = _coerce(self.get_parameter(key).value, default)
             values[key] = value
             if value != default:
                 log.info(f'parameter {key} = {value!r} (override; default {default!r})')
