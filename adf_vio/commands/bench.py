@@ -1,19 +1,147 @@
-"""``adf-vio bench``: run EKF and moment-matching configurations; write the ATE table."""
+"""``adf-vio bench``: run EKF and moment-matching configurations; write the ATE table.
+
+Every configuration runs on every sequence as its own process (joblib; ``--backend`` picks
+local processes or a dask / ray cluster). Writes ``DIR/table.md`` and ``DIR/table.csv`` (the
+paper's Table I: RMS ATE [m] after SE(3) alignment; ``---`` = diverged, left out of the
+statistics and counted), ``DIR/runs.csv`` / ``runs.json`` (per run: ATE, RPE, NEES, timings,
+real-time factor, divergence reason), ``DIR/<sequence>/<config>.tum`` and the plots
+``DIR/bench_*.png``.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 HELP = 'run EKF and moment-matching configurations on sequences; write the ATE table'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
+    parser.add_argument('sources', nargs='*', metavar='SOURCE', help='ASL folders or bags')
+    parser.add_argument('--out', required=True, metavar='DIR', help='output folder')
+    parser.add_argument(
+        '--simulate',
+        action='store_true',
+        help='add the three standard synthetic sequences (generated once, cached in '
+        'DIR/sequences): MH_01_easy from 20 s, V1_02_medium and V2_01_easy from 10 s',
+    )
+    parser.add_argument(
+        '--sim-duration', type=float, default=60.0, help='synthetic sequence length [s]'
+    )
+    parser.add_argument(
+        '--groundtruth-dir',
+        metavar='DIR',
+        help='folder of the EuRoC ground truths the synthetic sequences follow '
+        '(default ../shared/data/euroc/groundtruth)',
+    )
+    parser.add_argument(
+        '--configs',
+        nargs='+',
+        metavar='PRED-UPD',
+        help='configurations, prediction-update (default: ekf-ekf ukf-ekf ekf-ukf ukf-ukf '
+        'ukf-hybrid)',
+    )
+    parser.add_argument('--config', metavar='YAML', help='base estimator options file')
+    parser.add_argument('--jobs', type=int, default=1, help='parallel runs (default 1)')
+    parser.add_argument(
+        '--backend',
+        default='loky',
+        choices=('loky', 'multiprocessing', 'threading', 'dask', 'ray'),
+        help='joblib backend (default loky: local processes)',
+    )
+    parser.add_argument('--address', help='dask scheduler / ray cluster address')
+    group = parser.add_argument_group('divergence (see adf_vio.eval.divergence)')
+    group.add_argument(
+        '--max-ate', type=float, default=1.0, help='RMS ATE above this [m] is diverged'
+    )
+    group.add_argument(
+        '--max-std', type=float, default=5.0, help='position std above this [m] is diverged'
+    )
+    group.add_argument(
+        '--resets-ok', action='store_true', help='do not count estimator resets as divergence'
+    )
+    parser.add_argument(
+        '--figures', metavar='DIR', help='also write the bench_*.png plots here (docs/figures)'
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not built yet: see issue 7."""
+    """Run the bench; print the table; 0 when every run was made (diverged or not)."""
     import logging
 
-    logging.getLogger(__name__).error('adf-vio bench is not built yet (issue 7)')
-    return 2
+    from adf_vio.errors import ConfigError
+    from adf_vio.eval.bench import DEFAULT_CONFIGS, BenchConfig, run_tasks, tasks_for, write_report
+    from adf_vio.eval.divergence import DivergenceCriteria
+    from adf_vio.eval.table import format_markdown
+
+    log = logging.getLogger(__name__)
+    out = Path(args.out)
+    configs = (
+        [BenchConfig.parse(c) for c in args.configs] if args.configs else list(DEFAULT_CONFIGS)
+    )
+    if len({c.name for c in configs}) != len(configs):
+        msg = f'--configs lists a configuration twice: {" ".join(c.name for c in configs)}'
+        raise ConfigError(msg)
+    sources = [str(s) for s in args.sources]
+    for s in sources:
+        if not Path(s).exists():
+            msg = f'{s}: no such sequence (expected an ASL folder or a bag)'
+            raise ConfigError(msg)
+    if args.simulate:
+        sources += [str(p) for p in _simulate(args, out / 'sequences')]
+    if not sources:
+        msg = 'no sequences: give ASL folders or bags, or --simulate'
+        raise ConfigError(msg)
+    criteria = DivergenceCriteria(
+        max_ate_m=args.max_ate, max_position_std_m=args.max_std, resets_diverge=not args.resets_ok
+    )
+    tasks = tasks_for(
+        sources, configs, options_path=args.config, criteria=criteria, out_dir=str(out)
+    )
+    log.info(
+        'bench: %d runs (%d sequences x %d configurations), %d jobs on %s',
+        len(tasks),
+        len(sources),
+        len(configs),
+        args.jobs,
+        args.backend,
+    )
+    records = run_tasks(tasks, n_jobs=args.jobs, backend=args.backend, address=args.address)
+    figures = Path(args.figures) if args.figures else None
+    table = write_report(records, out, [c.name for c in configs], figures)
+    print(format_markdown(table), end='')
+    print()
+    print('| Sequence | Configuration | RMS ATE [m] | Wall [s] | Real-time factor | Status |')
+    print('|:---|:---|---:|---:|---:|:---|')
+    for r in records:
+        ate = '' if r.ate_rmse_m is None else f'{r.ate_rmse_m:.3f}'
+        status = f'diverged: {r.diverged}' if r.diverged else 'ok'
+        print(
+            f'| {r.sequence} | {r.config} | {ate} | {r.wall_s:.1f} | '
+            f'{r.realtime_factor:.2f} | {status} |'
+        )
+    log.info(
+        'bench: wrote %s', ', '.join(str(out / n) for n in ('table.md', 'table.csv', 'runs.csv'))
+    )
+    return 0
+
+
+def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
+    """Generate (or reuse) the standard synthetic sequences, in parallel like the runs."""
+    from joblib import Parallel, delayed
+
+    from adf_vio.eval.sequences import STANDARD_SEQUENCES, default_groundtruth_dir, generate
+
+    gt_dir = Path(args.groundtruth_dir) if args.groundtruth_dir else default_groundtruth_dir()
+    specs = [
+        type(s)(s.name, s.groundtruth_file, s.start_s, args.sim_duration, s.seed)
+        for s in STANDARD_SEQUENCES
+    ]
+    n_jobs = max(1, min(args.jobs, len(specs)))
+    if n_jobs == 1:
+        return [generate(s, root / s.name, gt_dir) for s in specs]
+    done: list[Path] = Parallel(n_jobs=n_jobs)(
+        delayed(generate)(s, root / s.name, gt_dir, False) for s in specs
+    )
+    return done

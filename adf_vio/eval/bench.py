@@ -1,0 +1,609 @@
+"""The benchmark: every configuration on every sequence, in parallel processes, as one table.
+
+A task is one (sequence, configuration) run: open the dataset, run the estimator offline
+(:func:`adf_vio.vio.runner.run_dataset`, the same code path as ``adf-vio run``), align the
+estimate to the ground truth (SE(3) Umeyama) and score it (RMS ATE, RPE, position NEES,
+divergence by :func:`adf_vio.eval.divergence.divergence_reason`). Tasks run through joblib
+with a pluggable backend: local processes (``loky``, the default, or ``multiprocessing``), or
+a cluster through ``dask`` (``dask.distributed``) or ``ray`` (``ray.util.joblib``), so that a
+sweep is not bound to one machine's cores. No scheduling of our own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adf_vio.errors import AdfVioError, ConfigError
+from adf_vio.eval.divergence import DivergenceCriteria, divergence_reason
+from adf_vio.io.types import Trajectory
+
+_log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: joblib backends offered; dask and ray need their packages (and a cluster, optionally).
+BACKENDS: tuple[str, ...] = ('loky', 'multiprocessing', 'threading', 'dask', 'ray')
+
+_CLIENTS: list[Any] = []
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """One estimator configuration (a row of the table).
+
+    Attributes:
+        name: Row name, e.g. ``'ukf-ekf'``.
+        prediction: Options ``prediction`` (``'ekf'`` or ``'ukf'``).
+        update: Options ``update`` (``'ekf'``, ``'ukf'`` or ``'hybrid'``).
+        overrides: Further dotted options overrides (``{'visual.max_updates': 10}``).
+    """
+
+    name: str
+    prediction: str
+    update: str
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    @classmethod
+    def parse(cls, text: str) -> BenchConfig:
+        """Parse ``PRED-UPD`` (e.g. ``'ukf-ekf'``), prediction then update.
+
+        Raises:
+            ConfigError: Not of that form or an unknown method.
+        """
+        parts = text.strip().lower().split('-')
+        if (
+            len(parts) != 2
+            or parts[0] not in ('ekf', 'ukf')
+            or parts[1] not in ('ekf', 'ukf', 'hybrid')
+        ):
+            msg = (
+                f'bad configuration {text!r}: expected PREDICTION-UPDATE with prediction ekf|ukf '
+                'and update ekf|ukf|hybrid, e.g. ukf-ekf'
+            )
+            raise ConfigError(msg)
+        return cls(f'{parts[0]}-{parts[1]}', parts[0], parts[1])
+
+
+#: The default rows: the paper's EKF and moment-matching (UKF) prediction, each with the EKF
+#: visual update (the paper's setting), then the moment-matching update and the hybrid.
+DEFAULT_CONFIGS: tuple[BenchConfig, ...] = tuple(
+    BenchConfig.parse(c) for c in ('ekf-ekf', 'ukf-ekf', 'ekf-ukf', 'ukf-ukf', 'ukf-hybrid')
+)
+
+
+@dataclass(frozen=True)
+class BenchTask:
+    """One run to make.
+
+    Attributes:
+        source: ASL folder or bag of the sequence.
+        config: The configuration.
+        options_path: Base options YAML (None: the defaults).
+        criteria: Divergence bounds.
+        seed: Seed for any randomness of the run (corruption studies).
+        corruption: Robustness study levels ``{'track_swap': 0.05, 'imu_noise': 2.0}``.
+        out_dir: Where to write the estimate (``<sequence>/<config>.tum``), or None.
+    """
+
+    source: str
+    config: BenchConfig
+    options_path: str | None = None
+    criteria: DivergenceCriteria = field(default_factory=DivergenceCriteria)
+    seed: int = 0
+    corruption: tuple[tuple[str, float], ...] = ()
+    out_dir: str | None = None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """The outcome of one task.
+
+    Attributes:
+        sequence: Sequence name.
+        config: Configuration name.
+        source: The dataset path.
+        ate_rmse_m: RMS ATE after SE(3) alignment [m], None when not computable.
+        diverged: Divergence reason, None when the run did not diverge.
+        n_poses: Estimated poses.
+        n_resets: Estimator resets.
+        duration_s: Sequence duration [s].
+        wall_s: Wall-clock time of the estimator run [s].
+        realtime_factor: ``duration_s / wall_s`` (> 1: faster than real time).
+        timings_ms: Mean time per frame of each estimator stage [ms].
+        rpe_trans_m: RPE translation RMSE over 10 poses (0.5 s at 20 Hz) [m], or NaN.
+        rpe_rot_deg: RPE rotation RMSE over 10 poses [deg], or NaN.
+        nees_position: Mean position NEES (3 for a consistent filter), or NaN.
+        seed: The task's seed.
+        corruption: The task's corruption levels.
+        times_s: Time from start of each associated pose, shape (M,) [s] (for plots).
+        errors_m: Position error of each associated pose, shape (M,) [m].
+        gt_xy: Ground-truth positions, shape (M, 2) [m] (x, y; for plots).
+        est_xy: Aligned estimated positions, shape (M, 2) [m].
+    """
+
+    sequence: str
+    config: str
+    source: str
+    ate_rmse_m: float | None
+    diverged: str | None
+    n_poses: int = 0
+    n_resets: int = 0
+    duration_s: float = float('nan')
+    wall_s: float = float('nan')
+    realtime_factor: float = float('nan')
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    rpe_trans_m: float = float('nan')
+    rpe_rot_deg: float = float('nan')
+    nees_position: float = float('nan')
+    seed: int = 0
+    corruption: tuple[tuple[str, float], ...] = ()
+    times_s: FloatArray = field(default_factory=lambda: np.zeros(0))
+    errors_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    gt_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    est_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def table_value(self) -> float | None:
+        """The table cell: the ATE, or None ('---') when diverged."""
+        return None if self.diverged is not None else self.ate_rmse_m
+
+    def summary(self) -> dict[str, Any]:
+        """A flat dict of the scalar fields (one row of runs.csv), timings as ``t_<stage>_ms``."""
+        out: dict[str, Any] = {
+            'sequence': self.sequence,
+            'config': self.config,
+            'ate_rmse_m': '' if self.ate_rmse_m is None else f'{self.ate_rmse_m:.6f}',
+            'diverged': self.diverged or '',
+            'n_poses': self.n_poses,
+            'n_resets': self.n_resets,
+            'duration_s': f'{self.duration_s:.3f}',
+            'wall_s': f'{self.wall_s:.3f}',
+            'realtime_factor': f'{self.realtime_factor:.3f}',
+            'rpe_trans_m': f'{self.rpe_trans_m:.6f}',
+            'rpe_rot_deg': f'{self.rpe_rot_deg:.6f}',
+            'nees_position': f'{self.nees_position:.3f}',
+            'seed': self.seed,
+        }
+        for key, value in self.corruption:
+            out[key] = value
+        for stage, ms in sorted(self.timings_ms.items()):
+            out[f't_{stage}_ms'] = f'{ms:.3f}'
+        out['source'] = self.source
+        return out
+
+
+def options_for(task: BenchTask) -> Any:
+    """The estimator options of a task: base YAML, then the configuration's overrides.
+
+    Returns:
+        An :class:`adf_vio.vio.options.Options`.
+
+    Raises:
+        ConfigError: Bad YAML or overrides.
+    """
+    from adf_vio.vio.options import Options, load_options, options_from_flat
+
+    base = load_options(task.options_path) if task.options_path else Options()
+    flat: dict[str, Any] = {'prediction': task.config.prediction, 'update': task.config.update}
+    flat.update(dict(task.config.overrides))
+    return options_from_flat(flat, base)
+
+
+def score_run(
+    *,
+    sequence: str,
+    config: str,
+    source: str,
+    groundtruth: Trajectory | None,
+    estimate: Trajectory | None,
+    position_covariances: FloatArray | None = None,
+    n_resets: int = 0,
+    duration_s: float = float('nan'),
+    wall_s: float = float('nan'),
+    timings_ms: dict[str, float] | None = None,
+    error: str | None = None,
+    criteria: DivergenceCriteria | None = None,
+    seed: int = 0,
+    corruption: tuple[tuple[str, float], ...] = (),
+) -> RunRecord:
+    """Score one estimate against its ground truth and decide divergence.
+
+    Args:
+        sequence: Sequence name.
+        config: Configuration name.
+        source: Dataset path.
+        groundtruth: Ground truth (None: cannot score; the run counts as failed).
+        estimate: The estimated trajectory, None when the run failed.
+        position_covariances: Position covariances of the estimate, shape (N, 3, 3), or None.
+        n_resets: Estimator resets.
+        duration_s: Sequence duration [s].
+        wall_s: Estimator wall time [s].
+        timings_ms: Mean per-frame stage timings [ms].
+        error: Failure message of the run, or None.
+        criteria: Divergence bounds.
+        seed: The task seed.
+        corruption: The task's corruption levels.
+
+    Returns:
+        The record (with plot arrays when the ATE could be computed).
+    """
+    from adf_vio.eval.metrics import ate, nees, rpe_synced
+
+    if error is None and groundtruth is None:
+        error = 'the sequence has no ground truth'
+    rtf = duration_s / wall_s if wall_s > 0 else float('nan')
+    common: dict[str, Any] = {
+        'sequence': sequence,
+        'config': config,
+        'source': source,
+        'n_resets': n_resets,
+        'duration_s': duration_s,
+        'wall_s': wall_s,
+        'realtime_factor': rtf,
+        'timings_ms': dict(timings_ms or {}),
+        'seed': seed,
+        'corruption': corruption,
+        'n_poses': 0 if estimate is None else len(estimate),
+    }
+    result = None
+    if error is None and estimate is not None and groundtruth is not None:
+        finite = np.all(np.isfinite(estimate.positions)) and np.all(
+            np.isfinite(estimate.orientations_wxyz)
+        )
+        if finite and len(estimate) >= 3:
+            try:
+                result = ate(groundtruth, estimate, 'se3')
+            except AdfVioError as err:
+                error = str(err)
+    reason = divergence_reason(
+        positions=None if estimate is None else estimate.positions,
+        orientations_wxyz=None if estimate is None else estimate.orientations_wxyz,
+        ate_rmse_m=None if result is None else result.stats.rmse,
+        position_covariances=position_covariances,
+        n_resets=n_resets,
+        error=error,
+        criteria=criteria,
+    )
+    if result is None:
+        return RunRecord(ate_rmse_m=None, diverged=reason, **common)
+    extra: dict[str, Any] = {}
+    with contextlib.suppress(AdfVioError):
+        rel = rpe_synced(result.ref, result.est_aligned, 10)
+        extra = {'rpe_trans_m': rel.translation.rmse, 'rpe_rot_deg': rel.rotation_deg.rmse}
+    if position_covariances is not None and estimate is not None:
+        C = np.asarray(position_covariances)[result.association.est_indices]
+        R = result.alignment.rotation
+        dp = result.ref.positions - result.est_aligned.positions
+        with contextlib.suppress(AdfVioError):
+            extra['nees_position'] = nees(dp, R @ C @ R.T).mean
+    t0 = result.stamps_ns[0]
+    return RunRecord(
+        ate_rmse_m=result.stats.rmse,
+        diverged=reason,
+        times_s=(result.stamps_ns - t0) * 1e-9,
+        errors_m=result.errors,
+        gt_xy=result.ref.positions[:, :2].copy(),
+        est_xy=result.est_aligned.positions[:, :2].copy(),
+        **common,
+        **extra,
+    )
+
+
+def run_task(task: BenchTask) -> RunRecord:
+    """Run one task in the calling process (the joblib worker function).
+
+    Every expected failure of the run becomes a diverged record, never an exception.
+    """
+    from adf_vio.io import open_dataset
+
+    name = Path(task.source).name
+    try:
+        dataset = open_dataset(task.source)
+        name = dataset.name
+        options = options_for(task)
+        groundtruth = dataset.groundtruth
+    except AdfVioError as err:
+        return score_run(
+            sequence=name,
+            config=task.config.name,
+            source=task.source,
+            groundtruth=None,
+            estimate=None,
+            error=str(err),
+            seed=task.seed,
+            corruption=task.corruption,
+        )
+    t0 = time.perf_counter()
+    try:
+        est = _estimate(dataset, options, task)
+    except (AdfVioError, FloatingPointError, np.linalg.LinAlgError) as err:
+        wall = time.perf_counter() - t0
+        return score_run(
+            sequence=name,
+            config=task.config.name,
+            source=task.source,
+            groundtruth=groundtruth,
+            estimate=None,
+            duration_s=dataset.duration_s,
+            wall_s=wall,
+            error=f'{type(err).__name__}: {err}',
+            criteria=task.criteria,
+            seed=task.seed,
+            corruption=task.corruption,
+        )
+    if task.out_dir is not None and est.trajectory is not None and len(est.trajectory):
+        from adf_vio.io.trajectory import write_tum
+
+        write_tum(Path(task.out_dir) / name / f'{task.config.name}.tum', est.trajectory)
+    return score_run(
+        sequence=name,
+        config=task.config.name,
+        source=task.source,
+        groundtruth=groundtruth,
+        estimate=est.trajectory,
+        position_covariances=est.position_covariances,
+        n_resets=est.n_resets,
+        duration_s=dataset.duration_s,
+        wall_s=est.wall_s if math.isfinite(est.wall_s) else time.perf_counter() - t0,
+        timings_ms=est.timings_ms,
+        criteria=task.criteria,
+        seed=task.seed,
+        corruption=task.corruption,
+    )
+
+
+@dataclass(frozen=True)
+class _Estimate:
+    trajectory: Trajectory | None
+    position_covariances: FloatArray | None
+    n_resets: int
+    wall_s: float
+    timings_ms: dict[str, float]
+
+
+def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
+    """Run the estimator on a dataset through the offline runner (the only estimator call)."""
+    run_dataset = importlib.import_module('adf_vio.vio.runner').run_dataset
+    result = run_dataset(dataset, options)
+    traj = result.trajectory
+    cov = getattr(result, 'covariances', None)
+    pos_cov = None if cov is None or len(cov) == 0 else np.asarray(cov)[:, :3, :3]
+    return _Estimate(
+        trajectory=traj,
+        position_covariances=pos_cov,
+        n_resets=len(getattr(result, 'resets', ()) or ()),
+        wall_s=float(getattr(result, 'wall_s', float('nan'))),
+        timings_ms=dict(getattr(result, 'timings_ms', {}) or {}),
+    )
+
+
+def _parallel_context(backend: str, n_jobs: int, address: str | None) -> Any:
+    """A ``joblib.parallel_config`` for the backend (connecting to a cluster if asked)."""
+    import joblib
+
+    if backend not in BACKENDS:
+        msg = f'unknown backend {backend!r}; valid: {", ".join(BACKENDS)}'
+        raise ConfigError(msg)
+    if backend == 'dask':
+        try:
+            client_cls = importlib.import_module('dask.distributed').Client
+        except ImportError:
+            msg = "backend 'dask' needs dask.distributed: pip install 'dask[distributed]'"
+            raise ConfigError(msg) from None
+        # joblib's dask backend uses the current client; keep it alive for the context.
+        _CLIENTS.append(
+            client_cls(address) if address else client_cls(n_workers=n_jobs, threads_per_worker=1)
+        )
+    elif backend == 'ray':
+        try:
+            ray = importlib.import_module('ray')
+            register_ray = importlib.import_module('ray.util.joblib').register_ray
+        except ImportError:
+            msg = "backend 'ray' needs ray: pip install 'ray[default]'"
+            raise ConfigError(msg) from None
+        register_ray()
+        if not ray.is_initialized():
+            ray.init(address=address) if address else ray.init(num_cpus=n_jobs)
+    elif address:
+        msg = f'--address is only for the dask and ray backends, not {backend}'
+        raise ConfigError(msg)
+    kwargs: dict[str, Any] = {'backend': backend, 'n_jobs': n_jobs}
+    if backend in ('loky', 'multiprocessing'):
+        kwargs['inner_max_num_threads'] = 1
+    return joblib.parallel_config(**kwargs)
+
+
+def run_tasks(
+    tasks: Sequence[BenchTask],
+    *,
+    n_jobs: int = 1,
+    backend: str = 'loky',
+    address: str | None = None,
+    progress: bool | None = None,
+    worker: Callable[[BenchTask], RunRecord] = run_task,
+) -> list[RunRecord]:
+    """Run tasks in parallel through joblib, with a tqdm progress bar on stderr.
+
+    Args:
+        tasks: The runs.
+        n_jobs: Parallel workers (local processes, or cluster workers for dask/ray).
+        backend: One of :data:`BACKENDS`.
+        address: dask scheduler or ray cluster address (None: start a local one).
+        progress: Show the bar (None: only on a TTY).
+        worker: The function run per task (picklable; default :func:`run_task`).
+
+    Returns:
+        The records, in the order of ``tasks``.
+
+    Raises:
+        ConfigError: Unknown backend, a backend package missing, or n_jobs < 1.
+    """
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    if n_jobs < 1:
+        msg = f'--jobs must be >= 1, got {n_jobs}'
+        raise ConfigError(msg)
+    records: list[RunRecord | None] = [None] * len(tasks)
+    unordered = backend in ('loky', 'multiprocessing', 'threading')
+    with _parallel_context(backend, n_jobs, address):
+        parallel = Parallel(return_as='generator_unordered' if unordered else 'generator')
+        results: Iterator[tuple[int, RunRecord]] = parallel(
+            delayed(_indexed)(worker, i, t) for i, t in enumerate(tasks)
+        )
+        disable = None if progress is None else not progress  # None: tqdm's own TTY check
+        bar = tqdm(results, total=len(tasks), desc='bench', unit='run', disable=disable)
+        for i, rec in bar:
+            records[i] = rec
+            status = f'--- ({rec.diverged})' if rec.diverged else f'{rec.ate_rmse_m:.3f} m'
+            _log.info('%s %s: %s', rec.sequence, rec.config, status)
+    return [r for r in records if r is not None]
+
+
+def _indexed(
+    worker: Callable[[BenchTask], RunRecord], index: int, task: BenchTask
+) -> tuple[int, RunRecord]:
+    return index, worker(task)
+
+
+def tasks_for(
+    sources: Iterable[str],
+    configs: Iterable[BenchConfig],
+    *,
+    options_path: str | None = None,
+    criteria: DivergenceCriteria | None = None,
+    out_dir: str | None = None,
+) -> list[BenchTask]:
+    """All (source, config) tasks, sources outermost."""
+    crit = criteria or DivergenceCriteria()
+    cfgs = list(configs)
+    return [BenchTask(s, c, options_path, crit, out_dir=out_dir) for s in sources for c in cfgs]
+
+
+def replace_config(config: BenchConfig, **overrides: Any) -> BenchConfig:
+    """A copy of ``config`` with extra dotted options overrides (name unchanged)."""
+    return dataclasses.replace(config, overrides=(*config.overrides, *overrides.items()))
+
+
+def table_of(records: Sequence[RunRecord], configs: Sequence[str] | None = None) -> Any:
+    """The Table I of the records (sequences and configs in first-seen order).
+
+    Returns:
+        A :class:`adf_vio.eval.table.BenchTable`.
+    """
+    from adf_vio.eval.table import make_table
+
+    seqs = list(dict.fromkeys(r.sequence for r in records))
+    cfgs = list(configs) if configs is not None else list(dict.fromkeys(r.config for r in records))
+    return make_table(seqs, cfgs, {(r.config, r.sequence): r.table_value for r in records})
+
+
+def write_runs(records: Sequence[RunRecord], out_dir: Path) -> None:
+    """Write ``runs.csv`` (one row per run: ATE, divergence, timings, real-time factor) and
+    ``runs.json`` (the same plus the divergence reason and corruption levels).
+    """
+    import csv
+    import json
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [r.summary() for r in records]
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    with (out_dir / 'runs.csv').open('w', newline='') as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+    (out_dir / 'runs.json').write_text(json.dumps(rows, indent=1) + '\n')
+
+
+def write_report(
+    records: Sequence[RunRecord],
+    out_dir: Path,
+    configs: Sequence[str] | None = None,
+    figures_dir: Path | None = None,
+) -> Any:
+    """Write table.md, table.csv, runs.csv, runs.json and the bench_*.png plots.
+
+    Args:
+        records: The runs.
+        out_dir: Output folder.
+        configs: Row order (default: first seen).
+        figures_dir: Also write the plots there (e.g. ``docs/figures``).
+
+    Returns:
+        The :class:`adf_vio.eval.table.BenchTable`.
+    """
+    from adf_vio.eval.table import format_csv, format_markdown
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = table_of(records, configs)
+    (out_dir / 'table.md').write_text(format_markdown(table))
+    (out_dir / 'table.csv').write_text(format_csv(table))
+    write_runs(records, out_dir)
+    for folder in [out_dir] + ([figures_dir] if figures_dir is not None else []):
+        plot_bench(records, table, folder)
+    return table
+
+
+def plot_bench(records: Sequence[RunRecord], table: Any, folder: Path) -> list[Path]:
+    """The three bench plots: top views, position error over time, configurations compared.
+
+    Returns:
+        The written files (``bench_top_view.png``, ``bench_position_error.png``,
+        ``bench_ekf_vs_ukf.png``).
+    """
+    from adf_vio.eval.plots import plot_config_comparison, plot_position_errors, plot_top_views
+
+    by_seq: dict[str, list[RunRecord]] = {}
+    for r in records:
+        by_seq.setdefault(r.sequence, []).append(r)
+    tops: dict[str, tuple[Trajectory, dict[str, Trajectory]]] = {}
+    errs: dict[str, dict[str, tuple[FloatArray, FloatArray]]] = {}
+    for seq, recs in by_seq.items():
+        scored = [r for r in recs if r.errors_m.size]
+        if not scored:
+            continue
+        longest = max(scored, key=lambda r: r.gt_xy.shape[0])
+        tops[seq] = (
+            _xy_traj(longest.gt_xy),
+            {_label(r): _xy_traj(r.est_xy) for r in scored},
+        )
+        errs[seq] = {_label(r): (r.times_s, r.errors_m) for r in scored}
+    written = [
+        folder / 'bench_top_view.png',
+        folder / 'bench_position_error.png',
+        folder / 'bench_ekf_vs_ukf.png',
+    ]
+    plot_top_views(tops, written[0])
+    plot_position_errors(errs, written[1])
+    plot_config_comparison(
+        table.sequences,
+        {row.name: row.values for row in table.rows},
+        written[2],
+        title='RMS ATE: EKF vs UKF (moment-matching) prediction and update',
+    )
+    return written
+
+
+def _label(r: RunRecord) -> str:
+    return r.config + (' (diverged)' if r.diverged else '')
+
+
+def _xy_traj(xy: FloatArray) -> Trajectory:
+    n = xy.shape[0]
+    return Trajectory(
+        stamps_ns=np.arange(n, dtype=np.int64),
+        positions=np.column_stack([xy, np.zeros(n)]),
+        orientations_wxyz=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+    )

@@ -1,0 +1,138 @@
+"""The bench plumbing: scoring and divergence, the report files, parallel runs through joblib."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from adf_vio.cli import main
+from adf_vio.errors import ConfigError
+from adf_vio.eval.bench import (
+    BenchConfig,
+    RunRecord,
+    run_tasks,
+    score_run,
+    tasks_for,
+    write_report,
+)
+from adf_vio.eval.divergence import DivergenceCriteria, divergence_reason
+from adf_vio.io.types import Trajectory
+
+
+def _gt(n: int = 600) -> Trajectory:
+    t = np.arange(n) * 0.05
+    pos = np.stack([2 * np.cos(0.2 * t), 2 * np.sin(0.2 * t), 1 + 0.2 * np.sin(t)], 1)
+    q = Rotation.from_euler('z', 0.2 * t[:, None]).as_quat(scalar_first=True)
+    return Trajectory((10**18 + t * 1e9).astype(np.int64), pos, q)
+
+
+def _est(gt: Trajectory, noise: float, seed: int) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    pos = gt.positions + 3.0 + rng.normal(scale=noise, size=gt.positions.shape)
+    return Trajectory(gt.stamps_ns, pos, gt.orientations_wxyz)
+
+
+def _record(seq: str, cfg: str, noise: float, resets: int = 0) -> RunRecord:
+    gt = _gt()
+    return score_run(
+        sequence=seq,
+        config=cfg,
+        source=f'/data/{seq}',
+        groundtruth=gt,
+        estimate=_est(gt, noise, seed=len(seq) + len(cfg)),
+        position_covariances=np.tile(np.eye(3) * noise**2, (len(gt), 1, 1)),
+        n_resets=resets,
+        duration_s=30.0,
+        wall_s=15.0,
+        timings_ms={'predict': 1.5, 'update': 4.0},
+    )
+
+
+def test_a_scored_run_has_its_ate_rpe_nees_and_realtime_factor() -> None:
+    rec = _record('A', 'ukf-ekf', 0.05)
+    assert rec.diverged is None
+    assert rec.ate_rmse_m == pytest.approx(0.05 * np.sqrt(3), rel=0.1)
+    assert rec.nees_position == pytest.approx(3.0, rel=0.15)
+    assert rec.realtime_factor == pytest.approx(2.0)
+    assert rec.rpe_trans_m > 0
+    assert rec.errors_m.shape == rec.times_s.shape == (600,)
+
+
+def test_divergence_covers_failure_non_finite_reset_std_and_ate() -> None:
+    p = np.zeros((10, 3))
+    assert divergence_reason(positions=None, error='boom') == 'failed: boom'
+    assert divergence_reason(positions=p[:2], ate_rmse_m=0.1) == '2 poses < 3'
+    bad = p.copy()
+    bad[3, 1] = np.nan
+    assert divergence_reason(positions=bad, ate_rmse_m=0.1) == 'non-finite state'
+    assert divergence_reason(positions=p, ate_rmse_m=0.1, n_resets=2) == '2 reset(s)'
+    crit = DivergenceCriteria(resets_diverge=False)
+    assert divergence_reason(positions=p, ate_rmse_m=0.1, n_resets=2, criteria=crit) is None
+    cov = np.tile(np.eye(3), (10, 1, 1))
+    cov[-1] *= 36.0
+    assert divergence_reason(positions=p, ate_rmse_m=0.1, position_covariances=cov) == (
+        'position std 6 m > 5 m'
+    )
+    assert divergence_reason(positions=p, ate_rmse_m=1.5) == 'ATE 1.5 m > 1 m'
+    assert divergence_reason(positions=p, ate_rmse_m=0.5) is None
+
+
+def test_a_reset_run_is_dashed_in_the_written_table_and_counted(tmp_path: Path) -> None:
+    records = [
+        _record('A', 'ekf-ekf', 0.05),
+        _record('B', 'ekf-ekf', 0.05, resets=1),
+        _record('A', 'ukf-ekf', 0.04),
+        _record('B', 'ukf-ekf', 0.06),
+    ]
+    table = write_report(records, tmp_path, ['ekf-ekf', 'ukf-ekf'])
+    md = (tmp_path / 'table.md').read_text().splitlines()
+    assert md[2].startswith('| ekf-ekf | 0.0')
+    assert '| --- |' in md[2]
+    assert md[2].endswith('| 0.000 | 1 |')  # std of one value; one diverged
+    assert md[3].endswith('| 0 |')
+    assert table.rows[0].mean == pytest.approx(records[0].ate_rmse_m)
+    rows = list(csv.DictReader((tmp_path / 'runs.csv').open()))
+    assert [r['diverged'] for r in rows] == ['', '1 reset(s)', '', '']
+    assert rows[0]['realtime_factor'] == '2.000'
+    assert rows[0]['t_update_ms'] == '4.000'
+    for name in ('bench_top_view.png', 'bench_position_error.png', 'bench_ekf_vs_ukf.png'):
+        assert (tmp_path / name).stat().st_size > 5000
+
+
+def test_runs_go_through_joblib_processes_and_failures_become_diverged_records(
+    tmp_path: Path,
+) -> None:
+    missing = [str(tmp_path / 'nope1'), str(tmp_path / 'nope2')]
+    tasks = tasks_for(missing, [BenchConfig.parse('ekf-ekf'), BenchConfig.parse('ukf-ekf')])
+    records = run_tasks(tasks, n_jobs=2, backend='loky', progress=False)
+    assert [(r.sequence, r.config) for r in records] == [
+        ('nope1', 'ekf-ekf'),
+        ('nope1', 'ukf-ekf'),
+        ('nope2', 'ekf-ekf'),
+        ('nope2', 'ukf-ekf'),
+    ]
+    assert all(r.diverged and 'no such file' in r.diverged for r in records)
+
+
+def test_bad_configurations_backends_and_job_counts_are_errors() -> None:
+    with pytest.raises(ConfigError, match='PREDICTION-UPDATE'):
+        BenchConfig.parse('ukf')
+    with pytest.raises(ConfigError, match='PREDICTION-UPDATE'):
+        BenchConfig.parse('pf-ekf')
+    with pytest.raises(ConfigError, match='unknown backend'):
+        run_tasks([], backend='slurm')
+    with pytest.raises(ConfigError, match='--jobs must be >= 1'):
+        run_tasks([], n_jobs=0)
+
+
+def test_the_bench_command_rejects_missing_sources_in_one_line(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    assert main(['bench', str(tmp_path / 'missing'), '--out', str(tmp_path / 'o')]) == 1
+    assert 'no such sequence' in caplog.text
+    assert main(['bench', '--out', str(tmp_path / 'o')]) == 1
+    assert 'no sequences' in caplog.text
