@@ -353,16 +353,38 @@ def parse_options(args: argparse.Namespace) -> ReplayOptions:
     )
 
 
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Split ``argv`` into our own arguments and the ``--ros-args ... [--]`` section(s).
+
+    Our ``--remap FROM:=TO`` must not reach rcl, which would take ``FROM:=TO`` for a
+    (deprecated) remapping rule of its own.
+    """
+    own: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+            ros.append(arg)
+        elif inside and arg == '--':
+            inside = False
+        elif inside:
+            ros.append(arg)
+        else:
+            own.append(arg)
+    return own, ros
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run bag_replay; returns 0 when done, 1 on a bad bag or argument, 0 on Ctrl-C."""
     import rclpy
-    from rclpy.utilities import remove_ros_args
 
     argv = list(argv) if argv is not None else sys.argv
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format='[bag_replay] %(levelname)s: %(message)s')
-    args = build_parser().parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    own, ros_args = split_ros_args(argv[1:])
+    args = build_parser().parse_args(own)
+    rclpy.init(args=[argv[0], *ros_args])
     replayer = None
     code = 0
     try:
