@@ -12,6 +12,7 @@ rows: a model function takes a batch of points, shape (N, n), and returns shape 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -64,14 +65,22 @@ def sigma_points(m: Array, P: Array, name: str = 'covariance') -> Array:
             documents the small diagonal boost tried first).
     """
     m = np.asarray(m, dtype=np.float64)
-    xi, _ = cubature_rule(m.shape[0])
-    L = cholesky_psd(P, name)
-    X: Array = m[None, :] + xi @ L.T
-    return X
+    return m[None, :] + _unit_offsets(cholesky_psd(P, name))
+
+
+def _unit_offsets(L: Array) -> Array:
+    """``xi_i`` mapped through ``L``: rows ``sqrt(n) L[:, i]`` then ``-sqrt(n) L[:, i]``."""
+    Lt = math.sqrt(L.shape[0]) * L.T
+    return np.concatenate([Lt, -Lt], axis=0)
 
 
 def moment_match(
-    g: BatchFn, m: Array, P: Array, name: str = 'covariance'
+    g: BatchFn,
+    m: Array,
+    P: Array,
+    name: str = 'covariance',
+    *,
+    chol: Array | None = None,
 ) -> tuple[Array, Array, Array]:
     """Moments of ``g(x)`` for ``x ~ N(m, P)`` by the cubature rule.
 
@@ -86,6 +95,8 @@ def moment_match(
         m: Mean, shape (n,).
         P: Covariance, shape (n, n).
         name: What ``P`` is, for error messages.
+        chol: The lower Cholesky factor of ``P`` when the caller already has it (then
+            ``P`` itself is not read).
 
     Returns:
         ``(mu, S, C)`` with shapes (k,), (k, k) symmetric, and (n, k).
@@ -96,18 +107,18 @@ def moment_match(
     """
     m = np.asarray(m, dtype=np.float64)
     n = m.shape[0]
-    X = sigma_points(m, P, name)
-    _, w = cubature_rule(n)
+    dX = _unit_offsets(cholesky_psd(P, name) if chol is None else chol)
+    X = m[None, :] + dX
+    w = 1.0 / (2 * n)
     Y = np.asarray(g(X), dtype=np.float64)
     if Y.ndim != 2 or Y.shape[0] != 2 * n:
         msg = f'moment_match: g must map ({2 * n}, {n}) points to ({2 * n}, k), got {Y.shape}'
         raise ValueError(msg)
-    if not np.all(np.isfinite(Y)):
+    if not np.isfinite(Y).all():
         msg = f'moment_match: the function returned non-finite values at the {name} points'
         raise NumericalError(msg)
-    mu = w @ Y
+    mu = w * Y.sum(axis=0)
     dY = Y - mu[None, :]
-    dX = X - m[None, :]
-    S = (dY * w[:, None]).T @ dY
-    C = (dX * w[:, None]).T @ dY
+    S = w * (dY.T @ dY)
+    C = w * (dX.T @ dY)
     return mu, 0.5 * (S + S.T), C

@@ -28,7 +28,7 @@ import scipy.linalg
 
 from adf_vio.gaussian.cubature import BatchFn, moment_match
 from adf_vio.gaussian.jacobian import numerical_jacobian
-from adf_vio.gaussian.linalg import cholesky_psd, symmetrize
+from adf_vio.gaussian.linalg import cho_solve, cholesky_psd, symmetrize
 
 Array = npt.NDArray[np.float64]
 
@@ -83,9 +83,8 @@ def _as_mat(P: Array, n: int, name: str) -> Array:
 def _gain(m: Array, v: Array, S: Array, C: Array) -> tuple[Array, Array, float]:
     """Kalman gain, posterior mean, innovation and NIS from the moments, by one Cholesky."""
     L = cholesky_psd(S, 'innovation covariance S')
-    K: Array = scipy.linalg.cho_solve((L, True), C.T, check_finite=False).T
-    z = scipy.linalg.solve_triangular(L, v, lower=True, check_finite=False)
-    return K, m + K @ v, float(z @ z)
+    K: Array = cho_solve(L, C.T).T
+    return K, m + K @ v, float(v @ cho_solve(L, v))
 
 
 def ukf_predict(f: NoiseFn, m: Array, P: Array, Q: Array) -> tuple[Array, Array]:
@@ -359,18 +358,19 @@ def ukf_predict_block(f: NoiseFn, m: Array, P: Array, Q: Array, idx: Index) -> t
     Q = _as_mat(Q, s, 'ukf_predict_block: Q')
     na = a.size
     P_aa = P[np.ix_(a, a)]
+    L = cholesky_psd(P_aa, 'ukf_predict_block: P_aa')
     m_aug = np.concatenate([m[a], np.zeros(s)])
-    P_aug = scipy.linalg.block_diag(P_aa, Q)
+    L_aug = scipy.linalg.block_diag(L, cholesky_psd(Q, 'ukf_predict_block: Q'))
 
     def g(Xa: Array) -> Array:
         return np.asarray(f(Xa[:, :na], Xa[:, na:]), dtype=np.float64)
 
-    mu, S, C = moment_match(g, m_aug, P_aug, 'ukf_predict_block: blkdiag(P_aa, Q)')
+    P_aug = scipy.linalg.block_diag(P_aa, Q)
+    mu, S, C = moment_match(g, m_aug, P_aug, 'ukf_predict_block: blkdiag(P_aa, Q)', chol=L_aug)
     if mu.shape[0] != na:
         msg = f'ukf_predict_block: f must keep the block size {na}, returned {mu.shape[0]}'
         raise ValueError(msg)
-    L = cholesky_psd(P_aa, 'ukf_predict_block: P_aa')
-    A: Array = scipy.linalg.cho_solve((L, True), C[:na], check_finite=False).T
+    A: Array = cho_solve(L, C[:na]).T
     return _block_apply(m, P, a, (mu, S, A))
 
 
@@ -443,11 +443,11 @@ def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
     """
     m, P, a = _block(m, P, idx, 'ukf_update_block: P')
     y = _as_vec(y)
-    P_aa = P[np.ix_(a, a)]
-    mu, S0, C_a = moment_match(h, m[a], P_aa, 'ukf_update_block: P_aa')
+    P_a = P[:, a]
+    L = cholesky_psd(P_a[a], 'ukf_update_block: P_aa')
+    mu, S0, C_a = moment_match(h, m[a], P_a[a], 'ukf_update_block: P_aa', chol=L)
     S = symmetrize(S0 + _as_mat(R, mu.shape[0], 'ukf_update_block: R'))
-    L = cholesky_psd(P_aa, 'ukf_update_block: P_aa')
-    C = P[:, a] @ scipy.linalg.cho_solve((L, True), C_a, check_finite=False)
+    C = P_a @ cho_solve(L, C_a)
     v = y - mu
     K, m_new, nis = _gain(m, v, S, C)
     P_new = symmetrize(P - K @ S @ K.T)

@@ -10,7 +10,7 @@ import logging
 
 import numpy as np
 import numpy.typing as npt
-import scipy.linalg
+from scipy.linalg.lapack import dpotrs as _potrs
 from scipy.stats import chi2
 
 from adf_vio.errors import NumericalError
@@ -101,8 +101,24 @@ def psd_solve(A: Array, B: Array, name: str = 'matrix') -> Array:
     Raises:
         NumericalError: ``A`` is not positive definite (see :func:`cholesky_psd`).
     """
-    L = cholesky_psd(A, name)
-    out: Array = scipy.linalg.cho_solve((L, True), B, check_finite=False)
+    return cho_solve(cholesky_psd(A, name), B)
+
+
+def cho_solve(L: Array, B: Array) -> Array:
+    """Solve ``(L L^T) X = B`` given the lower Cholesky factor ``L`` (LAPACK ``dpotrs``).
+
+    Args:
+        L: Lower-triangular factor, shape (n, n).
+        B: Right-hand side, shape (n,) or (n, k).
+
+    Returns:
+        ``X``, same shape as ``B``.
+    """
+    X, info = _potrs(L, B, lower=1)
+    if info != 0:  # pragma: no cover - only for malformed arguments
+        msg = f'cho_solve: LAPACK dpotrs failed with info={info}'
+        raise NumericalError(msg)
+    out: Array = X
     return out
 
 
