@@ -154,13 +154,16 @@ def test_bag_messages_carry_header_stamps_frame_ids_and_imu_covariances(tmp_path
 
 def test_a_ros1_bag_converted_by_rosbags_convert_reads_the_same(tmp_path: Path) -> None:
     items, gt = synthetic_stream()
-    bag = write_dataset('ros1', tmp_path, default_calibration())
-    dst = tmp_path / 'converted'
+    base = default_calibration()
+    cal = Calibration(base.cam0, base.cam1, type(base.imu)(1e-3, 2e-4, 3e-2, 4e-3))
+    bag = write_dataset('ros1', tmp_path, cal)
+    dst = tmp_path / 'seq'  # the README's workflow: --src seq.bag --dst seq
     cli = Path(sys.executable).with_name('rosbags-convert')
     cmd = [str(cli), '--src', str(bag), '--dst', str(dst)]
     subprocess.run(cmd, check=True, capture_output=True, timeout=60)
     assert (dst / 'metadata.yaml').is_file()
-    ds = open_dataset(dst, calibration=bag.with_suffix('') / 'calibration.yaml')
+    ds = open_dataset(dst)
+    assert ds.calibration.imu.gyro_noise_density == 1e-3  # seq.calibration.yaml, found
     assert_same_stream(list(ds.stream()), items)
     assert_same_trajectory(ds.groundtruth, gt)
 

@@ -218,7 +218,8 @@ class BagDataset(Dataset):
                 gt_msgs = self._read_groundtruth(reader, conns, path)
         finally:
             reader.close()
-        candidates = [path, path.parent] if path.is_dir() else [path.with_suffix(''), path.parent]
+        sidecar = path.parent / f'{path.stem if path.is_file() else path.name}.calibration.yaml'
+        candidates = [path, sidecar, path.parent] if path.is_dir() else [sidecar, path.parent]
         cal = resolve_calibration(calibration, candidates, path)
         super().__init__(path, path.stem if path.is_file() else path.name, cal)
         self._gt = self._gt_from_msgs(gt_msgs, path)
@@ -368,8 +369,9 @@ class BagWriter:
     ``sigma^2 = density^2 * rate_hz``), the ground truth as nav_msgs/Odometry (frame
     ``world``, child ``body``, twist in the body frame). The receive time of each message is
     its header stamp. When a calibration is given, it is saved next to the bag
-    (``<bag>/calibration.yaml`` for ROS 2, ``<name>/calibration.yaml`` beside a ROS 1
-    ``<name>.bag``), where :func:`adf_vio.io.open_dataset` finds it.
+    (``<bag>/calibration.yaml`` for ROS 2, ``<name>.calibration.yaml`` beside a ROS 1
+    ``<name>.bag``, which also serves the ``<name>/`` folder that ``rosbags-convert --src
+    <name>.bag --dst <name>`` makes), where :func:`adf_vio.io.open_dataset` finds it.
     """
 
     def __init__(
@@ -578,8 +580,12 @@ class BagWriter:
         self._writer.close()
         self._writer = None
         if self.calibration is not None:
-            folder = self.path.with_suffix('') if self.ros1 else self.path
-            save_calibration_yaml(folder / 'calibration.yaml', self.calibration)
+            dst = (
+                self.path.with_suffix('.calibration.yaml')
+                if self.ros1
+                else self.path / 'calibration.yaml'
+            )
+            save_calibration_yaml(dst, self.calibration)
 
     def __enter__(self) -> BagWriter:
         self.open()

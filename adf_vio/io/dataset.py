@@ -205,8 +205,9 @@ def resolve_calibration(
     Args:
         calibration: A :class:`Calibration`, a path to a calibration YAML or sensor.yaml
             folder, or None to search ``candidates``.
-        candidates: Folders to search, in order, for ``calibration.yaml`` or
-            ``cam0/``, ``cam1/``, ``imu0/`` sensor.yaml files (also under ``mav0/``).
+        candidates: Calibration YAML files, or folders to search for ``calibration.yaml``
+            or ``cam0/``, ``cam1/``, ``imu0/`` sensor.yaml files (also under ``mav0/``); the
+            first that exists is used.
         source: The dataset path (for the log message).
 
     Returns:
@@ -220,6 +221,9 @@ def resolve_calibration(
     if calibration is not None:
         return load_calibration(calibration)
     for folder in candidates:
+        if folder.is_file():
+            _log.info('%s: calibration from %s', source, folder)
+            return load_calibration(folder)
         if (folder / 'calibration.yaml').is_file():
             _log.info('%s: calibration from %s', source, folder / 'calibration.yaml')
             return load_calibration(folder / 'calibration.yaml')
