@@ -232,3 +232,14 @@ def test_bag_topics_can_be_renamed(tmp_path: Path) -> None:
         write_all(w, items)
     ds = open_dataset(path, calibration=default_calibration(), **topics)
     assert_same_stream(list(ds.stream()), items)
+
+
+def test_a_bag_can_be_given_by_its_storage_file(tmp_path: Path) -> None:
+    path = write_dataset('sqlite3', tmp_path, default_calibration())
+    db3 = next(path.glob('*.db3'))
+    assert open_dataset(db3).counts == open_dataset(path).counts
+
+
+def test_the_io_package_does_not_import_rclpy() -> None:
+    code = 'import sys, adf_vio.io; adf_vio.io.open_dataset; assert "rclpy" not in sys.modules'
+    subprocess.run([sys.executable, '-c', code], check=True, timeout=60)
