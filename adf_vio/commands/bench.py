@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 HELP = 'run EKF and moment-matching configurations on sequences; write the ATE table'
 
@@ -64,6 +65,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--figures', metavar='DIR', help='also write the bench_*.png plots here (docs/figures)'
     )
+    study = parser.add_argument_group('robustness study (instead of the table)')
+    study.add_argument(
+        '--robustness',
+        action='store_true',
+        help='sweep track swaps and IMU noise inflation (configs default ekf-ekf ukf-ekf); '
+        'writes DIR/robustness.md, robustness.csv and bench_robustness_*.png',
+    )
+    study.add_argument(
+        '--swap-levels',
+        type=float,
+        nargs='+',
+        default=[0.0, 0.05, 0.10, 0.15],
+        help='proportions of swapped feature associations (default 0 0.05 0.1 0.15)',
+    )
+    study.add_argument(
+        '--imu-levels',
+        type=float,
+        nargs='+',
+        default=[1.0, 2.0, 4.0, 8.0],
+        help='IMU noise density factors (default 1 2 4 8)',
+    )
+    study.add_argument('--seeds', type=int, default=3, help='repetitions per level (default 3)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,15 +94,20 @@ def run(args: argparse.Namespace) -> int:
     import logging
 
     from adf_vio.errors import ConfigError
-    from adf_vio.eval.bench import DEFAULT_CONFIGS, BenchConfig, run_tasks, tasks_for, write_report
+    from adf_vio.eval.bench import (
+        DEFAULT_CONFIGS,
+        BenchConfig,
+        run_tasks,
+        tasks_for,
+        write_report,
+    )
     from adf_vio.eval.divergence import DivergenceCriteria
     from adf_vio.eval.table import format_markdown
 
     log = logging.getLogger(__name__)
     out = Path(args.out)
-    configs = (
-        [BenchConfig.parse(c) for c in args.configs] if args.configs else list(DEFAULT_CONFIGS)
-    )
+    default = ('ekf-ekf', 'ukf-ekf') if args.robustness else [c.name for c in DEFAULT_CONFIGS]
+    configs = [BenchConfig.parse(c) for c in (args.configs or default)]
     if len({c.name for c in configs}) != len(configs):
         msg = f'--configs lists a configuration twice: {" ".join(c.name for c in configs)}'
         raise ConfigError(msg)
@@ -96,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     criteria = DivergenceCriteria(
         max_ate_m=args.max_ate, max_position_std_m=args.max_std, resets_diverge=not args.resets_ok
     )
+    if args.robustness:
+        return _robustness(args, sources, configs, criteria, out)
     tasks = tasks_for(
         sources, configs, options_path=args.config, criteria=criteria, out_dir=str(out)
     )
@@ -145,3 +175,47 @@ def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
         delayed(generate)(s, root / s.name, gt_dir, False) for s in specs
     )
     return done
+
+
+def _robustness(
+    args: argparse.Namespace,
+    sources: list[str],
+    configs: list[Any],
+    criteria: Any,
+    out: Path,
+) -> int:
+    """Run the robustness sweeps; write and print their summary."""
+    import csv
+    import dataclasses
+
+    from adf_vio.errors import ConfigError
+    from adf_vio.eval.bench import run_tasks, write_runs
+    from adf_vio.eval.robustness import format_study, plot_study, study_tasks, summarise
+
+    if args.seeds < 1:
+        msg = f'--seeds must be >= 1, got {args.seeds}'
+        raise ConfigError(msg)
+    tasks = study_tasks(
+        sources,
+        configs,
+        swap_levels=args.swap_levels,
+        imu_levels=args.imu_levels,
+        seeds=args.seeds,
+        options_path=args.config,
+        criteria=criteria,
+    )
+    records = run_tasks(tasks, n_jobs=args.jobs, backend=args.backend, address=args.address)
+    points = summarise(records)
+    out.mkdir(parents=True, exist_ok=True)
+    write_runs(records, out / 'robustness_runs')
+    text = format_study(points)
+    (out / 'robustness.md').write_text(text)
+    with (out / 'robustness.csv').open('w', newline='') as f:
+        rows = [dataclasses.asdict(p) for p in points]
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ['sweep'])
+        writer.writeheader()
+        writer.writerows(rows)
+    for folder in [out] + ([Path(args.figures)] if args.figures else []):
+        plot_study(points, folder)
+    print(text, end='')
+    return 0
