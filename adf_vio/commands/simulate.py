@@ -1,4 +1,17 @@
-"""``adf-vio simulate``: generate a synthetic EuRoC-like sequence (ASL folder + bag)."""
+"""``adf-vio simulate``: generate a synthetic EuRoC-like sequence (ASL folder + bag).
+
+Writes into ``--out DIR``:
+
+- ``DIR/mav0``: EuRoC ASL folder (cam0, cam1 PNGs and CSVs, imu0, sensor.yaml files,
+  ``state_groundtruth_estimate0/data.csv`` with the body ground truth at 200 Hz);
+- ``DIR/<name>_bag``: a ROS 2 bag (sqlite3, or mcap with ``--storage mcap``) with
+  ``/cam0/image_raw``, ``/cam1/image_raw`` (sensor_msgs/Image mono8), ``/imu0``
+  (sensor_msgs/Imu) and the ground truth (nav_msgs/Odometry); ``--ros1`` writes
+  ``DIR/<name>.bag`` instead, ``--no-bag`` none;
+- ``DIR/truth.npz``: the true scene (room, boxes), camera poses per frame and IMU biases.
+
+``<name>`` is the trajectory file's stem, or ``procedural`` for the built-in flight.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +22,122 @@ HELP = 'generate a synthetic EuRoC-like stereo-inertial sequence (ASL folder + b
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
+    parser.add_argument('--out', required=True, help='output folder (created)')
+    parser.add_argument(
+        '--trajectory',
+        help='ground-truth trajectory to follow (TUM .txt or EuRoC state .csv); '
+        'default: a built-in procedural drone flight',
+    )
+    parser.add_argument(
+        '--start', type=float, default=0.0, help="window start after the trajectory's start [s]"
+    )
+    parser.add_argument('--duration', type=float, default=30.0, help='window length [s]')
+    parser.add_argument('--seed', type=int, default=0, help='seed of noise, scene and flight')
+    parser.add_argument(
+        '--calibration', help='calibration YAML or EuRoC mav0 folder (default: packaged EuRoC)'
+    )
+    parser.add_argument('--storage', choices=['sqlite3', 'mcap'], default='sqlite3')
+    parser.add_argument('--ros1', action='store_true', help='write a ROS 1 .bag instead')
+    parser.add_argument('--no-bag', action='store_true', help='write only the ASL folder')
+    parser.add_argument(
+        '--no-imu-noise', action='store_true', help='exact IMU (no white noise, no bias walk)'
+    )
+    parser.add_argument(
+        '--noise', type=float, default=0.0, help='image noise standard deviation [grey levels]'
+    )
+    parser.add_argument(
+        '--exposure', type=float, default=0.0, help='exposure change amplitude (0.3: +-30%%)'
+    )
+    parser.add_argument('--blur', type=float, default=0.0, help='motion blur exposure time [s]')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing DIR/mav0')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Not built yet: see issue 4."""
+    """Generate and write the sequence."""
     import logging
+    import sys
+    import time
+    from pathlib import Path
 
-    logging.getLogger(__name__).error('adf-vio simulate is not built yet (issue 4)')
-    return 2
+    from tqdm import tqdm
+
+    from adf_vio.errors import ConfigError
+    from adf_vio.io import AslWriter, BagWriter, ImuSample, load_calibration
+    from adf_vio.sim.render import Photometric
+    from adf_vio.sim.sequence import make_sequence
+
+    log = logging.getLogger(__name__)
+    if args.duration <= 0.0 or args.start < 0.0:
+        msg = f'--start must be >= 0 and --duration > 0 (got {args.start:g}, {args.duration:g})'
+        raise ConfigError(msg)
+    if min(args.noise, args.exposure, args.blur) < 0.0:
+        msg = '--noise, --exposure and --blur must be >= 0'
+        raise ConfigError(msg)
+    if args.exposure >= 1.0:
+        msg = f'--exposure must be below 1 (got {args.exposure:g})'
+        raise ConfigError(msg)
+    calibration = load_calibration(args.calibration) if args.calibration else None
+    t_start = time.perf_counter()
+    seq = make_sequence(
+        args.trajectory,
+        start=args.start,
+        duration=args.duration,
+        seed=args.seed,
+        calibration=calibration,
+        imu_noise=not args.no_imu_noise,
+        photometric=Photometric(noise=args.noise, exposure=args.exposure, blur=args.blur),
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    bag_path: Path | None = None
+    if not args.no_bag:
+        bag_path = out / (f'{seq.name}.bag' if args.ros1 else f'{seq.name}_bag')
+    bag = (
+        BagWriter(bag_path, storage=args.storage, ros1=args.ros1, calibration=seq.calibration)
+        if bag_path is not None
+        else None
+    )
+    groundtruth = seq.groundtruth()
+    n_frames = int(seq.frame_stamps_ns.shape[0])
+    with AslWriter(out, seq.calibration, overwrite=args.overwrite) as asl:
+        if bag is not None:
+            bag.open()
+        try:
+            bar = tqdm(
+                total=n_frames,
+                unit='frame',
+                desc='simulate',
+                file=sys.stderr,
+                disable=None,
+                dynamic_ncols=True,
+            )
+            for item in seq.stream():
+                if isinstance(item, ImuSample):
+                    asl.write_imu(item)
+                    if bag is not None:
+                        bag.write_imu(item)
+                else:
+                    asl.write_stereo(item)
+                    if bag is not None:
+                        bag.write_stereo(item)
+                    bar.update(1)
+            bar.close()
+            asl.write_groundtruth(groundtruth)
+            if bag is not None:
+                bag.write_groundtruth(groundtruth)
+        finally:
+            if bag is not None:
+                bag.close()
+    seq.save_truth(out / 'truth.npz')
+    elapsed = time.perf_counter() - t_start
+    log.info('wrote %s in %.1f s', out, elapsed)
+    print(f'ASL folder:   {out / "mav0"}')
+    if bag_path is not None:
+        print(f'bag:          {bag_path}')
+    print(f'truth:        {out / "truth.npz"}')
+    print(
+        f'{n_frames} stereo pairs, {seq.imu_stamps_ns.shape[0]} IMU samples, '
+        f'{len(groundtruth)} ground-truth poses over {seq.duration:.2f} s; '
+        f'{seq.scene.n_boxes} boxes; {elapsed:.1f} s ({elapsed / max(n_frames, 1):.3f} s/frame)'
+    )
+    return 0

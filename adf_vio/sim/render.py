@@ -32,6 +32,8 @@ TEXEL = 0.01
 """Texel size on the surfaces [m] (a texture spans 20.48 m before it repeats)."""
 LEVELS = 7
 """Pyramid levels of each texture."""
+DETAIL_TEXEL = 0.0025
+"""Texel size of the fine detail texture multiplied onto every surface [m]."""
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,20 @@ class _CameraTables:
     vignette: NDArray[np.float32]  # (N,)
 
 
+_TABLE_CACHE: dict[tuple[float, ...], _CameraTables] = {}
+
+
 def _camera_tables(camera: CameraCalibration) -> _CameraTables:
+    """Per-pixel rays and footprints of a camera (cached by its intrinsics and distortion)."""
+    key = (camera.width, camera.height, *camera.intrinsics, *camera.distortion)
+    if key not in _TABLE_CACHE:
+        if len(_TABLE_CACHE) > 4:
+            _TABLE_CACHE.clear()
+        _TABLE_CACHE[key] = _make_camera_tables(camera)
+    return _TABLE_CACHE[key]
+
+
+def _make_camera_tables(camera: CameraCalibration) -> _CameraTables:
     rays = pixel_rays(camera)
     du = np.linalg.norm(np.gradient(rays, axis=1), axis=2)
     dv = np.linalg.norm(np.gradient(rays, axis=0), axis=2)
@@ -93,18 +108,22 @@ class StereoRenderer:
         self.calibration = calibration
         self.faces = scene.faces()
         self.pyramids = textures(scene.seed)
+        self.detail = detail_texture(scene.seed)
         self._tables = [_camera_tables(calibration.cam0), _camera_tables(calibration.cam1)]
         self._corners = [scene.box_corners(i) for i in range(scene.n_boxes)]
 
-    def render_radiance(self, T_WC: FloatArray, cam_index: int) -> NDArray[np.float32]:
-        """Render one camera: linear brightness in [0, 1] before gain and noise.
+    def cast(
+        self, T_WC: FloatArray, cam_index: int
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]:
+        """Ray-cast every pixel of one camera: nearest hit distance and face.
 
         Args:
             T_WC: Camera-to-world pose, shape (4, 4).
             cam_index: 0 (left, cam0) or 1 (right, cam1).
 
         Returns:
-            Image, shape (height, width), float32.
+            (world ray directions, shape (3, N); distance along each ray [m], shape (N,);
+            face index into :attr:`faces`, shape (N,)), N = height * width, row-major.
         """
         cam = self.calibration.cam0 if cam_index == 0 else self.calibration.cam1
         tab = self._tables[cam_index]
@@ -126,7 +145,36 @@ class StereoRenderer:
             m = (xn >= x0) & (xn <= x1) & (yn >= y0) & (yn <= y1)
             idx = np.flatnonzero(m) + s0
             _box_hit(o, dirs, self.scene, i, idx, t, face)
-        img = self._shade(o, dirs, t, face, tab)
+        return dirs, np.asarray(t, dtype=np.float32), face
+
+    def depth(self, T_WC: FloatArray, cam_index: int) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Distance along each pixel's ray to the nearest surface and its face index.
+
+        Args:
+            T_WC: Camera-to-world pose, shape (4, 4).
+            cam_index: 0 (left, cam0) or 1 (right, cam1).
+
+        Returns:
+            (distance [m], shape (H, W); face index, shape (H, W)).
+        """
+        cam = self.calibration.cam0 if cam_index == 0 else self.calibration.cam1
+        _, t, face = self.cast(T_WC, cam_index)
+        shape = (cam.height, cam.width)
+        return np.asarray(t, dtype=np.float64).reshape(shape), face.reshape(shape)
+
+    def render_radiance(self, T_WC: FloatArray, cam_index: int) -> NDArray[np.float32]:
+        """Render one camera: linear brightness in [0, 1] before gain and noise.
+
+        Args:
+            T_WC: Camera-to-world pose, shape (4, 4).
+            cam_index: 0 (left, cam0) or 1 (right, cam1).
+
+        Returns:
+            Image, shape (height, width), float32.
+        """
+        cam = self.calibration.cam0 if cam_index == 0 else self.calibration.cam1
+        dirs, t, face = self.cast(T_WC, cam_index)
+        img = self._shade(T_WC[:3, 3].astype(np.float64), dirs, t, face, self._tables[cam_index])
         return img.reshape(cam.height, cam.width)
 
     def _shade(
@@ -160,6 +208,9 @@ class StereoRenderer:
                 continue
             idx = order[starts[k] : starts[k + 1]]
             albedo[idx] = _sample(self.pyramids[k], u[idx], v[idx], level[idx])
+        detail_level = np.clip(level + np.float32(np.log2(TEXEL / DETAIL_TEXEL)), 0.0, None)
+        detail_level = np.minimum(detail_level, np.float32(len(self.detail) - 1))
+        albedo *= _sample(self.detail, u + v * 0.37, v - u * 0.29, detail_level, DETAIL_TEXEL)
         return np.asarray(albedo * F.shade.astype(np.float32)[face] * tab.vignette)
 
 
@@ -194,34 +245,63 @@ def _clipped_rect(pc: FloatArray) -> tuple[float, float, float, float] | None:
 
 
 def _sample(
-    pyramid: list[NDArray[np.float32]], u: FloatArray, v: FloatArray, level: FloatArray
+    pyramid: list[NDArray[np.float32]],
+    u: NDArray[np.floating],
+    v: NDArray[np.floating],
+    level: NDArray[np.floating],
+    texel: float = TEXEL,
 ) -> NDArray[np.float32]:
-    """Trilinear (mipmap) sample of a texture pyramid at surface coordinates (u, v) [m]."""
+    """Trilinear (mipmap) sample of a texture pyramid at surface coordinates (u, v).
+
+    Pixel i blends levels floor(level_i) and floor(level_i) + 1 with weights 1 - w and w,
+    w = level_i - floor(level_i); each level is sampled bilinearly (cv2.remap, wrapping).
+
+    Args:
+        pyramid: Texture levels, level l of side ``size / 2**l``.
+        u: Surface coordinates [m], shape (N,).
+        v: Surface coordinates [m], shape (N,).
+        level: Fractional pyramid level per sample, shape (N,), in [0, len(pyramid) - 1].
+        texel: Texel size of level 0 [m].
+
+    Returns:
+        Texture values, shape (N,).
+    """
     l0 = np.floor(level).astype(np.int64)
     w = (level - l0).astype(np.float32)
     out = np.zeros(u.shape[0], dtype=np.float32)
-    for lv, tex in enumerate(pyramid):
-        weight = np.where(l0 == lv, 1.0 - w, np.where(l0 + 1 == lv, w, 0.0))
-        sel = np.flatnonzero(weight > 0)
-        if sel.size == 0:
+    order = np.argsort(l0, kind='stable')
+    counts = np.bincount(l0, minlength=len(pyramid))
+    starts = np.r_[0, np.cumsum(counts)]
+    for lv in range(len(pyramid)):
+        if counts[lv] == 0:
             continue
-        size = tex.shape[0]
-        scale = 1.0 / (TEXEL * 2.0**lv)
-        n = sel.size
-        cols = 1024  # cv2.remap needs map sides < 32767: fold the list into rows
-        mx = np.zeros(-(-n // cols) * cols, dtype=np.float32)
-        my = np.zeros_like(mx)
-        mx[:n] = np.mod(u[sel] * scale - 0.5, size)
-        my[:n] = np.mod(v[sel] * scale - 0.5, size)
-        val = cv2.remap(
-            tex,
-            mx.reshape(-1, cols),
-            my.reshape(-1, cols),
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_WRAP,
-        )
-        out[sel] += weight[sel].astype(np.float32) * val.reshape(-1)[:n]
+        idx = order[starts[lv] : starts[lv + 1]]
+        wi = w[idx]
+        out[idx] = (1.0 - wi) * _remap(pyramid[lv], u[idx], v[idx], texel * 2.0**lv)
+        if lv + 1 < len(pyramid):
+            out[idx] += wi * _remap(pyramid[lv + 1], u[idx], v[idx], texel * 2.0 ** (lv + 1))
     return out
+
+
+def _remap(
+    tex: NDArray[np.float32], u: NDArray[np.floating], v: NDArray[np.floating], texel: float
+) -> NDArray[np.float32]:
+    """Bilinear, wrapping lookup of one texture level at (u, v) [m] with texel size [m]."""
+    n = u.shape[0]
+    size = tex.shape[0]
+    cols = 1024  # cv2.remap needs map sides < 32767: fold the list into rows
+    mx = np.zeros(-(-n // cols) * cols, dtype=np.float32)
+    my = np.zeros_like(mx)
+    mx[:n] = np.mod(u / texel - 0.5, size)
+    my[:n] = np.mod(v / texel - 0.5, size)
+    val = cv2.remap(
+        tex,
+        mx.reshape(-1, cols),
+        my.reshape(-1, cols),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_WRAP,
+    )
+    return np.asarray(val.reshape(-1)[:n], dtype=np.float32)
 
 
 def finish(
@@ -238,7 +318,9 @@ def finish(
     Returns:
         mono8 image, shape (H, W).
     """
-    img = cv2.GaussianBlur(radiance, (0, 0), 0.6) * np.float32(235.0 * gain)
+    img = (np.float32(20.0) + cv2.GaussianBlur(radiance, (0, 0), 0.6) * np.float32(300.0)) * (
+        np.float32(gain)
+    )
     if noise > 0.0:
         img = img + rng.normal(0.0, noise, size=img.shape).astype(np.float32)
     return np.asarray(np.clip(np.rint(img), 0, 255), dtype=np.uint8)
@@ -259,18 +341,42 @@ def textures(seed: int) -> list[list[NDArray[np.float32]]]:
 
     Returns:
         ``N_TEXTURES`` pyramids of ``LEVELS`` float32 images, level l of side
-        ``TEXTURE_SIZE / 2**l``.
+        ``TEXTURE_SIZE / 2**l`` (half that for the box textures).
     """
     rng = np.random.default_rng(seed + 12345)
     kinds = ['wall', 'wall', 'floor', 'ceiling'] + ['box'] * (N_TEXTURES - 4)
     out = []
     for kind in kinds:
-        img = _texture(kind, rng, TEXTURE_SIZE)
+        img = _texture(kind, rng, TEXTURE_SIZE if kind != 'box' else TEXTURE_SIZE // 2)
         pyr = [np.asarray(cv2.GaussianBlur(img, (0, 0), 0.6), dtype=np.float32)]
         for _ in range(LEVELS - 1):
             pyr.append(np.asarray(cv2.pyrDown(pyr[-1]), dtype=np.float32))
         out.append(pyr)
     return out
+
+
+@functools.lru_cache(maxsize=2)
+def detail_texture(seed: int, size: int = 1024) -> list[NDArray[np.float32]]:
+    """Fine multiplicative detail (mean 1, +-25 %) as a pyramid down to a constant 1.
+
+    It gives close surfaces the fine grain real ones have, where the main textures
+    (1 cm texels) would be magnified to blur.
+
+    Args:
+        seed: Seed.
+        size: Side [texels].
+
+    Returns:
+        Pyramid levels (float32), the last one 1x1.
+    """
+    rng = np.random.default_rng(seed + 999)
+    n = _noise(rng, size, size // 3) + 0.6 * _noise(rng, size, size // 8)
+    img = np.asarray(1.0 + 0.25 * n / np.abs(n).max(), dtype=np.float32)
+    pyr = [np.asarray(cv2.GaussianBlur(img, (0, 0), 0.6), dtype=np.float32)]
+    while pyr[-1].shape[0] > 1:
+        pyr.append(np.asarray(cv2.pyrDown(pyr[-1]), dtype=np.float32))
+    pyr[-1][:] = 1.0
+    return pyr
 
 
 def _noise(rng: np.random.Generator, size: int, cells: int) -> NDArray[np.float32]:

@@ -321,8 +321,9 @@ class Scene:
                     [rng.uniform(0.15, 0.8), rng.uniform(0.15, 0.8), rng.uniform(0.15, 0.9)]
                 )
                 c = np.array([rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1]), 0.0])
-                floating = kind > 0.8
-                bottom = lo[2] + (rng.uniform(0.4, size[2] - 2 * h[2] - 0.2) if floating else 0)
+                top_room = size[2] - 2 * h[2] - 0.2
+                floating = kind > 0.8 and top_room > 0.5
+                bottom = lo[2] + (rng.uniform(0.4, top_room) if floating else 0.0)
                 c[2] = bottom + h[2]
             if c[2] + h[2] > hi[2]:
                 continue
