@@ -164,3 +164,14 @@ def test_flush_returns_everything_in_stamp_order_like_the_offline_stream() -> No
     out = [('imu' if isinstance(x, ImuSample) else 'frame', x.stamp_ns) for x in seq.flush()]
     expected = sorted(items, key=lambda it: (it[1], it[0] != 'imu'))
     assert out == expected
+
+
+def test_imu_after_the_last_frame_leaves_once_the_stream_has_been_quiet() -> None:
+    clock = FakeClock()
+    seq = Sequencer(clock=clock, imu_timeout_s=0.5, image_delay_s=0.1)
+    seq.push_imu(_imu(0))
+    seq.push_frame(_frame(0))
+    seq.push_imu(_imu(5 * MS))
+    assert _drain(seq) == [('imu', 0), ('frame', 0)]
+    clock.t = 0.6
+    assert _drain(seq) == [('imu', 5 * MS)]

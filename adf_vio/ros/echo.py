@@ -158,9 +158,16 @@ def echo(
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from adf_vio.ros.qos import message_class, publishers_reliable, sensor_qos, wait_for_topic_type
+    from adf_vio.ros.qos import (
+        ensure_dds_profile,
+        message_class,
+        publishers_reliable,
+        sensor_qos,
+        wait_for_topic_type,
+    )
 
     out = sys.stdout if out is None else out
+    ensure_dds_profile()
     rclpy.init(args=['adf_vio_echo', *ros_args])
     try:
         node = rclpy.create_node(f'adf_vio_echo_{int(time.time() * 1000) % 100000}')

@@ -40,7 +40,13 @@ from adf_vio.errors import AdfVioError, ConfigError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.ros import convert
 from adf_vio.ros.pairing import Sequencer, StereoPairer
-from adf_vio.ros.qos import describe_qos, latched_qos, publishers_description, sensor_qos
+from adf_vio.ros.qos import (
+    describe_qos,
+    ensure_dds_profile,
+    latched_qos,
+    publishers_description,
+    sensor_qos,
+)
 
 #: Node parameter name -> default (the estimator options are added from adf_vio.vio.options).
 PARAMETERS: dict[str, object] = {
@@ -438,10 +444,9 @@ class VioNode(Node):
         velocity = getattr(out, 'velocity', None)
         cov = getattr(out, 'pose_covariance', None)
         vcov = getattr(out, 'velocity_covariance', None)
+        if vcov is None:
+            vcov = self._velocity_covariance()
         gyro_bias = getattr(out, 'gyro_bias', None)
-        if gyro_bias is None and getattr(out, 'biases', None) is not None:
-            b = np.asarray(out.biases, dtype=np.float64).reshape(-1)
-            gyro_bias = b[3:6] if b.size >= 6 else None
         omega = None
         if self._last_gyro is not None:
             omega = self._last_gyro - (np.asarray(gyro_bias) if gyro_bias is not None else 0.0)
@@ -473,6 +478,15 @@ class VioNode(Node):
         if not convert.odometry_is_finite(odom):  # pragma: no cover - guarded above
             return None
         return odom
+
+    def _velocity_covariance(self) -> np.ndarray | None:
+        """The filter's 3x3 covariance of v_BinW (the Output carries only the pose block)."""
+        state = getattr(self.estimator, 'state', None)
+        if state is None:
+            return None
+        from adf_vio.vio.state import V_
+
+        return np.array(state.P[V_, V_], dtype=np.float64)
 
     def _publish_path(self, odom: Odometry) -> None:
         self._poses.append(convert.pose_stamped(odom))
@@ -519,7 +533,8 @@ class VioNode(Node):
             'timings_ms': {
                 k: round(float(v), 3) for k, v in (getattr(out, 'timings_ms', None) or {}).items()
             },
-            'resets': int(getattr(out, 'resets', 0) or 0) if out is not None else None,
+            'resets': int(getattr(self.estimator, 'reset_count', 0)),
+            'reset_reason': str(getattr(self.estimator, 'reset_reason', '')),
             'process_ms': round((time.perf_counter() - t0) * 1e3, 3),
             'queue_ms': None if arrival is None else round((now - arrival) * 1e3, 3),
             'counts': dict(self.counts),
@@ -576,15 +591,24 @@ class VioNode(Node):
         with self.lock:
             self.lock.notify_all()
         self.worker.join(timeout=5.0)
-        self.get_logger().info(
+        text = (
             f'summary: counts {json.dumps(dict(self.counts))}, '
             f'drops {json.dumps(dict(self.drops))}'
         )
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after SIGINT the context is gone and rosout with it
+            print(f'[INFO] [vio_node]: {text}', file=sys.stderr, flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error."""
+    profile = ensure_dds_profile()
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
+    if profile:
+        rclpy.logging.get_logger('vio_node').info(
+            f'Fast DDS profile {profile} (16 MB SHM segment)'
+        )
     node = None
     code = 0
     try:

@@ -8,8 +8,9 @@ items leave the :class:`Sequencer` in stamp order, IMU before a frame on equal s
   sample up to ``t`` is in), or ``imu_timeout_s`` of wall time after it arrived (IMU gap
   or no IMU stream).
 - An IMU sample at ``s`` leaves when a pending frame is later than ``s``, or when it is
-  older than the newest IMU by more than ``image_delay_s`` (no frame for ``s`` can still
-  come: camera missing or slower than that).
+  older than the newest IMU by more than ``image_delay_s`` or waited ``imu_timeout_s`` of
+  wall time (no frame for ``s`` can still come: camera missing, slower than that, or the
+  stream ended).
 - Late items (older than what already left) are dropped and counted; so are duplicates and
   overflow of the bounded buffers. A jump back in time by more than ``jump_back_s`` (a bag
   replayed in a loop) clears the buffers and is reported so that the node resets.
@@ -121,7 +122,7 @@ class Sequencer:
     jump_back_s: float = 1.0
     counts: Counter[str] = field(default_factory=Counter)
     clock: Callable[[], float] = time.monotonic
-    _imu: list[tuple[int, int, ImuSample]] = field(default_factory=list)
+    _imu: list[tuple[int, int, float, ImuSample]] = field(default_factory=list)
     _frames: list[tuple[int, float, StereoFrame]] = field(default_factory=list)
     _seq: int = 0
     _last_out_ns: int | None = None
@@ -152,7 +153,7 @@ class Sequencer:
             self.counts['imu_duplicate'] += 1
             return
         self._seq += 1
-        heapq.heappush(self._imu, (s, self._seq, sample))
+        heapq.heappush(self._imu, (s, self._seq, self.clock(), sample))
         if self._newest_imu_ns is None or s > self._newest_imu_ns:
             self._newest_imu_ns = s
 
@@ -185,7 +186,9 @@ class Sequencer:
             s = self._imu[0][0]
             ready = frame is not None and s <= frame[0]
             delay = int(self.image_delay_s * 1e9)
-            stale = self._newest_imu_ns is not None and self._newest_imu_ns - s > delay
+            stale = (self._newest_imu_ns is not None and self._newest_imu_ns - s > delay) or (
+                now - self._imu[0][2] >= self.imu_timeout_s
+            )
             if ready or (frame is None and stale) or len(self._imu) > self.max_imu:
                 return self._release_imu()
         if frame is not None:
@@ -200,7 +203,7 @@ class Sequencer:
         return None
 
     def _release_imu(self) -> ImuSample:
-        s, _, sample = heapq.heappop(self._imu)
+        s, _, _, sample = heapq.heappop(self._imu)
         self._last_imu_ns = s
         self._last_out_ns = s if self._last_out_ns is None else max(self._last_out_ns, s)
         # A frame older than this sample can no longer be processed in order.

@@ -115,3 +115,66 @@ def wait_for(node: Node, condition: Any, timeout_s: float, spin: bool = True) ->
         else:
             time.sleep(0.05)
     return True
+
+
+FASTDDS_PROFILE = """\
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Written by adf_vio: Fast DDS with a 16 MB shared-memory segment (default 512 kB). -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>adf_vio_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>adf_vio_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="adf_vio_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>adf_vio_shm</transport_id>
+        <transport_id>adf_vio_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+_PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def ensure_dds_profile() -> str | None:
+    """Give this process a Fast DDS profile with a 16 MB shared-memory segment.
+
+    Fast DDS's default 512 kB segment holds one 752x480 image: a stereo pair plus IMU
+    messages overflow it, and the overflowing samples wait for reliable repair (IMU delayed by
+    hundreds of ms, some lost). Applied only when the user set no profile
+    (``FASTRTPS_DEFAULT_PROFILES_FILE`` / ``FASTDDS_DEFAULT_PROFILES_FILE``), the RMW is Fast
+    DDS (or unset) and ``ADF_VIO_NO_DDS_PROFILE`` is not set. Call it before ``rclpy.init``.
+
+    Returns:
+        The profile path when applied, else None.
+    """
+    import os
+    import tempfile
+    from pathlib import Path
+
+    env = os.environ
+    if env.get('ADF_VIO_NO_DDS_PROFILE') or any(env.get(v) for v in _PROFILE_VARS):
+        return None
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    path = Path(tempfile.gettempdir()) / f'adf_vio_fastdds_{os.getuid()}.xml'
+    try:
+        if not path.is_file() or path.read_text() != FASTDDS_PROFILE:
+            tmp = path.with_suffix(f'.{os.getpid()}.tmp')
+            tmp.write_text(FASTDDS_PROFILE)
+            tmp.replace(path)
+    except OSError:
+        return None
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return str(path)

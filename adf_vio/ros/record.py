@@ -51,7 +51,7 @@ def record(
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from adf_vio.ros.qos import message_class, publishers_reliable, sensor_qos
+    from adf_vio.ros.qos import ensure_dds_profile, message_class, publishers_reliable, sensor_qos
 
     out = Path(out)
     if out.exists():
@@ -62,6 +62,7 @@ def record(
         raise DataError(msg)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     counts: Counter[str] = Counter()
+    ensure_dds_profile()
     rclpy.init(args=['adf_vio_record', *ros_args])
     writer: Any = None
     try:

@@ -170,8 +170,11 @@ class Replayer:
         """Wait up to ``wait_s`` until every publisher is matched (and, in lockstep, the node)."""
         deadline = time.monotonic() + self.o.wait_s
 
+        sensors = [t for t, typ in self.types.items() if typ in (IMU_TYPE, IMAGE_TYPE)]
+        needed = sensors if self.o.lockstep and sensors else list(self.pubs)
+
         def unmatched() -> list[str]:
-            out = [t for t, p in self.pubs.items() if p.get_subscription_count() == 0]
+            out = [t for t in needed if self.pubs[t].get_subscription_count() == 0]
             if self.o.lockstep and not self.node.get_publishers_info_by_topic(self.o.status_topic):
                 out.append(f'{self.o.status_topic} (publisher)')
             return out
@@ -384,6 +387,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.basicConfig(level=logging.INFO, format='[bag_replay] %(levelname)s: %(message)s')
     own, ros_args = split_ros_args(argv[1:])
     args = build_parser().parse_args(own)
+    from adf_vio.ros.qos import ensure_dds_profile
+
+    ensure_dds_profile()
     rclpy.init(args=[argv[0], *ros_args])
     replayer = None
     code = 0
