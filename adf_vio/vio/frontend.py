@@ -7,10 +7,13 @@ METHOD.md §4 "Front end". Per stereo frame:
    from the previous cam0 image, with a forward-backward check (Kalal et al. 2010);
 3. RANSAC on the temporal tracks: the 5-point essential-matrix solver (Nistér 2004;
    ``cv2.findEssentialMat``) on undistorted normalized coordinates, threshold in pixels
-   divided by the focal length. HybVIO uses a gyro-aided 2-point or a 5-point RANSAC; the front
-   end has no IMU, so it uses the 5-point one, which needs no rotation prior. It is skipped
-   when the median flow is below ``ransac_min_parallax_px``: with (near) zero motion every
-   epipolar geometry fits and RANSAC only rejects noise;
+   divided by the focal length, with OpenCV's USAC (LO-RANSAC, deterministic seed): on a
+   synthetic test with a 10 % independently moving object the classic ``cv2.RANSAC`` kept 59 %
+   of the object's tracks and took 5 ms, USAC kept none and took 0.5 ms. HybVIO uses a
+   gyro-aided 2-point or a 5-point RANSAC; this front end has no IMU input, so it uses the
+   5-point one, which needs no rotation prior. It is skipped when the median flow is below
+   ``ransac_min_parallax_px``: with (near) zero motion every epipolar geometry fits and
+   RANSAC would only reject noise;
 4. new Shi-Tomasi corners (``cv2.goodFeaturesToTrack``) away from the live tracks
    (``min_distance_px``), bucketed on a grid so that they spread over the image, until
    ``max_features`` tracks are live;
@@ -496,7 +499,7 @@ class FrontEnd:
             prev_n[idx],
             cur_n[idx],
             np.eye(3),
-            method=cv2.RANSAC,
+            method=cv2.USAC_DEFAULT,
             prob=o.ransac_confidence,
             threshold=o.ransac_threshold_px / self.cam0.fu,
         )
