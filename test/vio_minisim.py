@@ -9,6 +9,7 @@ the filter's errors come from the estimation alone.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -176,3 +177,59 @@ class LandmarkTracker:
         right = uv1[lms] + self.sigma * self.rng.standard_normal((lms.size, 2))
         right[~ok1[lms]] = np.nan
         return Features(ids, left, right)
+
+
+@dataclass
+class MiniRun:
+    """A filter run on the mini simulation."""
+
+    outputs: list[Any]
+    estimator: Any
+    ate_rmse: float
+    nees_position: float
+    nees_orientation: float
+
+
+def run_minisim(
+    options: Any,
+    duration: float,
+    *,
+    static: float = 0.0,
+    seed: int = 1,
+    max_tracks: int = 100,
+    pixel_sigma: float = 0.5,
+) -> MiniRun:
+    """Run the estimator on projected landmarks (feed_features) and evaluate it."""
+    from adf_vio.eval.metrics import ate, pose_nees
+    from adf_vio.io.types import Trajectory
+    from adf_vio.vio.estimator import Estimator
+
+    rng = np.random.default_rng(seed)
+    calib = calibration()
+    seq = add_imu_noise(
+        trajectory(duration, static=static),
+        rng,
+        calib,
+        np.array([0.003, -0.002, 0.001]),
+        np.array([0.05, -0.03, 0.04]),
+    )
+    est = Estimator(options, calib, frontend=object())
+    trk = LandmarkTracker(calib, rng=rng, max_tracks=max_tracks, pixel_sigma=pixel_sigma)
+    outs, gt = [], []
+    for k in range(len(seq.stamps_ns)):
+        est.feed_imu(seq.imu(k))
+        if k % 10 == 0:
+            o = est.feed_features(int(seq.stamps_ns[k]), trk.frame(seq.p[k], seq.q[k]))
+            if o is not None:
+                outs.append(o)
+                gt.append(k)
+    est_t = Trajectory(
+        np.array([o.stamp_ns for o in outs]),
+        np.array([o.position for o in outs]),
+        np.array([o.orientation_wxyz for o in outs]),
+    )
+    ref_t = Trajectory(seq.stamps_ns[gt], seq.p[gt], seq.q[gt])
+    r = ate(ref_t, est_t)
+    C = np.array([o.pose_covariance for o in outs])
+    n_p, n_o = pose_nees(ref_t, est_t, C, r.alignment)
+    return MiniRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean)

@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from adf_vio.errors import ConfigError
+from adf_vio.vio.frontend import FrontEndOptions
 
 log = logging.getLogger(__name__)
 
-Scalar = bool | int | float | str
+Scalar = bool | int | float | str | tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,9 @@ class InitOptions:
         static_gyro_norm: ... and below this mean gyro norm [rad/s].
         velocity_std_static: Initial velocity std at rest [m/s] (the paper: var 1e-6).
         velocity_std_moving: Initial velocity std when moving [m/s].
-        orientation_var: Initial variance of each quaternion component [-] (the paper: 1e-3).
+        orientation_var: Initial roll/pitch variance of each quaternion component at rest [-]
+            (angle variance = 4x this). Gravity from a static window is good to ~0.5 deg.
+        orientation_var_moving: The same for a start in motion [-] (the paper: 1e-3).
         yaw_var: Extra variance of the yaw-rotating quaternion direction [-].
         gyro_bias_std: Initial gyro bias std [rad/s].
         accel_bias_std: Initial accel bias std [m/s^2].
@@ -69,7 +72,8 @@ class InitOptions:
     static_gyro_norm: float = 0.05
     velocity_std_static: float = 1e-3
     velocity_std_moving: float = 1.0
-    orientation_var: float = 1e-3
+    orientation_var: float = 2.5e-5
+    orientation_var_moving: float = 1e-3
     yaw_var: float = 1e-6
     gyro_bias_std: float = 0.01
     accel_bias_std: float = 0.1
@@ -107,6 +111,8 @@ class VisualOptions:
         triangulation_iterations: Gauss-Newton iterations of the triangulation [-].
         max_reprojection_px: Triangulated point rejected above this RMS reprojection [px].
         use_right: Use right-camera observations (stereo) [-].
+        ukf_retriangulate: In the moment-matching update, re-triangulate the point at every
+            sigma point (PIVO's X(x)) instead of keeping the mean's triangulation [-].
     """
 
     pixel_sigma: float = 1.0
@@ -117,9 +123,10 @@ class VisualOptions:
     min_depth: float = 0.2
     max_depth: float = 60.0
     min_parallax: float = 0.005
-    triangulation_iterations: int = 6
+    triangulation_iterations: int = 3
     max_reprojection_px: float = 4.0
     use_right: bool = True
+    ukf_retriangulate: bool = False
 
 
 @dataclass(frozen=True)
@@ -165,6 +172,7 @@ class Options:
         hybrid_frames: Frames of moment-matching update in hybrid mode [-].
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
+        frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
     """
 
     prediction: str = 'ukf'
@@ -177,6 +185,7 @@ class Options:
     visual: VisualOptions = field(default_factory=VisualOptions)
     zupt: ZuptOptions = field(default_factory=ZuptOptions)
     health: HealthOptions = field(default_factory=HealthOptions)
+    frontend: FrontEndOptions = field(default_factory=FrontEndOptions)
 
     def __post_init__(self) -> None:
         if self.prediction not in ('ekf', 'ukf'):
@@ -236,7 +245,13 @@ def _coerce(tp: Any, value: Any, key: str) -> Scalar:
             return float(value)
     elif tp is str and isinstance(value, str):
         return value
-    msg = f'{key}: expected {tp.__name__}, got {value!r}'
+    elif (
+        typing.get_origin(tp) is tuple
+        and isinstance(value, (list, tuple))
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
+        return tuple(float(v) for v in value)
+    msg = f'{key}: expected {getattr(tp, "__name__", str(tp))}, got {value!r}'
     raise ConfigError(msg)
 
 

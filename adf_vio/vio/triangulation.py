@@ -1,0 +1,81 @@
+"""Triangulation of a track from the trail: Gauss-Newton over all its observations.
+
+Observation ``k`` is a normalised (undistorted) image point ``y_k`` of camera pose
+``(R_k, c_k)`` (camera-to-world rotation, camera centre in the world). The point ``X``
+minimises ``sum_k |y_k - pi(R_k^T (X - c_k))|^2`` with ``pi(x, y, z) = (x / z, y / z)``,
+started from the linear midpoint solution ``sum_k (I - b_k b_k^T)(X - c_k) = 0`` (``b_k`` the
+unit bearing in the world). Vectorised over a leading batch axis so that the moment-matching
+visual update can triangulate every sigma point at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """A triangulated point (batched over B hypotheses).
+
+    Attributes:
+        point: World point, shape (B, 3) [m].
+        depths: Depth in each observing camera, shape (B, K) [m].
+        rms: RMS reprojection error, shape (B,) [normalised image units].
+        parallax: Largest angle between two observation rays, shape (B,) [rad].
+    """
+
+    point: Array
+    depths: Array
+    rms: Array
+    parallax: Array
+
+
+def _residuals(X: Array, R: Array, c: Array, y: Array) -> tuple[Array, Array, Array]:
+    # X (B, 3); R (B, K, 3, 3); c (B, K, 3); y (K, 2) -> r (B, K, 2), J (B, K, 2, 3), z (B, K)
+    Xc = np.einsum('bkji,bkj->bki', R, X[:, None, :] - c)
+    z = Xc[..., 2]
+    zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
+    proj = Xc[..., :2] / zs[..., None]
+    r = y[None] - proj
+    Jp = np.zeros((*z.shape, 2, 3))
+    Jp[..., 0, 0] = 1.0 / zs
+    Jp[..., 1, 1] = 1.0 / zs
+    Jp[..., :, 2] = -proj / zs[..., None]
+    J = np.einsum('bkij,bklj->bkil', Jp, R)  # d proj / dX = Jp R^T
+    return r, J, z
+
+
+def triangulate(R: Array, c: Array, y: Array, iterations: int = 6) -> Triangulation:
+    """Gauss-Newton triangulation of one track, batched over camera-pose hypotheses.
+
+    Args:
+        R: Camera-to-world rotations, shape (B, K, 3, 3).
+        c: Camera centres in the world, shape (B, K, 3) [m].
+        y: Normalised image points, shape (K, 2).
+        iterations: Gauss-Newton iterations (a Levenberg floor of 1e-9 keeps it defined).
+
+    Returns:
+        The :class:`Triangulation`.
+    """
+    ray = np.concatenate([y, np.ones((y.shape[0], 1))], axis=1)
+    b = np.einsum('bkij,kj->bki', R, ray)
+    b /= np.linalg.norm(b, axis=-1, keepdims=True)
+    A = np.eye(3)[None, None] - b[..., :, None] * b[..., None, :]
+    lhs = A.sum(axis=1) + 1e-9 * np.eye(3)
+    rhs = np.einsum('bkij,bkj->bi', A, c)
+    X = np.linalg.solve(lhs, rhs[..., None])[..., 0]
+    for _ in range(iterations):
+        r, J, _ = _residuals(X, R, c, y)
+        H = np.einsum('bkia,bkic->bac', J, J) + 1e-9 * np.eye(3)
+        gvec = np.einsum('bkia,bki->ba', J, r)
+        X = X + np.linalg.solve(H, gvec[..., None])[..., 0]
+    r, _, z = _residuals(X, R, c, y)
+    rms = np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=-1))
+    cosang = np.einsum('bki,bli->bkl', b, b)
+    parallax = np.arccos(np.clip(cosang.min(axis=(1, 2)), -1.0, 1.0))
+    return Triangulation(X, z, rms, parallax)

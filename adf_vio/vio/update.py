@@ -1,0 +1,320 @@
+"""Visual update of one track: triangulation from the trail, MSCKF null space, EKF or ADF.
+
+A track has observations ``y_k`` (normalised image points, left and, where matched, right
+camera) at frames held in trail slots ``j_k``. With the body pose of slot ``j``
+``(p_j, q_j)`` and the camera extrinsics ``(R_BC, p_BC)`` (cam-to-body)::
+
+    X_c = R_BC^T (R(q_j)^T (X - p_j) - p_BC),   y_k = pi(X_c) + r_k,   r_k ~ N(0, s^2 I)
+
+``X`` is triangulated (Gauss-Newton, :mod:`adf_vio.vio.triangulation`) from the trail means.
+Linearising, ``y - pi(X^, x^) = H_x dx + H_f dX + r``; the point is removed by projecting
+on the left null space ``A`` of ``H_f`` (``A^T H_f = 0``, ``A^T A = I``; Mourikis and
+Roumeliotis 2007, eqs. 23-24)::
+
+    r_0 = A^T (y - pi(X^, x^)) = A^T H_x dx + A^T r,    dim 2K - 3
+
+To first order this is the same measurement as HybVIO/PIVO's, where ``X(x)`` is the
+triangulation as a function of the poses (Solin et al. 2018): differentiating the
+Gauss-Newton optimality condition gives ``dX/dx = -(H_f^T H_f)^-1 H_f^T H_x``, so PIVO's
+residual Jacobian is ``(I - H_f (H_f^T H_f)^-1 H_f^T) H_x = A A^T H_x``, the same subspace,
+with the innovation ``r`` already lying in it. The null-space form is chosen for its exact
+dof (2K - 3) in the chi-square gate and its smaller measurement.
+
+- ``ekf``: ``h(x) = A^T pi(X^; poses(x))`` linearised (the EKF update, METHOD.md §2).
+- ``ukf``: moment matching of ``h(x) = A^T pi(X^; poses(x))`` over the marginal of the
+  involved slots, with exact cross terms (:func:`adf_vio.gaussian.ukf_update_block`). With
+  ``ukf_retriangulate`` the point is re-triangulated at every sigma point instead
+  (``X(x)``, PIVO's measurement function); measured worse on the mini simulation (4 s,
+  two seeds: RMS ATE 0.030 / 0.022 m against 0.012 / 0.012 m with the fixed point, which
+  equals the EKF update there), so it is off by default.
+
+Each track is one update, gated by the chi-square test on its NIS (``chi2_prob``).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import scipy.linalg
+
+from adf_vio.errors import NumericalError
+from adf_vio.gaussian import chi2_threshold, cho_solve, cholesky_psd, ukf_update_block
+from adf_vio.geometry.quaternion import d_rotate_inv_dq, quat_to_rot
+from adf_vio.io.types import Calibration
+from adf_vio.vio.options import VisualOptions
+from adf_vio.vio.state import D_IMU, D_SLOT, FilterState
+from adf_vio.vio.triangulation import triangulate
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Rig:
+    """Stereo extrinsics: cam-to-body rotations (2, 3, 3) and positions (2, 3) [m]."""
+
+    R_BC: Array
+    p_BC: Array
+    focal: float
+
+    @staticmethod
+    def from_calibration(calib: Calibration) -> Rig:
+        """Extrinsics from ``T_BS`` of cam0 and cam1, and the mean focal length [px]."""
+        R = np.stack([calib.cam0.T_BS[:3, :3], calib.cam1.T_BS[:3, :3]])
+        p = np.stack([calib.cam0.T_BS[:3, 3], calib.cam1.T_BS[:3, 3]])
+        f = float(np.mean(calib.cam0.intrinsics[:2]))
+        return Rig(R.astype(np.float64), p.astype(np.float64), f)
+
+
+@dataclass
+class Track:
+    """A feature track: per observation the frame index and the left / right points."""
+
+    frames: list[int]
+    left: list[Array]
+    right: list[Array]
+
+
+@dataclass(frozen=True)
+class TrackMeasurement:
+    """A linearised, null-space-projected track measurement.
+
+    Attributes:
+        slots: Trail slots observing it, shape (J,).
+        obs_slot: Slot of each observation, shape (K,); obs_cam: camera 0/1, shape (K,).
+        y: Observations, shape (K, 2).
+        point: Triangulated point, shape (3,) [m].
+        A: Null-space basis, shape (2K, 2K - 3).
+        r0: Projected residual, shape (2K - 3,).
+        H0: Projected Jacobian on the slots' state indices ``cols``, shape (2K - 3, 7J).
+        cols: State indices of the slots, shape (7J,).
+    """
+
+    slots: npt.NDArray[np.intp]
+    obs_slot: npt.NDArray[np.intp]
+    obs_cam: npt.NDArray[np.intp]
+    y: Array
+    point: Array
+    A: Array
+    r0: Array
+    H0: Array
+    cols: npt.NDArray[np.intp]
+
+
+def _camera_poses(p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig) -> tuple[Array, Array]:
+    """Camera-to-world rotations (..., K, 3, 3) and centres (..., K, 3) of body poses."""
+    Rb = quat_to_rot(q) / np.sum(q * q, axis=-1)[..., None, None]
+    R = Rb @ rig.R_BC[cams]
+    c = p + np.einsum('...ij,...j->...i', Rb, rig.p_BC[cams])
+    return R, c
+
+
+def observation_table(
+    track: Track, state: FilterState, use_right: bool
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], Array] | None:
+    """The (slot, camera, point) of each observation of ``track`` still in the trail."""
+    slot_of = {int(f): j for j, f in enumerate(state.slot_frame) if f >= 0}
+    slots, cams, ys = [], [], []
+    for f, yl, yr in zip(track.frames, track.left, track.right, strict=True):
+        j = slot_of.get(f)
+        if j is None:
+            continue
+        slots.append(j)
+        cams.append(0)
+        ys.append(yl)
+        if use_right and np.all(np.isfinite(yr)):
+            slots.append(j)
+            cams.append(1)
+            ys.append(yr)
+    if len(set(slots)) < 1 or len(ys) < 3:
+        return None
+    return np.array(slots, dtype=np.intp), np.array(cams, dtype=np.intp), np.array(ys)
+
+
+def linearize_track(
+    track: Track, state: FilterState, rig: Rig, opts: VisualOptions
+) -> TrackMeasurement | str:
+    """Triangulate a track and build its null-space-projected measurement.
+
+    Returns:
+        The :class:`TrackMeasurement`, or a short reason string when the track is unusable
+        (too few observations, bad depth, parallax or reprojection).
+    """
+    table = observation_table(track, state, opts.use_right)
+    if table is None:
+        return 'few'
+    obs_slot, obs_cam, y = table
+    if np.unique(obs_slot).size < min(2, opts.min_observations) and not np.any(obs_cam == 1):
+        return 'few'
+    x = state.x
+    base = D_IMU + D_SLOT * obs_slot
+    p = x[base[:, None] + np.arange(3)]
+    q = x[base[:, None] + np.arange(3, 7)]
+    R, c = _camera_poses(p, q, obs_cam, rig)
+    tri = triangulate(R[None], c[None], y, opts.triangulation_iterations)
+    X = tri.point[0]
+    depths = tri.depths[0]
+    if (
+        not np.all(np.isfinite(X))
+        or depths.min() < opts.min_depth
+        or depths.max() > opts.max_depth
+    ):
+        return 'depth'
+    if tri.parallax[0] < opts.min_parallax:
+        return 'parallax'
+    if tri.rms[0] * rig.focal > opts.max_reprojection_px:
+        return 'reprojection'
+    K = y.shape[0]
+    Rb = quat_to_rot(q)
+    Xb = np.einsum('kji,kj->ki', Rb, X - p)  # R_j^T (X - p_j)
+    R_BC = rig.R_BC[obs_cam]
+    Xc = np.einsum('kji,kj->ki', R_BC, Xb - rig.p_BC[obs_cam])
+    z = Xc[:, 2]
+    proj = Xc[:, :2] / z[:, None]
+    res = (y - proj).reshape(-1)
+    Jp = np.zeros((K, 2, 3))
+    Jp[:, 0, 0] = 1.0 / z
+    Jp[:, 1, 1] = 1.0 / z
+    Jp[:, :, 2] = -proj / z[:, None]
+    JpRc = np.einsum('kij,klj->kil', Jp, R_BC)  # Jp R_BC^T, (K, 2, 3)
+    Hf = np.einsum('kij,klj->kil', JpRc, Rb)  # d/dX = Jp R_BC^T R_j^T
+    dq = d_rotate_inv_dq(q, X - p)  # (K, 3, 4)
+    proj_t = np.eye(4)[None] - q[:, :, None] * q[:, None, :]  # tangent projection
+    Hq = np.einsum('kij,kjl->kil', JpRc, dq @ proj_t)
+    Hp = -Hf
+    slots = np.unique(obs_slot)
+    col_of = {int(j): i for i, j in enumerate(slots)}
+    Hx = np.zeros((2 * K, D_SLOT * slots.size))
+    for k in range(K):
+        s0 = D_SLOT * col_of[int(obs_slot[k])]
+        Hx[2 * k : 2 * k + 2, s0 : s0 + 3] = Hp[k]
+        Hx[2 * k : 2 * k + 2, s0 + 3 : s0 + 7] = Hq[k]
+    Hf2 = Hf.reshape(2 * K, 3)
+    Qf, _ = np.linalg.qr(Hf2, mode='complete')
+    A = Qf[:, 3:]
+    cols = (D_IMU + D_SLOT * slots[:, None] + np.arange(D_SLOT)).reshape(-1)
+    return TrackMeasurement(
+        slots, obs_slot, obs_cam, y, X, A, A.T @ res, A.T @ Hx, cols.astype(np.intp)
+    )
+
+
+@functools.lru_cache(maxsize=512)
+def gate_threshold(dof: int, prob: float) -> float:
+    """Cached :func:`adf_vio.gaussian.chi2_threshold` (scipy's ppf costs ~0.2 ms a call)."""
+    return chi2_threshold(dof, prob)
+
+
+def normalize_all_quaternions(state: FilterState) -> None:
+    """Renormalise the mean quaternion of the IMU block and of every slot.
+
+    The update's correction of a quaternion is tangential (the Jacobians are projected on the
+    tangent space), so the norm changes at second order only and the covariance is kept.
+    """
+    x = state.x
+    x[6:10] /= np.linalg.norm(x[6:10])
+    qs = x[D_IMU:].reshape(state.n_slots, D_SLOT)[:, 3:]
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+
+
+def ekf_update_linear(
+    state: FilterState,
+    r: Array,
+    H: Array,
+    cols: npt.NDArray[np.intp],
+    sigma: float,
+    *,
+    prob: float | None,
+) -> float:
+    """EKF update with a linearised measurement ``r = H dx_cols + N(0, sigma^2 I)``.
+
+    ``S = H P H^T + s^2 I``, ``K = P H^T S^-1``, ``x += K r``, ``P -= K S K^T`` (METHOD.md §2),
+    written with ``P H^T`` over the involved columns only; equal to
+    :func:`adf_vio.gaussian.ekf_update_block` (the tests check it).
+
+    Args:
+        state: The belief (changed in place when accepted).
+        r: Innovation, shape (k,).
+        H: Jacobian on ``cols``, shape (k, c).
+        cols: State indices, shape (c,).
+        sigma: Measurement noise std.
+        prob: Chi-square gate probability, or None for no gate.
+
+    Returns:
+        The NIS ``r^T S^-1 r``; ``inf`` (nothing changed) when ``S`` is not PD. The update is
+        applied only when ``NIS <= chi2_k(prob)``.
+    """
+    state.flush()
+    PHt = state.P[:, cols] @ H.T
+    S = H @ PHt[cols] + (sigma * sigma) * np.eye(r.shape[0])
+    try:
+        L = cholesky_psd(S, 'innovation covariance')
+    except NumericalError:
+        return float('inf')
+    v = cho_solve(L, r)
+    nis = float(r @ v)
+    if prob is not None and nis > gate_threshold(r.shape[0], prob):
+        return nis
+    state.x += PHt @ v
+    W = scipy.linalg.solve_triangular(L, PHt.T, lower=True, check_finite=False)
+    state.P -= W.T @ W
+    state.P = 0.5 * (state.P + state.P.T)
+    normalize_all_quaternions(state)
+    return nis
+
+
+def ekf_update(state: FilterState, meas: TrackMeasurement, sigma: float, prob: float) -> float:
+    """EKF update with one track's null-space measurement if it passes the gate; its NIS."""
+    return ekf_update_linear(state, meas.r0, meas.H0, meas.cols, sigma, prob=prob)
+
+
+def ukf_update(
+    state: FilterState, meas: TrackMeasurement, rig: Rig, opts: VisualOptions, sigma: float
+) -> float:
+    """Moment-matching update with one track (see the module docstring); returns its NIS.
+
+    The measurement ``A^T y`` is compared with ``h(x_b) = A^T pi(X; poses(x_b))`` where
+    ``x_b`` are the involved slots and ``X`` the triangulated point (or, with
+    ``opts.ukf_retriangulate``, ``X(x_b)`` re-triangulated at every sigma point). Applied
+    only if the NIS passes the gate.
+    """
+    state.flush()
+    obs_cam, y, A = meas.obs_cam, meas.y, meas.A
+    slot_pos = {int(j): i for i, j in enumerate(meas.slots)}
+    obs_local = np.array([slot_pos[int(j)] for j in meas.obs_slot], dtype=np.intp)
+    iters = opts.triangulation_iterations
+
+    def h(Xb: Array) -> Array:
+        B = Xb.shape[0]
+        blk = Xb.reshape(B, -1, D_SLOT)[:, obs_local]  # (B, K, 7)
+        p, q = blk[..., :3], blk[..., 3:]
+        R, c = _camera_poses(p, q, obs_cam, rig)
+        if opts.ukf_retriangulate:
+            X = triangulate(R, c, y, iters).point
+        else:
+            X = np.repeat(meas.point[None, :], B, axis=0)
+        Xc = np.einsum('bkji,bkj->bki', R, X[:, None, :] - c)
+        proj = Xc[..., :2] / Xc[..., 2:3]
+        out: Array = proj.reshape(B, -1) @ A
+        return out
+
+    Rn = (sigma * sigma) * np.eye(A.shape[1])
+    # floor the radial quaternion directions (zero variance) for the Cholesky factor
+    jitter = np.zeros(meas.cols.size)
+    jitter[
+        np.tile(np.arange(3, 7), meas.slots.size)
+        + np.repeat(D_SLOT * np.arange(meas.slots.size), 4)
+    ] = 1e-14
+    P = state.P.copy()
+    P[meas.cols, meas.cols] += jitter
+    try:
+        res = ukf_update_block(h, state.x, P, A.T @ y.reshape(-1), Rn, meas.cols)
+    except NumericalError:
+        return float('inf')
+    if not np.isfinite(res.nis) or res.nis > gate_threshold(A.shape[1], opts.chi2_prob):
+        return float(res.nis)
+    state.x = res.mean
+    state.P = res.cov
+    normalize_all_quaternions(state)
+    return float(res.nis)

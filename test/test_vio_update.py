@@ -1,0 +1,125 @@
+"""Triangulation and the visual update (null space, EKF and moment matching)."""
+
+from __future__ import annotations
+
+import numpy as np
+from vio_minisim import calibration
+
+from adf_vio.gaussian import ekf_update_block
+from adf_vio.geometry.quaternion import quat_exp, quat_to_rot
+from adf_vio.vio.options import VisualOptions
+from adf_vio.vio.state import D_IMU, FilterState
+from adf_vio.vio.triangulation import triangulate
+from adf_vio.vio.update import (
+    Rig,
+    Track,
+    ekf_update_linear,
+    linearize_track,
+    normalize_all_quaternions,
+)
+
+RNG = np.random.default_rng(11)
+
+
+def test_triangulation_recovers_a_point_from_noiseless_views() -> None:
+    X = np.array([0.5, -0.3, 4.0])
+    K = 5
+    R = quat_to_rot(quat_exp(0.05 * RNG.standard_normal((K, 3))))
+    c = np.column_stack([np.linspace(-0.5, 0.5, K), 0.1 * RNG.standard_normal(K), np.zeros(K)])
+    Xc = np.einsum('kji,kj->ki', R, X - c)
+    y = Xc[:, :2] / Xc[:, 2:]
+    tri = triangulate(R[None], c[None], y, iterations=3)
+    assert np.allclose(tri.point[0], X, atol=1e-8)
+    assert tri.rms[0] < 1e-10
+    assert np.all(tri.depths[0] > 3.0)
+    assert tri.parallax[0] > 0.1
+
+
+def _state_with_trail(calib_rig: Rig, n_slots: int = 5) -> tuple[FilterState, np.ndarray]:
+    st = FilterState(n_slots, n_slots)
+    P = np.zeros((st.n, st.n))
+    A = RNG.standard_normal((st.n, st.n)) * 1e-3
+    P[:] = A @ A.T + 1e-6 * np.eye(st.n)
+    st.P = P
+    for j in range(n_slots):
+        idx = st.slot_index(j)
+        st.x[idx[:3]] = [0.2 * j, 0.05 * j, 0.0]
+        st.x[idx[3:]] = quat_exp(np.array([0.0, 0.0, 0.02 * j]))
+        st.slot_frame[j] = j + 1
+    st.x[6] = 1.0
+    return st, np.array([4.0, 0.5, 0.3])
+
+
+def _track(st: FilterState, rig: Rig, X: np.ndarray, noise: float = 0.0) -> Track:
+    tr = Track([], [], [])
+    for j in range(st.n_slots):
+        p, q = st.slot_pose(j)
+        Rb = quat_to_rot(q)
+        ys = []
+        for cam in (0, 1):
+            Xc = rig.R_BC[cam].T @ (Rb.T @ (X - p) - rig.p_BC[cam])
+            ys.append(Xc[:2] / Xc[2] + noise * RNG.standard_normal(2))
+        tr.frames.append(int(st.slot_frame[j]))
+        tr.left.append(ys[0])
+        tr.right.append(ys[1])
+    return tr
+
+
+def test_null_space_measurement_removes_the_point_and_has_zero_residual_at_the_truth() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig)
+    meas = linearize_track(_track(st, rig, X), st, rig, VisualOptions())
+    assert not isinstance(meas, str)
+    assert np.allclose(meas.point, X, atol=1e-8)
+    assert np.allclose(meas.r0, 0.0, atol=1e-10)
+    K = meas.y.shape[0]
+    assert meas.H0.shape == (2 * K - 3, 7 * st.n_slots)
+    assert np.allclose(meas.A.T @ meas.A, np.eye(2 * K - 3), atol=1e-12)
+
+
+def test_track_with_too_few_observations_or_behind_the_camera_is_rejected() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig)
+    tr = _track(st, rig, X)
+    short = Track(tr.frames[:1], tr.left[:1], [np.full(2, np.nan)])
+    assert linearize_track(short, st, rig, VisualOptions()) == 'few'
+    far = _track(st, rig, np.array([400.0, 0.0, 0.0]))
+    assert linearize_track(far, st, rig, VisualOptions()) == 'depth'
+
+
+def test_in_place_ekf_update_equals_the_gaussian_library_block_update() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig)
+    meas = linearize_track(_track(st, rig, X, noise=1e-3), st, rig, VisualOptions())
+    assert not isinstance(meas, str)
+    sigma = 1e-3
+    m0, P0 = st.x.copy(), st.P.copy()
+
+    def h(Xb: np.ndarray) -> np.ndarray:
+        return (Xb - m0[meas.cols]) @ meas.H0.T
+
+    ref = ekf_update_block(
+        h, lambda _x: meas.H0, m0, P0, meas.r0, sigma**2 * np.eye(meas.r0.size), meas.cols
+    )
+    nis = ekf_update_linear(st, meas.r0, meas.H0, meas.cols, sigma, prob=None)
+    assert abs(nis - ref.nis) < 1e-9 * max(1.0, ref.nis)
+    assert np.allclose(st.P, ref.cov, atol=1e-14)
+    # the library does not renormalise quaternions: do it on its result, then compare
+    ref_state = FilterState(st.n_slots, st.n_slots)
+    ref_state.x = ref.mean.copy()
+    normalize_all_quaternions(ref_state)
+    assert np.allclose(st.x, ref_state.x, atol=1e-12)
+    assert np.abs(st.x[:D_IMU] - m0[:D_IMU]).max() > 1e-6  # the update did move the IMU block
+
+
+def test_gate_rejects_a_grossly_wrong_track_and_leaves_the_state_unchanged() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig)
+    tr = _track(st, rig, X)
+    tr.left[2] = tr.left[2] + 0.05
+    meas = linearize_track(tr, st, rig, VisualOptions(max_reprojection_px=1e9))
+    assert not isinstance(meas, str)
+    x0 = st.x.copy()
+    nis = ekf_update_linear(st, meas.r0, meas.H0, meas.cols, 1e-3, prob=0.95)
+    assert nis > 100.0
+    assert np.array_equal(st.x, x0)
