@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -240,9 +241,10 @@ class PinholeRadtan:
     def undistort(self, px: FloatArray, iterations: int = 20, tol: float = 1e-12) -> FloatArray:
         """Map distorted pixels to undistorted normalized coordinates.
 
-        Newton's method on ``distort(x) = x_d`` with the analytic 2x2 Jacobian, started at
-        x = x_d (vectorised; converges in ~5 iterations inside the EuRoC image, corners
-        included). Points that do not converge (far outside the image where the model folds
+        Newton's method on ``distort(x) = x_d`` with the analytic 2x2 Jacobian (vectorised),
+        started from 10 fixed-point steps of ``cv2.undistortPoints``; 1-2 Newton steps then
+        reach 1e-12 inside the EuRoC image, corners included. Points that do not converge (far
+        outside the image where the model folds
         over) are returned as NaN.
 
         Args:
@@ -258,6 +260,14 @@ class PinholeRadtan:
         xy = target.copy()
         if pix.shape[0] == 0:
             return xy
+        finite = np.all(np.isfinite(pix), axis=1)
+        if np.any(finite):
+            # start from OpenCV's fixed-point iteration (C++, ~2e-3 px after 10 steps)
+            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 1e-12)
+            start = cv2.undistortPoints(
+                pix[finite].reshape(-1, 1, 2), self.K, self.distortion, None, None, None, crit
+            )
+            xy[finite] = np.asarray(start, dtype=np.float64).reshape(-1, 2)
         res = np.full(pix.shape[0], np.inf)
         for _ in range(iterations):
             xyd, J = self.distort_normalized(xy)

@@ -274,6 +274,7 @@ class FrontEnd:
         self._age = np.zeros(0, dtype=np.int64)
         self._depth = np.zeros(0)
         self._fails = np.zeros(0, dtype=np.int64)
+        self._norm = np.zeros((0, 2))
         self._median_depth = float('nan')
         self._renumber = False
 
@@ -404,6 +405,7 @@ class FrontEnd:
 
         pyr = self._equalize(left_raw)
         ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
+        norm = self._norm
         n_prev = int(ids.shape[0])
 
         # 1. temporal tracking with a forward-backward check
@@ -416,19 +418,19 @@ class FrontEnd:
                 fb_ok = ok_b & (np.linalg.norm(back - px[ok], axis=1) < o.fb_threshold_px)
                 stats['n_lost_fb'] = float((~fb_ok).sum())
                 ok[np.flatnonzero(ok)[~fb_ok]] = False
-            prev_px = px[ok].astype(np.float64)
+            prev_n = norm[ok]
             ids, px, age, depth, fails = ids[ok], fwd[ok], age[ok] + 1, depth[ok], fails[ok]
+            norm = self.cam0.undistort(px.astype(np.float64))
             # 2. RANSAC on the temporal tracks
             if ids.shape[0] > 0:
-                prev_n = self.cam0.undistort(prev_px)
-                cur_n = self.cam0.undistort(px.astype(np.float64))
-                flow = np.linalg.norm(cur_n - prev_n, axis=1) * self.cam0.fu
+                flow = np.linalg.norm(norm - prev_n, axis=1) * self.cam0.fu
                 stats['parallax_px'] = float(np.median(flow))
-                keep = self._ransac(prev_n, cur_n, stats)
-                ids, px, age = ids[keep], px[keep], age[keep]
+                keep = self._ransac(prev_n, norm, stats)
+                ids, px, age, norm = ids[keep], px[keep], age[keep], norm[keep]
                 depth, fails = depth[keep], fails[keep]
         else:
             ids, px, age, depth, fails = ids[:0], px[:0], age[:0], depth[:0], fails[:0]
+            norm = norm[:0]
         if self._renumber and ids.shape[0] > 0:
             ids = np.arange(self._next_id, self._next_id + ids.shape[0], dtype=np.int64)
             self._next_id += int(ids.shape[0])
@@ -450,9 +452,10 @@ class FrontEnd:
                 age = np.concatenate([age, np.ones(n_new, dtype=np.int64)])
                 depth = np.concatenate([depth, np.full(n_new, np.nan)])
                 fails = np.concatenate([fails, np.zeros(n_new, dtype=np.int64)])
+                norm = np.vstack([norm, self.cam0.undistort(new.astype(np.float64))])
 
         left_px = px.astype(np.float64)
-        left_norm = self.cam0.undistort(left_px)
+        left_norm = norm
         right_px = np.full_like(left_px, np.nan)
         right_norm = np.full_like(left_px, np.nan)
 
@@ -472,6 +475,7 @@ class FrontEnd:
             )
 
         self._ids, self._px, self._age, self._depth, self._fails = ids, px, age, depth, fails
+        self._norm = norm
         self._prev_pyr = pyr
         stats['n_features'] = float(ids.shape[0])
         stats['mean_track_length'] = float(age.mean()) if age.shape[0] else 0.0
@@ -480,7 +484,9 @@ class FrontEnd:
             self._warn_once(
                 'texture', f'stereo frame {stamp}: image without texture (black/blank)'
             )
-        return FrameFeatures(stamp, ids.copy(), left_px, left_norm, right_px, right_norm, stats)
+        return FrameFeatures(
+            stamp, ids.copy(), left_px, left_norm.copy(), right_px, right_norm, stats
+        )
 
     # --- stages --------------------------------------------------------------------------------
 
@@ -606,44 +612,61 @@ class FrontEnd:
             g[bad] = px[idx][bad]
             return np.clip(g, 0.0, wh).astype(np.float32)
 
-        new_depth = np.full(n, np.nan)
-
-        def match(idx: NDArray[np.int64], guess: NDArray[np.float32], levels: int) -> None:
-            """LK into cam1, LK back, epipolar and depth checks; fills the outputs."""
-            if idx.shape[0] == 0:
-                return
-            m, ok = self._lk(left_img, right_img, px[idx], guess=guess, stereo=True, levels=levels)
-            ok &= self._inside(m, self._size1)
-            idx, m = idx[ok], m[ok]
-            if idx.shape[0] == 0:
-                return
-            back, ok = self._lk(right_img, left_img, m, guess=px[idx], stereo=True, levels=levels)
-            ok &= np.linalg.norm(back - px[idx], axis=1) < o.stereo_lr_threshold_px
-            idx, m = idx[ok], m[ok]
-            n1 = self.cam1.undistort(m.astype(np.float64))
-            epi = epipolar_distance(self.stereo.E, left_norm[idx], n1) * self.cam1.fu
-            # depth along the cam0 ray: [x1]x (R x0 d + t) = 0 in least squares
-            x1 = np.hstack([n1, np.ones((n1.shape[0], 1))])
-            a = np.cross(x1, rays[idx] @ R.T)
-            b = np.cross(x1, np.broadcast_to(t, x1.shape))
-            with np.errstate(divide='ignore', invalid='ignore'):
-                d = -np.sum(a * b, axis=1) / np.sum(a * a, axis=1)
-            good = (epi < o.stereo_epipolar_threshold_px) & (d > o.stereo_min_depth_m)
-            idx = idx[good]
-            right_px[idx] = m[good]
-            right_norm[idx] = n1[good]
-            new_depth[idx] = d[good]
-
-        # Tracks with a stereo depth: a close seed, few pyramid levels (robust on repeated
-        # texture). The others: the full stereo pyramid from each depth hypothesis in turn.
+        # Candidates: each track with a stereo depth once, from that depth, with few pyramid
+        # levels (a close seed; robust on repeated texture); each other track once per depth
+        # hypothesis. All candidates of equal levels go through one LK call each way.
         seeded = np.flatnonzero(todo & np.isfinite(depth))
-        match(seeded, seed(seeded, depth[seeded]), o.stereo_lk_levels_seeded)
+        unseeded = np.flatnonzero(todo & ~np.isfinite(depth))
         default = self._median_depth if np.isfinite(self._median_depth) else o.stereo_depth_guess_m
-        for hyp in (default, *o.stereo_depth_hypotheses_m):
-            rest = np.flatnonzero(todo & ~np.isfinite(new_depth) & ~np.isfinite(depth))
-            if rest.shape[0] == 0:
-                break
-            match(rest, seed(rest, np.full(rest.shape[0], hyp)), o.stereo_lk_levels)
+        hyps = (default, *o.stereo_depth_hypotheses_m)
+        idx = np.concatenate([seeded, np.tile(unseeded, len(hyps))])
+        seed_d = np.concatenate([depth[seeded], np.repeat(np.asarray(hyps), unseeded.shape[0])])
+        levels = np.concatenate(
+            [
+                np.full(seeded.shape[0], o.stereo_lk_levels_seeded),
+                np.full(unseeded.shape[0] * len(hyps), o.stereo_lk_levels),
+            ]
+        )
+        guess = seed(idx, seed_d)
+        m = np.full_like(guess, np.nan)
+        lr = np.full(idx.shape[0], np.inf)
+        for level in np.unique(levels):
+            sel = np.flatnonzero(levels == level)
+            mf, ok = self._lk(
+                left_img, right_img, px[idx[sel]], guess=guess[sel], stereo=True, levels=int(level)
+            )
+            ok &= self._inside(mf, self._size1)
+            sel, mf = sel[ok], mf[ok]
+            if sel.shape[0] == 0:
+                continue
+            back, ok = self._lk(
+                right_img, left_img, mf, guess=px[idx[sel]], stereo=True, levels=int(level)
+            )
+            err = np.linalg.norm(back - px[idx[sel]], axis=1)
+            ok &= err < o.stereo_lr_threshold_px
+            m[sel[ok]] = mf[ok]
+            lr[sel[ok]] = err[ok]
+        keep = np.flatnonzero(np.isfinite(lr))
+        idx, m, lr = idx[keep], m[keep], lr[keep]
+        n1 = self.cam1.undistort(m.astype(np.float64))
+        epi = epipolar_distance(self.stereo.E, left_norm[idx], n1) * self.cam1.fu
+        # depth along the cam0 ray: [x1]x (R x0 d + t) = 0 in least squares
+        x1 = np.hstack([n1, np.ones((n1.shape[0], 1))])
+        a = np.cross(x1, rays[idx] @ R.T)
+        b = np.cross(x1, np.broadcast_to(t, x1.shape))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            d = -np.sum(a * b, axis=1) / np.sum(a * a, axis=1)
+        good = np.flatnonzero((epi < o.stereo_epipolar_threshold_px) & (d > o.stereo_min_depth_m))
+        # per track, the candidate with the smallest left-right-left error
+        good = good[np.lexsort((lr[good], idx[good]))]
+        first = np.ones(good.shape[0], dtype=bool)
+        first[1:] = idx[good][1:] != idx[good][:-1]
+        best = good[first]
+        tracks = idx[best]
+        new_depth = np.full(n, np.nan)
+        right_px[tracks] = m[best]
+        right_norm[tracks] = n1[best]
+        new_depth[tracks] = d[best]
         matched = np.isfinite(new_depth)
         n_stereo = int(matched.sum())
         stats['n_stereo'] = float(n_stereo)
