@@ -10,13 +10,18 @@ HELP = 'run the ROS 2 VIO node (same as ros2 run adf_vio vio_node)'
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
     parser.add_argument(
-        'ros_args', nargs=argparse.REMAINDER, help='arguments for rclpy, e.g. --ros-args -p x:=1'
+        '--ros-args',
+        dest='ros_args',
+        nargs=argparse.REMAINDER,
+        default=None,
+        help='arguments for rclpy, e.g. --ros-args --params-file config/ros.yaml -p update:=ukf',
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    """Start the node; returns its exit code."""
+    """Start the node; returns its exit code (0 after Ctrl-C)."""
     from adf_vio.ros.node import main
 
-    code: int = main(['vio_node', *args.ros_args])
+    ros_args = [] if args.ros_args is None else ['--ros-args', *args.ros_args]
+    code: int = main(['vio_node', *ros_args])
     return code
