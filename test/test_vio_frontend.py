@@ -334,6 +334,18 @@ def test_an_image_of_the_wrong_size_raises_data_error_naming_the_frame() -> None
         DataError, match='stereo frame 7: left image has dtype float32, expected uint8'
     ):
         front.process(StereoFrame(7, good.astype(np.float32), good))
+    with pytest.raises(DataError, match='stereo frame 8: right image has dtype float64'):
+        front.process(StereoFrame(8, good, np.zeros((H, W, 3))))
+
+
+def test_a_black_right_image_gives_mono_tracks_only() -> None:
+    front = FrontEnd(_pinhole_stereo())
+    tex = _texture(12)
+    out = front.process(StereoFrame(0, _crop(tex), np.zeros((H, W), np.uint8)))
+    assert len(out) > 100
+    assert out.stats['n_stereo'] == 0
+    assert np.all(np.isnan(out.right_px))
+    assert np.all(np.isfinite(out.left_norm))
 
 
 def test_colour_and_16_bit_images_are_converted_with_a_warning(

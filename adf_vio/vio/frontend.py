@@ -204,9 +204,11 @@ class FrameFeatures:
         right_px: cam1 pixels, shape (M, 2) [px], NaN where there is no stereo match.
         right_norm: Undistorted normalized cam1 coordinates, shape (M, 2), NaN where none.
         stats: Diagnostics: n_features, n_tracked, n_new, n_stereo, n_lost_flow, n_lost_fb,
-            n_ransac_rejected, ransac_skipped, n_stereo_rejected, parallax_px (median
-            frame-to-frame flow of the tracked points, in undistorted pixels), mean_track_length
-            (frames), image_mean, image_std, low_texture, frozen (0/1 flags), time_ms.
+            n_ransac_rejected, ransac_skipped, n_stereo_rejected (tried, not matched),
+            n_stereo_skipped (not tried this frame, see ``stereo_retry_interval``),
+            parallax_px (median frame-to-frame flow of the tracked points, in undistorted
+            pixels), mean_track_length (frames), image_mean, image_std, low_texture and
+            frozen (0/1 flags), time_ms (wall clock of :meth:`FrontEnd.process`).
     """
 
     stamp_ns: int
@@ -284,6 +286,9 @@ class FrontEnd:
         self, img: object, which: str, size: tuple[int, int], stamp: int
     ) -> NDArray[np.uint8]:
         arr = np.asarray(img)
+        if arr.dtype not in (np.uint8, np.uint16):
+            msg = f'stereo frame {stamp}: {which} image has dtype {arr.dtype}, expected uint8'
+            raise DataError(msg)
         if arr.ndim == 3 and arr.shape[2] in (3, 4):
             self._warn_once('color', f'stereo frame {stamp}: {which} image is colour, using gray')
             arr = cv2.cvtColor(
@@ -300,9 +305,6 @@ class FrontEnd:
         if arr.dtype == np.uint16:
             self._warn_once('u16', f'stereo frame {stamp}: {which} image is 16 bit, using >> 8')
             arr = (arr >> 8).astype(np.uint8)
-        elif arr.dtype != np.uint8:
-            msg = f'stereo frame {stamp}: {which} image has dtype {arr.dtype}, expected uint8'
-            raise DataError(msg)
         return np.ascontiguousarray(arr)
 
     def _warn_once(self, key: str, msg: str) -> None:
