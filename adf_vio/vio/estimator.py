@@ -205,7 +205,7 @@ class Estimator:
         a_mean = acc.mean(axis=0)
         static = bool(
             acc.std(axis=0).max() < o.static_accel_std
-            and np.linalg.norm(gyr, axis=1).mean() < o.static_gyro_norm
+            and gyr.std(axis=0).max() < o.static_gyro_std
         )
         st = FilterState(self.options.trail.size, self.options.trail.recent)
         q = quat_between(a_mean, np.array([0.0, 0.0, 1.0]))
@@ -240,13 +240,13 @@ class Estimator:
                 st.P[np.ix_(idk, idx)] = P[np.ix_(pose, pose)]
         self.state = st
         self.start_static = static
-        tilt = np.degrees(np.arccos(np.clip(a_mean[2] / np.linalg.norm(a_mean), -1, 1)))
+        self.gravity_body = a_mean / np.linalg.norm(a_mean)
         log.info(
-            'initialised at %.3f s from %d accelerometer samples (%s, tilt %.2f deg)',
+            'initialised at %.3f s from %d accelerometer samples (%s, gravity in body %s)',
             stamp_ns * 1e-9,
             acc.shape[0],
             'at rest' if static else 'in motion',
-            tilt,
+            np.array2string(self.gravity_body, precision=4),
         )
 
     # -- IMU ----------------------------------------------------------------------------------

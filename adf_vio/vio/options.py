@@ -25,7 +25,9 @@ Scalar = bool | int | float | str | tuple[float, ...]
 
 @dataclass(frozen=True)
 class NoiseOptions:
-    """IMU noise model. Densities default to the EuRoC imu0 sensor.yaml values times ``scale``.
+    """IMU noise model: the calibration's densities (or these overrides) times the scales.
+
+    T_a (the diagonal accelerometer correction) is a constant with an initial uncertainty.
 
     Attributes:
         gyro_noise_density: Gyroscope white noise [rad/s/sqrt(Hz)]; <= 0 takes the calibration.
@@ -34,7 +36,6 @@ class NoiseOptions:
         accel_random_walk: Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration.
         noise_scale: Factor on the two white-noise densities (unmodelled vibration) [-].
         random_walk_scale: Factor on the two random walks [-].
-        accel_scale_random_walk: Random walk of the diagonal T_a [1/s/sqrt(Hz)].
     """
 
     gyro_noise_density: float = -1.0
@@ -43,7 +44,6 @@ class NoiseOptions:
     accel_random_walk: float = -1.0
     noise_scale: float = 2.0
     random_walk_scale: float = 2.0
-    accel_scale_random_walk: float = 1e-5
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ class InitOptions:
         gravity_samples: Accelerometer samples averaged for the gravity direction [-].
         static_accel_std: Below this accel std over the window the start counts as at rest
             [m/s^2].
-        static_gyro_norm: ... and below this mean gyro norm [rad/s].
+        static_gyro_std: ... and below this gyro std (per axis; the bias is constant, so the
+            mean is not a test) [rad/s].
         velocity_std_static: Initial velocity std at rest [m/s] (the paper: var 1e-6).
         velocity_std_moving: Initial velocity std when moving [m/s].
         orientation_var: Initial roll/pitch variance of each quaternion component at rest [-]
@@ -69,7 +70,7 @@ class InitOptions:
 
     gravity_samples: int = 20
     static_accel_std: float = 0.3
-    static_gyro_norm: float = 0.05
+    static_gyro_std: float = 0.02
     velocity_std_static: float = 1e-3
     velocity_std_moving: float = 1.0
     orientation_var: float = 2.5e-5

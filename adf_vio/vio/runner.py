@@ -1,0 +1,233 @@
+"""One code path for the offline run, the ROS replay and the node: feed a stream, collect.
+
+:func:`run_stream` feeds any iterable of ImuSample / StereoFrame into an
+:class:`~adf_vio.vio.estimator.Estimator` and collects a compact :class:`RunResult` (per-frame
+arrays only: memory grows with the output trajectory, nothing else). :func:`run_dataset`
+does it for an opened dataset (``adf_vio.io.open_dataset``) or a simulated sequence.
+"""
+
+from __future__ import annotations
+
+import logging
+import resource
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
+from adf_vio.vio.estimator import Estimator, Output
+from adf_vio.vio.options import Options, format_options
+
+log = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass
+class RunResult:
+    """What a run produced.
+
+    Attributes:
+        trajectory: Body poses at the frames (after start-up), with velocities.
+        covariances: 6x6 pose covariances per frame (position, world rotation vector).
+        statuses: Status per frame.
+        n_tracks, n_updates: Per frame.
+        stage_ms: Per-stage mean time per frame [ms] (frontend, predict, update, total).
+        wall_s: Wall time of the run [s]. data_s: Time span of the data [s].
+        cpu_s: CPU time of this process during the run [s] (the fair speed measure on a
+            loaded machine).
+        realtime_factor: data_s / wall_s (> 1 is faster than real time).
+        resets: (stamp_ns, reason) of every reset.
+        status_counts: Frames per status.
+        frames: Stereo frames fed. imu_samples: IMU samples fed.
+        peak_rss_mb: Peak resident memory of the process at the end [MB].
+        gravity_body: Mean accelerometer direction of the start-up window (unit, body).
+    """
+
+    trajectory: Trajectory
+    covariances: Array
+    statuses: list[str]
+    n_tracks: npt.NDArray[np.int64]
+    n_updates: npt.NDArray[np.int64]
+    stage_ms: dict[str, float]
+    wall_s: float
+    data_s: float
+    realtime_factor: float
+    resets: list[tuple[int, str]]
+    status_counts: dict[str, int]
+    frames: int
+    imu_samples: int
+    peak_rss_mb: float
+    cpu_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (no per-frame arrays)."""
+        return {
+            'frames': self.frames,
+            'imu_samples': self.imu_samples,
+            'poses': len(self.trajectory),
+            'wall_s': round(self.wall_s, 3),
+            'data_s': round(self.data_s, 3),
+            'realtime_factor': round(self.realtime_factor, 3),
+            'cpu_s': round(self.cpu_s, 3),
+            'realtime_factor_cpu': round(self.data_s / self.cpu_s, 3) if self.cpu_s else None,
+            'stage_ms': {k: round(v, 3) for k, v in self.stage_ms.items()},
+            'resets': [{'stamp_ns': s, 'reason': r} for s, r in self.resets],
+            'status_counts': self.status_counts,
+            'mean_tracks': float(np.mean(self.n_tracks)) if self.n_tracks.size else 0.0,
+            'mean_updates': float(np.mean(self.n_updates)) if self.n_updates.size else 0.0,
+            'peak_rss_mb': round(self.peak_rss_mb, 1),
+            **self.extra,
+        }
+
+
+class _Collector:
+    """Accumulates per-frame outputs into growing arrays."""
+
+    def __init__(self) -> None:
+        self.stamps: list[int] = []
+        self.p: list[Array] = []
+        self.q: list[Array] = []
+        self.v: list[Array] = []
+        self.C: list[Array] = []
+        self.status: list[str] = []
+        self.tracks: list[int] = []
+        self.updates: list[int] = []
+        self.stage_sum: dict[str, float] = {}
+        self.resets: list[tuple[int, str]] = []
+        self._last_resets = 0
+
+    def add(self, out: Output) -> None:
+        self.stamps.append(out.stamp_ns)
+        self.p.append(out.position)
+        self.q.append(out.orientation_wxyz)
+        self.v.append(out.velocity)
+        self.C.append(out.pose_covariance)
+        self.status.append(out.status)
+        self.tracks.append(out.n_tracks)
+        self.updates.append(out.n_updates)
+        for k, v in out.timings_ms.items():
+            self.stage_sum[k] = self.stage_sum.get(k, 0.0) + v
+        if out.reset_count > self._last_resets:
+            self.resets.append((out.stamp_ns, out.reset_reason))
+            self._last_resets = out.reset_count
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process [MB] (``getrusage``)."""
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kb / 1024.0 if sys.platform != 'darwin' else kb / 1024.0 / 1024.0
+
+
+def run_stream(
+    estimator: Estimator,
+    items: Iterable[ImuSample | StereoFrame],
+    *,
+    total: int | None = None,
+    progress: bool = True,
+) -> RunResult:
+    """Feed a time-ordered stream into the estimator and collect the frame outputs.
+
+    Args:
+        estimator: The estimator (fresh or running).
+        items: ImuSample / StereoFrame in stamp order.
+        total: Number of items, for the progress bar.
+        progress: Show a tqdm bar on stderr (only when stderr is a terminal).
+
+    Returns:
+        The :class:`RunResult`.
+    """
+    from tqdm import tqdm
+
+    col = _Collector()
+    n_imu = n_frames = 0
+    first = last = None
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
+    try:
+        for it in items:
+            stamp = it.stamp_ns
+            first = stamp if first is None else first
+            last = stamp
+            if isinstance(it, ImuSample):
+                n_imu += 1
+                estimator.feed_imu(it)
+            else:
+                n_frames += 1
+                out = estimator.feed_stereo(it)
+                if out is not None:
+                    col.add(out)
+            bar.update(1)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    data_s = (last - first) * 1e-9 if first is not None and last is not None else 0.0
+    n = len(col.stamps)
+    traj = Trajectory(
+        np.array(col.stamps, dtype=np.int64),
+        np.array(col.p).reshape(n, 3),
+        np.array(col.q).reshape(n, 4),
+        np.array(col.v).reshape(n, 3),
+    )
+    stage = {k: v / max(n, 1) for k, v in col.stage_sum.items()}
+    counts = dict(Counter(col.status))
+    return RunResult(
+        trajectory=traj,
+        covariances=np.array(col.C).reshape(n, 6, 6),
+        statuses=col.status,
+        n_tracks=np.array(col.tracks, dtype=np.int64),
+        n_updates=np.array(col.updates, dtype=np.int64),
+        stage_ms=stage,
+        wall_s=wall,
+        data_s=data_s,
+        realtime_factor=data_s / wall if wall > 0 else float('inf'),
+        resets=col.resets,
+        status_counts=counts,
+        frames=n_frames,
+        imu_samples=n_imu,
+        peak_rss_mb=peak_rss_mb(),
+        cpu_s=cpu,
+    )
+
+
+def run_dataset(
+    dataset: Any,
+    options: Options,
+    progress: bool = True,
+    estimator: Estimator | None = None,
+) -> RunResult:
+    """Run the estimator over a dataset (``open_dataset``) or a simulated sequence.
+
+    Args:
+        dataset: Has ``calibration`` and ``stream()``; ``counts.total`` for the progress bar
+            if present.
+        options: Estimator options (the effective configuration is logged at INFO).
+        progress: Show a progress bar.
+        estimator: Use this estimator instead of a new one.
+
+    Returns:
+        The :class:`RunResult`.
+    """
+    calib: Calibration = dataset.calibration
+    log.info('effective configuration:\n%s', format_options(options))
+    est = Estimator(options, calib) if estimator is None else estimator
+    counts = getattr(dataset, 'counts', None)
+    total = getattr(counts, 'total', None) if counts is not None else None
+    return run_stream(est, dataset.stream(), total=total, progress=progress)
+
+
+def groundtruth_of(dataset: Any) -> Trajectory | None:
+    """The dataset's ground truth (a property on datasets, a method on simulations)."""
+    gt = getattr(dataset, 'groundtruth', None)
+    if callable(gt):
+        gt = gt()
+    return gt if isinstance(gt, Trajectory) else None

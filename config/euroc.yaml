@@ -1,0 +1,201 @@
+# adf_vio estimator configuration for EuRoC-like stereo-inertial data (the defaults).
+# Every parameter: its meaning, unit and default. Load with `adf-vio run SRC --config FILE`;
+# a missing key keeps its default, an unknown key is an error that lists the valid keys.
+# The calibration (cameras, IMU noise densities) comes from the dataset's sensor.yaml files;
+# the noise entries below scale or override the IMU densities.
+# 'ekf' (linearisation) or 'ukf' (moment matching, cubature rule). Default: 'ukf'.
+prediction: 'ukf'
+# 'ekf', 'ukf' (moment matching of the visual measurement) or 'hybrid' (ukf until
+# ``hybrid_frames`` frames have passed, ekf after). Default: 'ekf'.
+update: 'ekf'
+# Frames of moment-matching update in hybrid mode [-]. Default: 40.
+hybrid_frames: 40
+# Gravity magnitude [m/s^2]. Default: 9.81.
+gravity: 9.81
+
+# IMU noise model: the calibration's densities (or these overrides) times the scales.
+noise:
+  # Gyroscope white noise [rad/s/sqrt(Hz)]; <= 0 takes the calibration. Default: -1.0.
+  gyro_noise_density: -1.0
+  # Accelerometer white noise [m/s^2/sqrt(Hz)]; <= 0: calibration. Default: -1.0.
+  accel_noise_density: -1.0
+  # Gyro bias random walk [rad/s^2/sqrt(Hz)]; <= 0: calibration. Default: -1.0.
+  gyro_random_walk: -1.0
+  # Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration. Default: -1.0.
+  accel_random_walk: -1.0
+  # Factor on the two white-noise densities (unmodelled vibration) [-]. Default: 2.0.
+  noise_scale: 2.0
+  # Factor on the two random walks [-]. Default: 2.0.
+  random_walk_scale: 2.0
+
+# Start-up.
+init:
+  # Accelerometer samples averaged for the gravity direction [-]. Default: 20.
+  gravity_samples: 20
+  # Below this accel std over the window the start counts as at rest [m/s^2]. Default: 0.3.
+  static_accel_std: 0.3
+  # ... and below this gyro std (per axis; the bias is constant, so the mean is not a test)
+  # [rad/s]. Default: 0.02.
+  static_gyro_std: 0.02
+  # Initial velocity std at rest [m/s] (the paper: var 1e-6). Default: 0.001.
+  velocity_std_static: 0.001
+  # Initial velocity std when moving [m/s]. Default: 1.0.
+  velocity_std_moving: 1.0
+  # Initial roll/pitch variance of each quaternion component at rest [-] (angle variance = 4x
+  # this). Gravity from a static window is good to ~0.5 deg. Default: 2.5e-05.
+  orientation_var: 2.5e-05
+  # The same for a start in motion [-] (the paper: 1e-3). Default: 0.001.
+  orientation_var_moving: 0.001
+  # Extra variance of the yaw-rotating quaternion direction [-]. Default: 1.0e-06.
+  yaw_var: 1.0e-06
+  # Initial gyro bias std [rad/s]. Default: 0.01.
+  gyro_bias_std: 0.01
+  # Initial accel bias std [m/s^2]. Default: 0.1.
+  accel_bias_std: 0.1
+  # Initial std of the diagonal T_a [-]. Default: 0.005.
+  accel_scale_std: 0.005
+  # Initialise the gyro bias with the mean rate when at rest. Default: true.
+  gyro_bias_from_rest: true
+
+# Pose trail (HybVIO-like slots).
+trail:
+  # Number of past poses in the state [-] (HybVIO: 20). Default: 20.
+  size: 20
+  # How many of them are the most recent frames; the others keep older poses at growing spacing
+  # for a longer baseline [-]. Default: 14.
+  recent: 14
+
+# Visual update.
+visual:
+  # Feature position noise std [px]. Default: 1.0.
+  pixel_sigma: 1.0
+  # Chi-square innovation gate probability [-] (HybVIO: 0.95). Default: 0.95.
+  chi2_prob: 0.95
+  # Successful track updates per frame at most [-] (HybVIO EuRoC: 20). Default: 20.
+  max_updates: 20
+  # Frames a track needs before it is used [-]. Default: 3.
+  min_observations: 3
+  # A track this long is used (and restarted) even if still tracked. Default: 12.
+  max_track_length: 12
+  # Triangulated depth in every observing camera at least [m]. Default: 0.2.
+  min_depth: 0.2
+  # ... at most [m]. Default: 60.0.
+  max_depth: 60.0
+  # Angle between the extreme observation rays at least [rad]. Default: 0.005.
+  min_parallax: 0.005
+  # Gauss-Newton iterations of the triangulation [-]. Default: 3.
+  triangulation_iterations: 3
+  # Triangulated point rejected above this RMS reprojection [px]. Default: 4.0.
+  max_reprojection_px: 4.0
+  # Use right-camera observations (stereo) [-]. Default: true.
+  use_right: true
+  # In the moment-matching update, re-triangulate the point at every sigma point (PIVO's X(x))
+  # instead of keeping the mean's triangulation [-]. Default: false.
+  ukf_retriangulate: false
+
+# Zero-velocity detection and updates.
+zupt:
+  # Apply zero-velocity pseudo-measurements when stationary. Default: true.
+  enabled: true
+  # Median feature motion between frames below this is still [px]. Default: 0.3.
+  pixel_threshold: 0.3
+  # ... and the mean gyro norm over the frame interval below [rad/s]. Default: 0.05.
+  gyro_threshold: 0.05
+  # Std of the zero-velocity pseudo-measurement [m/s]. Default: 0.01.
+  velocity_sigma: 0.01
+
+# Health checks that reset the filter.
+health:
+  # Fewer tracked features than this counts as 'lost' [-]. Default: 8.
+  min_tracks: 8
+  # Reset after being lost this long [s]. Default: 2.0.
+  max_lost_s: 2.0
+  # Reset when the position std exceeds this [m]. Default: 50.0.
+  max_position_std: 50.0
+
+# Options of the visual front end (defaults tuned on EuRoC 752x480 at 20 Hz).
+frontend:
+  # Target number of live tracks [-]. Default: 180.
+  max_features: 180
+  # Minimum distance between a new corner and any other track [px]. Default: 20.0.
+  min_distance_px: 20.0
+  # Shi-Tomasi quality relative to the best corner of the image [-]. Default: 0.001.
+  quality_level: 0.001
+  # Absolute floor on the Shi-Tomasi score of a new corner, as ``cv2.cornerMinEigenVal`` computes
+  # it on the detection image (8-bit input; 2e-4 keeps the carpet texture of EuRoC and rejects
+  # flat, black or blurred areas) [-]. Default: 0.0002.
+  min_corner_eigenvalue: 0.0002
+  # Shi-Tomasi block size [px]. Default: 3.
+  block_size: 3
+  # Pyramid level the corners are detected on (0: full resolution, 1: half, about 4x faster; the
+  # corners are then tracked at full resolution) [-]. Default: 1.
+  detect_level: 1
+  # Columns of the detection grid (bucketing) [-]. Default: 8.
+  grid_cols: 8
+  # Rows of the detection grid (bucketing) [-]. Default: 5.
+  grid_rows: 5
+  # Detect new corners when fewer than this fraction of ``max_features`` tracks are live [-]
+  # (1.0: every frame). Default: 0.95.
+  detect_threshold: 0.95
+  # Tracks closer than this to the image border are dropped [px]. Default: 5.
+  border_px: 5
+  # Lucas-Kanade window side [px] (odd). Default: 21.
+  lk_window_px: 21
+  # Pyramid levels above the full image [-]. Default: 3.
+  lk_levels: 3
+  # LK iterations per level [-]. Default: 20.
+  lk_max_iterations: 20
+  # LK convergence threshold on the update [px]. Default: 0.03.
+  lk_epsilon: 0.03
+  # LK minimum eigenvalue of the spatial gradient matrix (OpenCV ``minEigThreshold``, normalised
+  # by the window area) [-]. Default: 0.0001.
+  lk_min_eigenvalue: 0.0001
+  # Forward-backward error above which a temporal track is dropped [px]. Default: 0.5.
+  fb_threshold_px: 0.5
+  # Run the temporal 5-point RANSAC. Default: true.
+  ransac: true
+  # RANSAC inlier threshold (distance to the epipolar line, in undistorted pixels) [px]. Default:
+  # 1.0.
+  ransac_threshold_px: 1.0
+  # RANSAC confidence [-]. Default: 0.99.
+  ransac_confidence: 0.99
+  # Skip RANSAC when the median track flow is smaller [px]. Default: 1.0.
+  ransac_min_parallax_px: 1.0
+  # Match tracks into cam1. Default: true.
+  stereo: true
+  # Pyramid levels of the stereo LK of tracks without a stereo depth, run from each depth
+  # hypothesis in turn (a 1D search along the epipolar line; on EuRoC 0 levels and several
+  # hypotheses match ~30% more points than 2-3 levels from one seed, which get lost on the
+  # repeated texture) [-]. Default: 0.
+  stereo_lk_levels: 0
+  # Pyramid levels of the stereo LK for tracks matched before, whose seed is the projection at
+  # their last stereo depth [-]. Default: 0.
+  stereo_lk_levels_seeded: 0
+  # Window side of the stereo LK [px] (odd). Default: 21.
+  stereo_lk_window_px: 21
+  # Iterations per level of the stereo LK (its seed is close, and the points that do not converge
+  # are occluded or out of view: capping the iterations bounds their cost) [-]. Default: 10.
+  stereo_lk_max_iterations: 10
+  # Depth used to seed the stereo LK when nothing better is known [m]. Default: 3.0.
+  stereo_depth_guess_m: 3.0
+  # Further depths tried, in order, for a track without a stereo depth that the median-depth seed
+  # did not match [m]. Default: [0.6, 1.2, 6.0].
+  stereo_depth_hypotheses_m: [0.6, 1.2, 6.0]
+  # A track whose stereo matching failed in 2 or more consecutive frames is only retried every
+  # this many frames (saves time on points occluded in or out of cam1's view) [frames]. Default:
+  # 4.
+  stereo_retry_interval: 4
+  # Maximum distance of a cam1 match to the epipolar line of its cam0 point, in undistorted cam1
+  # pixels [px]. Default: 1.5.
+  stereo_epipolar_threshold_px: 1.5
+  # Maximum left->right->left error [px]. Default: 1.0.
+  stereo_lr_threshold_px: 1.0
+  # Matches triangulated closer than this are rejected [m]. Default: 0.1.
+  stereo_min_depth_m: 0.1
+  # Image equalisation, one of 'none', 'hist' (global), 'clahe'. Default: 'none'.
+  equalize: 'none'
+  # CLAHE clip limit [-]. Default: 2.0.
+  clahe_clip_limit: 2.0
+  # Image intensity standard deviation below which a frame is flagged ``low_texture`` (black,
+  # blank or blurred to nothing) [gray levels]. Default: 3.0.
+  low_texture_std: 3.0
