@@ -79,6 +79,8 @@ class FrontEndOptions:
         lk_min_eigenvalue: LK minimum eigenvalue of the spatial gradient matrix (OpenCV
             ``minEigThreshold``, normalised by the window area) [-].
         fb_threshold_px: Forward-backward error above which a temporal track is dropped [px].
+        fb_lk_levels: Pyramid levels of the backward LK pass, which starts at the track's
+            previous position (as VINS-Fusion's reverse check) [-].
         ransac: Run the temporal 5-point RANSAC.
         ransac_threshold_px: RANSAC inlier threshold (distance to the epipolar line, in
             undistorted pixels) [px].
@@ -127,6 +129,7 @@ class FrontEndOptions:
     lk_epsilon: float = 0.03
     lk_min_eigenvalue: float = 1e-4
     fb_threshold_px: float = 0.5
+    fb_lk_levels: int = 1
     ransac: bool = True
     ransac_threshold_px: float = 1.0
     ransac_confidence: float = 0.99
@@ -174,6 +177,7 @@ class FrontEndOptions:
             ('lk_max_iterations', self.lk_max_iterations >= 1),
             ('lk_epsilon', self.lk_epsilon > 0),
             ('fb_threshold_px', self.fb_threshold_px > 0),
+            ('fb_lk_levels', 0 <= self.fb_lk_levels <= 8),
             ('ransac_threshold_px', self.ransac_threshold_px > 0),
             ('ransac_confidence', 0 < self.ransac_confidence < 1),
             ('stereo_depth_guess_m', self.stereo_depth_guess_m > 0),
@@ -416,7 +420,9 @@ class FrontEnd:
             ok &= self._inside(fwd, self._size0)
             stats['n_lost_flow'] = float(n_prev - ok.sum())
             if np.any(ok):
-                back, ok_b = self._lk(pyr, self._prev_pyr, fwd[ok], guess=px[ok])
+                back, ok_b = self._lk(
+                    pyr, self._prev_pyr, fwd[ok], guess=px[ok], levels=o.fb_lk_levels
+                )
                 fb_ok = ok_b & (np.linalg.norm(back - px[ok], axis=1) < o.fb_threshold_px)
                 stats['n_lost_fb'] = float((~fb_ok).sum())
                 ok[np.flatnonzero(ok)[~fb_ok]] = False
