@@ -13,6 +13,7 @@ optical blur (sigma 0.6 px) and vignetting finish the image.
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 from dataclasses import dataclass
 
@@ -34,6 +35,8 @@ LEVELS = 7
 """Pyramid levels of each texture."""
 DETAIL_TEXEL = 0.0025
 """Texel size of the fine detail texture multiplied onto every surface [m]."""
+DETAIL_LEVELS = 6
+"""Levels of the detail pyramid; the last is a constant 1 (where the detail is unresolved)."""
 
 
 @dataclass(frozen=True)
@@ -185,33 +188,51 @@ class StereoRenderer:
         face: NDArray[np.int64],
         tab: _CameraTables,
     ) -> NDArray[np.float32]:
+        """Texture and shade the ray-cast pixels.
+
+        Pixels are sorted by (texture, face) once; per face the texture coordinates are
+        ``u = (o + t d - O_f) . U_f = t (d . U_f) + (o - O_f) . U_f`` (one small matrix product
+        per face), and each texture is sampled on its contiguous run of pixels.
+        """
         F = self.faces
-        # u = (o + t d - O_f) . U_f = t (d . U_f) + (o - O_f) . U_f, the last term per face.
-        cu = ((o - F.origin) * F.u_axis).sum(axis=1).astype(np.float32)
-        cv = ((o - F.origin) * F.v_axis).sum(axis=1).astype(np.float32)
-        U = F.u_axis.astype(np.float32)[face]
-        V = F.v_axis.astype(np.float32)[face]
-        Nf = F.normal.astype(np.float32)[face]
-        tt = t.astype(np.float32)
-        u = tt * np.einsum('ij,ji->i', U, dirs) + cu[face]
-        v = tt * np.einsum('ij,ji->i', V, dirs) + cv[face]
-        cos = np.abs(np.einsum('ij,ji->i', Nf, dirs))
-        foot = tt * tab.angle / np.maximum(cos, 0.25) / np.float32(TEXEL)
-        level = np.clip(np.log2(np.maximum(foot, 1.0)), 0.0, LEVELS - 1.0)
-        tex = F.texture[face]
-        albedo = np.zeros(dirs.shape[1], dtype=np.float32)
-        order = np.argsort(tex, kind='stable')
-        counts = np.bincount(tex, minlength=N_TEXTURES)
-        starts = np.r_[0, np.cumsum(counts)]
-        for k in range(N_TEXTURES):
-            if counts[k] == 0:
-                continue
-            idx = order[starts[k] : starts[k + 1]]
-            albedo[idx] = _sample(self.pyramids[k], u[idx], v[idx], level[idx])
-        detail_level = np.clip(level + np.float32(np.log2(TEXEL / DETAIL_TEXEL)), 0.0, None)
-        detail_level = np.minimum(detail_level, np.float32(len(self.detail) - 1))
-        albedo *= _sample(self.detail, u + v * 0.37, v - u * 0.29, detail_level, DETAIL_TEXEL)
-        return np.asarray(albedo * F.shade.astype(np.float32)[face] * tab.vignette)
+        n_faces = F.texture.shape[0]
+        key = F.texture[face] * n_faces + face
+        order = np.argsort(key, kind='stable')
+        key_s = key[order]
+        d = dirs[:, order]
+        ts = t[order].astype(np.float32)
+        n = ts.shape[0]
+        uvn = np.empty((3, n), dtype=np.float32)
+        axes = np.stack([F.u_axis, F.v_axis, F.normal], axis=1).astype(np.float32)  # (F, 3, 3)
+        offs = np.einsum('fij,fj->fi', axes[:, :2].astype(np.float64), o - F.origin)
+        bounds = np.r_[0, np.flatnonzero(np.diff(key_s)) + 1, n]
+        seg_face = key_s[bounds[:-1]] % n_faces
+        for a, b, f in zip(bounds[:-1], bounds[1:], seg_face, strict=True):
+            uvn[:, a:b] = axes[f] @ d[:, a:b]
+            uvn[0, a:b] = uvn[0, a:b] * ts[a:b] + np.float32(offs[f, 0])
+            uvn[1, a:b] = uvn[1, a:b] * ts[a:b] + np.float32(offs[f, 1])
+        u, v = uvn[0], uvn[1]
+        cos = np.abs(uvn[2])
+        foot = ts * tab.angle[order] / np.maximum(cos, np.float32(0.25)) / np.float32(TEXEL)
+        level = np.clip(np.log2(np.maximum(foot, np.float32(1.0))), 0.0, LEVELS - 1.0)
+        albedo = np.empty(n, dtype=np.float32)
+        tex_s = F.texture[seg_face]
+        tex_bounds = np.r_[bounds[:-1][np.r_[True, np.diff(tex_s) != 0]], n]
+        for a, b in itertools.pairwise(tex_bounds):
+            k = int(F.texture[key_s[a] % n_faces])
+            albedo[a:b] = _sample(self.pyramids[k], u[a:b], v[a:b], level[a:b])
+        # Fine detail only where it is resolved (near surfaces); farther it averages to 1.
+        detail_level = level + np.float32(np.log2(TEXEL / DETAIL_TEXEL))
+        near = np.flatnonzero(detail_level < DETAIL_LEVELS - 1)
+        if near.size:
+            un, vn = u[near], v[near]
+            albedo[near] *= _sample(
+                self.detail, un + vn * 0.37, vn - un * 0.29, detail_level[near], DETAIL_TEXEL
+            )
+        albedo *= F.shade.astype(np.float32)[face[order]] * tab.vignette[order]
+        out = np.empty(n, dtype=np.float32)
+        out[order] = albedo
+        return out
 
 
 _BOX_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if (i ^ j) in (1, 2, 4)]
@@ -288,18 +309,21 @@ def _remap(
 ) -> NDArray[np.float32]:
     """Bilinear, wrapping lookup of one texture level at (u, v) [m] with texel size [m]."""
     n = u.shape[0]
-    size = tex.shape[0]
     cols = 1024  # cv2.remap needs map sides < 32767: fold the list into rows
-    mx = np.zeros(-(-n // cols) * cols, dtype=np.float32)
-    my = np.zeros_like(mx)
-    mx[:n] = np.mod(u / texel - 0.5, size)
-    my[:n] = np.mod(v / texel - 0.5, size)
+    m = -(-n // cols) * cols
+    mx = np.zeros(m, dtype=np.float32)
+    my = np.zeros(m, dtype=np.float32)
+    scale = np.float32(1.0 / texel)
+    np.multiply(u, scale, out=mx[:n], casting='unsafe')
+    np.multiply(v, scale, out=my[:n], casting='unsafe')
+    mx[:n] -= np.float32(0.5)
+    my[:n] -= np.float32(0.5)
     val = cv2.remap(
         tex,
         mx.reshape(-1, cols),
         my.reshape(-1, cols),
         cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_WRAP,
+        borderMode=cv2.BORDER_WRAP,  # wraps any coordinate (the maps stay below 1e4 texels)
     )
     return np.asarray(val.reshape(-1)[:n], dtype=np.float32)
 
@@ -367,13 +391,13 @@ def detail_texture(seed: int, size: int = 1024) -> list[NDArray[np.float32]]:
         size: Side [texels].
 
     Returns:
-        Pyramid levels (float32), the last one 1x1.
+        ``DETAIL_LEVELS`` pyramid levels (float32), the last one constant 1.
     """
     rng = np.random.default_rng(seed + 999)
     n = _noise(rng, size, size // 3) + 0.6 * _noise(rng, size, size // 8)
     img = np.asarray(1.0 + 0.25 * n / np.abs(n).max(), dtype=np.float32)
     pyr = [np.asarray(cv2.GaussianBlur(img, (0, 0), 0.6), dtype=np.float32)]
-    while pyr[-1].shape[0] > 1:
+    while len(pyr) < DETAIL_LEVELS:
         pyr.append(np.asarray(cv2.pyrDown(pyr[-1]), dtype=np.float32))
     pyr[-1][:] = 1.0
     return pyr
@@ -432,7 +456,7 @@ def _texture(kind: str, rng: np.random.Generator, size: int) -> NDArray[np.float
             cv2.line(img, (0, i), (size, i), 0.2, 3, cv2.LINE_AA)
         _shapes(img, rng, 150, 10, 50)
     elif kind == 'wall':
-        _shapes(img, rng, 900, 10, 90)
+        _shapes(img, rng, 550, 10, 90)
         for _ in range(60):  # posters with their own content
             x, y = (int(c) for c in rng.integers(0, size - 200, 2))
             w, h = (int(c) for c in rng.integers(60, 200, 2))
@@ -441,7 +465,7 @@ def _texture(kind: str, rng: np.random.Generator, size: int) -> NDArray[np.float
             _shapes(sub, rng, 12, 6, max(8, min(w, h) // 2))
             cv2.rectangle(img, (x, y), (x + w, y + h), 0.1, 2, cv2.LINE_AA)
     else:
-        _shapes(img, rng, 1400, 6, 60)
+        _shapes(img, rng, 700, 6, 60)
         for _ in range(40):
             y = int(rng.integers(0, size))
             cv2.line(img, (0, y), (size, y), float(rng.uniform(0.1, 0.9)), int(rng.integers(2, 9)))

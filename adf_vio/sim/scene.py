@@ -270,7 +270,7 @@ class Scene:
         *,
         room: tuple[FloatArray, FloatArray] | None = None,
         wall_margin: float = 2.5,
-        clearance: float = 0.6,
+        clearance: float = 1.0,
         box_density: float = 0.3,
         max_boxes: int = 40,
     ) -> Scene:
