@@ -34,13 +34,15 @@ init:
   gravity_samples: 20
   # Below this accel std over the window the start counts as at rest [m/s^2]. Default: 0.3.
   static_accel_std: 0.3
-  # ... and below this gyro std (per axis; the bias is constant, so the mean is not a test)
-  # [rad/s]. Default: 0.02.
+  # ... and below this gyro std per axis [rad/s] ... Default: 0.02.
   static_gyro_std: 0.02
-  # Initial velocity std at rest [m/s] (the paper: var 1e-6). Default: 0.001.
-  velocity_std_static: 0.001
-  # Initial velocity std when moving [m/s]. Default: 1.0.
-  velocity_std_moving: 1.0
+  # ... and the mean rate below this [rad/s] (it includes the gyro bias: EuRoC's is 0.08 rad/s).
+  # The IMU cannot tell rest from constant velocity, so 'at rest' only sets the gyro bias and the
+  # attitude prior; the velocity starts broad and is pinned by the image-based zero-velocity
+  # updates when the images are still. Default: 0.15.
+  static_gyro_norm: 0.15
+  # Initial velocity std [m/s] (the paper: var 1e-6 from a known rest). Default: 1.0.
+  velocity_std: 1.0
   # Initial roll/pitch variance of each quaternion component at rest [-] (angle variance = 4x
   # this). Gravity from a static window is good to ~0.5 deg. Default: 2.5e-05.
   orientation_var: 2.5e-05
@@ -56,6 +58,8 @@ init:
   accel_scale_std: 0.005
   # Initialise the gyro bias with the mean rate when at rest. Default: true.
   gyro_bias_from_rest: true
+  # Its std then [rad/s] (loose: a slow turn can look like rest). Default: 0.02.
+  gyro_bias_std_rest: 0.02
 
 # Pose trail (HybVIO-like slots).
 trail:
@@ -152,6 +156,9 @@ frontend:
   lk_min_eigenvalue: 0.0001
   # Forward-backward error above which a temporal track is dropped [px]. Default: 0.5.
   fb_threshold_px: 0.5
+  # Pyramid levels of the backward LK pass, which starts at the track's previous position (as
+  # VINS-Fusion's reverse check) [-]. Default: 1.
+  fb_lk_levels: 1
   # Run the temporal 5-point RANSAC. Default: true.
   ransac: true
   # RANSAC inlier threshold (distance to the epipolar line, in undistorted pixels) [px]. Default:

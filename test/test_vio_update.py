@@ -123,3 +123,27 @@ def test_gate_rejects_a_grossly_wrong_track_and_leaves_the_state_unchanged() -> 
     nis = ekf_update_linear(st, meas.r0, meas.H0, meas.cols, 1e-3, prob=0.95)
     assert nis > 100.0
     assert np.array_equal(st.x, x0)
+
+
+def test_projected_jacobian_predicts_the_residual_change_of_a_small_pose_perturbation() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig)
+    meas = linearize_track(_track(st, rig, X, noise=1e-3), st, rig, VisualOptions())
+    assert not isinstance(meas, str)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        out = []
+        for k in range(meas.y.shape[0]):
+            j, cam = int(meas.obs_slot[k]), int(meas.obs_cam[k])
+            idx = st.slot_index(j)
+            p, q = x[idx[:3]], x[idx[3:]] / np.linalg.norm(x[idx[3:]])
+            Xc = rig.R_BC[cam].T @ (quat_to_rot(q).T @ (meas.point - p) - rig.p_BC[cam])
+            out.append(meas.y[k] - Xc[:2] / Xc[2])
+        return meas.A.T @ np.concatenate(out)
+
+    assert np.allclose(residual(st.x), meas.r0, atol=1e-12)
+    d = np.zeros(st.n)
+    d[meas.cols] = 1e-5 * RNG.standard_normal(meas.cols.size)
+    pred = meas.r0 - meas.H0 @ d[meas.cols]
+    assert np.abs(residual(st.x + d) - pred).max() < 1e-8
+    assert np.abs(residual(st.x + d) - meas.r0).max() > 1e-6

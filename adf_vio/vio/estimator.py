@@ -206,14 +206,14 @@ class Estimator:
         static = bool(
             acc.std(axis=0).max() < o.static_accel_std
             and gyr.std(axis=0).max() < o.static_gyro_std
+            and float(np.linalg.norm(gyr.mean(axis=0))) < o.static_gyro_norm
         )
         st = FilterState(self.options.trail.size, self.options.trail.recent)
         q = quat_between(a_mean, np.array([0.0, 0.0, 1.0]))
         st.x[Q_] = q
         P = np.zeros((D_IMU, D_IMU))
         P[P_, P_] = 1e-8 * np.eye(3)
-        v_std = o.velocity_std_static if static else o.velocity_std_moving
-        P[V_, V_] = v_std**2 * np.eye(3)
+        P[V_, V_] = o.velocity_std**2 * np.eye(3)
         G = 0.5 * quat_right(q)[:, 1:]  # dq / dtheta (world frame)
         qvar = o.orientation_var if static else o.orientation_var_moving
         rp = 4.0 * qvar  # quaternion-component variance -> angle variance
@@ -224,7 +224,7 @@ class Estimator:
         P[BW_, BW_] = o.gyro_bias_std**2 * np.eye(3)
         if static and o.gyro_bias_from_rest:
             st.x[BW_] = gyr.mean(axis=0)
-            P[BW_, BW_] = (o.gyro_bias_std * 0.1) ** 2 * np.eye(3)
+            P[BW_, BW_] = o.gyro_bias_std_rest**2 * np.eye(3)
         st.P[:D_IMU, :D_IMU] = P
         # unused slots hold copies of the current pose (a valid, consistent state)
         for j in range(st.n_slots):

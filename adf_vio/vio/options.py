@@ -54,10 +54,12 @@ class InitOptions:
         gravity_samples: Accelerometer samples averaged for the gravity direction [-].
         static_accel_std: Below this accel std over the window the start counts as at rest
             [m/s^2].
-        static_gyro_std: ... and below this gyro std (per axis; the bias is constant, so the
-            mean is not a test) [rad/s].
-        velocity_std_static: Initial velocity std at rest [m/s] (the paper: var 1e-6).
-        velocity_std_moving: Initial velocity std when moving [m/s].
+        static_gyro_std: ... and below this gyro std per axis [rad/s] ...
+        static_gyro_norm: ... and the mean rate below this [rad/s] (it includes the gyro bias:
+            EuRoC's is 0.08 rad/s). The IMU cannot tell rest from constant velocity, so 'at
+            rest' only sets the gyro bias and the attitude prior; the velocity starts broad and
+            is pinned by the image-based zero-velocity updates when the images are still.
+        velocity_std: Initial velocity std [m/s] (the paper: var 1e-6 from a known rest).
         orientation_var: Initial roll/pitch variance of each quaternion component at rest [-]
             (angle variance = 4x this). Gravity from a static window is good to ~0.5 deg.
         orientation_var_moving: The same for a start in motion [-] (the paper: 1e-3).
@@ -66,13 +68,14 @@ class InitOptions:
         accel_bias_std: Initial accel bias std [m/s^2].
         accel_scale_std: Initial std of the diagonal T_a [-].
         gyro_bias_from_rest: Initialise the gyro bias with the mean rate when at rest.
+        gyro_bias_std_rest: Its std then [rad/s] (loose: a slow turn can look like rest).
     """
 
     gravity_samples: int = 20
     static_accel_std: float = 0.3
     static_gyro_std: float = 0.02
-    velocity_std_static: float = 1e-3
-    velocity_std_moving: float = 1.0
+    static_gyro_norm: float = 0.15
+    velocity_std: float = 1.0
     orientation_var: float = 2.5e-5
     orientation_var_moving: float = 1e-3
     yaw_var: float = 1e-6
@@ -80,6 +83,7 @@ class InitOptions:
     accel_bias_std: float = 0.1
     accel_scale_std: float = 0.005
     gyro_bias_from_rest: bool = True
+    gyro_bias_std_rest: float = 0.02
 
 
 @dataclass(frozen=True)

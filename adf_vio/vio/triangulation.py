@@ -79,3 +79,47 @@ def triangulate(R: Array, c: Array, y: Array, iterations: int = 6) -> Triangulat
     cosang = np.einsum('bki,bli->bkl', b, b)
     parallax = np.arccos(np.clip(cosang.min(axis=(1, 2)), -1.0, 1.0))
     return Triangulation(X, z, rms, parallax)
+
+
+def triangulate_one(
+    R: Array, c: Array, y: Array, iterations: int = 3
+) -> tuple[Array, Array, float, float]:
+    """:func:`triangulate` for one hypothesis, unbatched (the EKF path; ~3x less overhead).
+
+    Args:
+        R: Camera-to-world rotations, shape (K, 3, 3).
+        c: Camera centres, shape (K, 3) [m].
+        y: Normalised image points, shape (K, 2).
+        iterations: Gauss-Newton iterations.
+
+    Returns:
+        ``(point (3,), depths (K,), rms, parallax [rad])``.
+    """
+    ray = np.empty((y.shape[0], 3))
+    ray[:, :2] = y
+    ray[:, 2] = 1.0
+    b = np.einsum('kij,kj->ki', R, ray)
+    b /= np.sqrt(np.einsum('ki,ki->k', b, b))[:, None]
+    bc = np.einsum('ki,ki->k', b, c)
+    lhs = y.shape[0] * np.eye(3) - b.T @ b + 1e-9 * np.eye(3)
+    rhs = c.sum(axis=0) - b.T @ bc
+    X = np.linalg.solve(lhs, rhs)
+    Rt = np.ascontiguousarray(np.swapaxes(R, 1, 2))
+    for _ in range(iterations):
+        Xc = Rt @ (X - c)[:, :, None]
+        z = Xc[:, 2, 0]
+        zi = 1.0 / np.where(np.abs(z) < 1e-9, 1e-9, z)
+        u = Xc[:, :2, 0] * zi[:, None]
+        r = y - u
+        # J_k = [[zi, 0, -u0 zi], [0, zi, -u1 zi]] R_k^T
+        J = (Rt[:, :2, :] - u[:, :, None] * Rt[:, 2:3, :]) * zi[:, None, None]
+        Jf = J.reshape(-1, 3)
+        H = Jf.T @ Jf + 1e-9 * np.eye(3)
+        X = X + np.linalg.solve(H, Jf.T @ r.reshape(-1))
+    Xc = (Rt @ (X - c)[:, :, None])[:, :, 0]
+    z = Xc[:, 2]
+    r = y - Xc[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
+    rms = float(np.sqrt(np.mean(np.sum(r * r, axis=1))))
+    cosang = b @ b.T
+    parallax = float(np.arccos(np.clip(cosang.min(), -1.0, 1.0)))
+    return X, z, rms, parallax

@@ -46,7 +46,7 @@ from adf_vio.geometry.quaternion import d_rotate_inv_dq, quat_to_rot
 from adf_vio.io.types import Calibration
 from adf_vio.vio.options import VisualOptions
 from adf_vio.vio.state import D_IMU, D_SLOT, FilterState
-from adf_vio.vio.triangulation import triangulate
+from adf_vio.vio.triangulation import triangulate, triangulate_one
 
 Array = npt.NDArray[np.float64]
 
@@ -152,45 +152,43 @@ def linearize_track(
     base = D_IMU + D_SLOT * obs_slot
     p = x[base[:, None] + np.arange(3)]
     q = x[base[:, None] + np.arange(3, 7)]
-    R, c = _camera_poses(p, q, obs_cam, rig)
-    tri = triangulate(R[None], c[None], y, opts.triangulation_iterations)
-    X = tri.point[0]
-    depths = tri.depths[0]
+    Rb = quat_to_rot(q)  # unit quaternions (the update renormalises)
+    R_BC = rig.R_BC[obs_cam]
+    R = Rb @ R_BC
+    c = p + np.einsum('kij,kj->ki', Rb, rig.p_BC[obs_cam])
+    X, depths, rms, parallax = triangulate_one(R, c, y, opts.triangulation_iterations)
     if (
         not np.all(np.isfinite(X))
         or depths.min() < opts.min_depth
         or depths.max() > opts.max_depth
     ):
         return 'depth'
-    if tri.parallax[0] < opts.min_parallax:
+    if parallax < opts.min_parallax:
         return 'parallax'
-    if tri.rms[0] * rig.focal > opts.max_reprojection_px:
+    if rms * rig.focal > opts.max_reprojection_px:
         return 'reprojection'
     K = y.shape[0]
-    Rb = quat_to_rot(q)
-    Xb = np.einsum('kji,kj->ki', Rb, X - p)  # R_j^T (X - p_j)
-    R_BC = rig.R_BC[obs_cam]
-    Xc = np.einsum('kji,kj->ki', R_BC, Xb - rig.p_BC[obs_cam])
-    z = Xc[:, 2]
-    proj = Xc[:, :2] / z[:, None]
+    Rt = np.swapaxes(R, 1, 2)  # world -> camera
+    Xc = np.einsum('kij,kj->ki', Rt, X - c)
+    zi = 1.0 / Xc[:, 2]
+    proj = Xc[:, :2] * zi[:, None]
     res = (y - proj).reshape(-1)
     Jp = np.zeros((K, 2, 3))
-    Jp[:, 0, 0] = 1.0 / z
-    Jp[:, 1, 1] = 1.0 / z
-    Jp[:, :, 2] = -proj / z[:, None]
-    JpRc = np.einsum('kij,klj->kil', Jp, R_BC)  # Jp R_BC^T, (K, 2, 3)
-    Hf = np.einsum('kij,klj->kil', JpRc, Rb)  # d/dX = Jp R_BC^T R_j^T
+    Jp[:, 0, 0] = zi
+    Jp[:, 1, 1] = zi
+    Jp[:, :, 2] = -proj * zi[:, None]
+    JpRc = Jp @ np.swapaxes(R_BC, 1, 2)  # Jp R_BC^T, (K, 2, 3)
+    Hf = Jp @ Rt  # d/dX = Jp R_BC^T R_j^T
     dq = d_rotate_inv_dq(q, X - p)  # (K, 3, 4)
     proj_t = np.eye(4)[None] - q[:, :, None] * q[:, None, :]  # tangent projection
-    Hq = np.einsum('kij,kjl->kil', JpRc, dq @ proj_t)
-    Hp = -Hf
-    slots = np.unique(obs_slot)
-    col_of = {int(j): i for i, j in enumerate(slots)}
-    Hx = np.zeros((2 * K, D_SLOT * slots.size))
-    for k in range(K):
-        s0 = D_SLOT * col_of[int(obs_slot[k])]
-        Hx[2 * k : 2 * k + 2, s0 : s0 + 3] = Hp[k]
-        Hx[2 * k : 2 * k + 2, s0 + 3 : s0 + 7] = Hq[k]
+    Hq = JpRc @ (dq @ proj_t)
+    slots, local = np.unique(obs_slot, return_inverse=True)
+    Hx = np.zeros((2 * K, slots.size, D_SLOT))
+    rows = np.arange(K)
+    Hx3 = Hx.reshape(K, 2, slots.size, D_SLOT)
+    Hx3[rows, :, local, 0:3] = -Hf
+    Hx3[rows, :, local, 3:7] = Hq
+    Hx = Hx.reshape(2 * K, D_SLOT * slots.size)
     Hf2 = Hf.reshape(2 * K, 3)
     Qf, _ = np.linalg.qr(Hf2, mode='complete')
     A = Qf[:, 3:]
