@@ -125,5 +125,7 @@ def test_bad_arguments_and_files_end_in_one_line_errors(
     assert 'already exists' in caplog.text
     assert main(['simulate', '--exposure', '1.5', '--out', str(tmp_path / 'd')]) == 1
     assert '--exposure must be below 1' in caplog.text
+    assert main(['simulate', '--noise', '-1', '--out', str(tmp_path / 'e')]) == 1
+    assert '--noise, --exposure and --blur must be >= 0' in caplog.text
     with pytest.raises(Exception, match='not a scene file'):
         Scene.load(tmp_path / 'missing.npz')
