@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from adf_vio.errors import DataError
+from adf_vio.errors import ConfigError, DataError
 from adf_vio.io import Trajectory, default_calibration, read_trajectory
 from adf_vio.sim.imu import synthesize_imu
 from adf_vio.sim.motion import G_UP, SplineMotion, procedural_room_bounds
@@ -150,3 +151,9 @@ def test_windows_outside_the_trajectory_and_bad_trajectories_are_rejected():
         SplineMotion.from_trajectory(_trajectory(40, gappy), source='f.txt')
     with pytest.raises(DataError, match='duration must be positive'):
         make_sequence(None, duration=0.0)
+    cal = default_calibration()
+    T = np.eye(4)
+    T[0, 3] = 0.1
+    moved = dataclasses.replace(cal, imu=dataclasses.replace(cal.imu, T_BS=T))
+    with pytest.raises(ConfigError, match='IMU must be the body frame'):
+        make_sequence(None, duration=1.0, calibration=moved)

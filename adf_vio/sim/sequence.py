@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from adf_vio.errors import DataError
+from adf_vio.errors import ConfigError, DataError
 from adf_vio.io.types import Calibration, CameraCalibration, FloatArray, ImuSample, StereoFrame
 from adf_vio.io.types import Trajectory as TrajectoryT
 from adf_vio.sim.camera import T_WC, project_camera, world_to_camera
@@ -298,6 +298,7 @@ def make_sequence(
 
     Raises:
         DataError: the trajectory file is unreadable or the window lies outside it.
+        ConfigError: the calibration's IMU is not the body frame.
     """
     if calibration is None:
         from adf_vio.io.calibration import default_calibration
@@ -306,6 +307,9 @@ def make_sequence(
     if duration <= 0.0:
         msg = f'simulate: duration must be positive, got {duration:g} s'
         raise DataError(msg)
+    if not np.allclose(calibration.imu.T_BS, np.eye(4)):
+        msg = 'simulate: the IMU must be the body frame (imu0 T_BS = identity, as on EuRoC)'
+        raise ConfigError(msg)
     room: tuple[FloatArray, FloatArray] | None = None
     if trajectory is None:
         motion = SplineMotion.procedural(duration, seed, t0_ns=PROCEDURAL_T0_NS)
