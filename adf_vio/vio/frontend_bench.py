@@ -94,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         'cpu_ms_per_frame': float(np.median(cpu)),
         'tracks_mean': mean('n_features'),
         'tracks_min': float(min(s['n_features'] for s in stats)),
+        'frames_below_100_tracks': [i for i, s in enumerate(stats) if s['n_features'] < 100],
         'stereo_mean': mean('n_stereo'),
         'new_per_frame': mean('n_new'),
         'ransac_rejected_per_frame': mean('n_ransac_rejected'),
