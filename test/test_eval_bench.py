@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 import numpy as np
@@ -136,3 +137,41 @@ def test_the_bench_command_rejects_missing_sources_in_one_line(
     assert 'no such sequence' in caplog.text
     assert main(['bench', '--out', str(tmp_path / 'o')]) == 1
     assert 'no sequences' in caplog.text
+
+
+def test_the_bench_runs_the_estimator_on_a_real_snippet_and_writes_the_table(
+    euroc_micro: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / 'bench'
+    argv = ['bench', str(euroc_micro), '--out', str(out), '--configs', 'ekf-ekf', 'ukf-ekf']
+    assert main([*argv, '--duration', '1.0', '--jobs', '1']) == 0
+    md = (out / 'table.md').read_text().splitlines()
+    assert [line.split(' | ')[0] for line in md[2:]] == ['| ekf-ekf', '| ukf-ekf']
+    rows = list(csv.DictReader((out / 'runs.csv').open()))
+    assert len(rows) == 2
+    for row in rows:
+        assert row['diverged'] == ''
+        assert float(row['ate_rmse_m']) < 0.05  # the snippet is the pre-take-off rest
+        assert 0.9 < float(row['duration_s']) < 1.1
+        assert float(row['realtime_factor']) > 0
+        assert float(row['t_total_ms']) > 0
+    assert (out / 'V1_01_easy_micro' / 'ukf-ekf.tum').is_file()
+
+
+@pytest.mark.skipif(
+    not os.environ.get('ADF_VIO_LONG_TESTS'), reason='long bench run: set ADF_VIO_LONG_TESTS=1'
+)
+def test_every_default_configuration_runs_the_whole_snippet_in_two_processes(
+    euroc_micro: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / 'bench'
+    assert main(['bench', str(euroc_micro), '--out', str(out), '--jobs', '2']) == 0
+    rows = list(csv.DictReader((out / 'runs.csv').open()))
+    assert [r['config'] for r in rows] == [
+        'ekf-ekf',
+        'ukf-ekf',
+        'ekf-ukf',
+        'ukf-ukf',
+        'ukf-hybrid',
+    ]
+    assert all(r['diverged'] == '' and float(r['ate_rmse_m']) < 0.05 for r in rows)

@@ -44,6 +44,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'ukf-hybrid)',
     )
     parser.add_argument('--config', metavar='YAML', help='base estimator options file')
+    parser.add_argument(
+        '--duration',
+        type=float,
+        metavar='S',
+        help='run only the first S seconds of each sequence (default: all)',
+    )
     parser.add_argument('--jobs', type=int, default=1, help='parallel runs (default 1)')
     parser.add_argument(
         '--backend',
@@ -91,6 +97,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the bench; print the table; 0 when every run was made (diverged or not)."""
+    import os
+
+    # One BLAS thread per run: the filter's small matrices are faster so, and the runs are
+    # the parallelism (an explicit user setting wins; loky workers get the same limit).
+    for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ.setdefault(var, '1')
     import logging
 
     from adf_vio.errors import ConfigError
@@ -127,7 +139,12 @@ def run(args: argparse.Namespace) -> int:
     if args.robustness:
         return _robustness(args, sources, configs, criteria, out)
     tasks = tasks_for(
-        sources, configs, options_path=args.config, criteria=criteria, out_dir=str(out)
+        sources,
+        configs,
+        options_path=args.config,
+        criteria=criteria,
+        out_dir=str(out),
+        max_duration_s=args.duration,
     )
     log.info(
         'bench: %d runs (%d sequences x %d configurations), %d jobs on %s',
@@ -203,6 +220,7 @@ def _robustness(
         seeds=args.seeds,
         options_path=args.config,
         criteria=criteria,
+        max_duration_s=args.duration,
     )
     records = run_tasks(tasks, n_jobs=args.jobs, backend=args.backend, address=args.address)
     points = summarise(records)

@@ -95,6 +95,7 @@ class BenchTask:
         seed: Seed for any randomness of the run (corruption studies).
         corruption: Robustness study levels ``{'track_swap': 0.05, 'imu_noise': 2.0}``.
         out_dir: Where to write the estimate (``<sequence>/<config>.tum``), or None.
+        max_duration_s: Run only the first this many seconds of the sequence (None: all).
     """
 
     source: str
@@ -104,6 +105,46 @@ class BenchTask:
     seed: int = 0
     corruption: tuple[tuple[str, float], ...] = ()
     out_dir: str | None = None
+    max_duration_s: float | None = None
+
+
+class FirstSeconds:
+    """A dataset cut to its first ``seconds`` (stream and duration; the rest is the dataset's).
+
+    Args:
+        dataset: An opened dataset.
+        seconds: Length of the window from the first item [s].
+    """
+
+    def __init__(self, dataset: Any, seconds: float) -> None:
+        if not seconds > 0:
+            msg = f'the run window must be positive, got {seconds:g} s'
+            raise ConfigError(msg)
+        self._dataset = dataset
+        self.seconds = float(seconds)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._dataset, name)
+
+    @property
+    def duration_s(self) -> float:
+        """The window length [s] (at most the dataset's)."""
+        return min(float(self._dataset.duration_s), self.seconds)
+
+    @property
+    def counts(self) -> None:
+        """Unknown after the cut (no progress total)."""
+        return None
+
+    def stream(self) -> Iterator[Any]:
+        """The dataset's items up to ``seconds`` after the first one."""
+        end = None
+        for item in self._dataset.stream():
+            if end is None:
+                end = item.stamp_ns + round(self.seconds * 1e9)
+            if item.stamp_ns > end:
+                break
+            yield item
 
 
 @dataclass(frozen=True)
@@ -121,6 +162,8 @@ class RunRecord:
         duration_s: Sequence duration [s].
         wall_s: Wall-clock time of the estimator run [s].
         realtime_factor: ``duration_s / wall_s`` (> 1: faster than real time).
+        cpu_s: CPU time of the estimator run [s] (the fair speed on a loaded machine).
+        realtime_factor_cpu: ``duration_s / cpu_s``.
         timings_ms: Mean time per frame of each estimator stage [ms].
         rpe_trans_m: RPE translation RMSE over 10 poses (0.5 s at 20 Hz) [m], or NaN.
         rpe_rot_deg: RPE rotation RMSE over 10 poses [deg], or NaN.
@@ -143,6 +186,8 @@ class RunRecord:
     duration_s: float = float('nan')
     wall_s: float = float('nan')
     realtime_factor: float = float('nan')
+    cpu_s: float = float('nan')
+    realtime_factor_cpu: float = float('nan')
     timings_ms: dict[str, float] = field(default_factory=dict)
     rpe_trans_m: float = float('nan')
     rpe_rot_deg: float = float('nan')
@@ -171,6 +216,8 @@ class RunRecord:
             'duration_s': f'{self.duration_s:.3f}',
             'wall_s': f'{self.wall_s:.3f}',
             'realtime_factor': f'{self.realtime_factor:.3f}',
+            'cpu_s': f'{self.cpu_s:.3f}',
+            'realtime_factor_cpu': f'{self.realtime_factor_cpu:.3f}',
             'rpe_trans_m': f'{self.rpe_trans_m:.6f}',
             'rpe_rot_deg': f'{self.rpe_rot_deg:.6f}',
             'nees_position': f'{self.nees_position:.3f}',
@@ -212,6 +259,7 @@ def score_run(
     n_resets: int = 0,
     duration_s: float = float('nan'),
     wall_s: float = float('nan'),
+    cpu_s: float = float('nan'),
     timings_ms: dict[str, float] | None = None,
     error: str | None = None,
     criteria: DivergenceCriteria | None = None,
@@ -230,6 +278,7 @@ def score_run(
         n_resets: Estimator resets.
         duration_s: Sequence duration [s].
         wall_s: Estimator wall time [s].
+        cpu_s: Estimator CPU time [s].
         timings_ms: Mean per-frame stage timings [ms].
         error: Failure message of the run, or None.
         criteria: Divergence bounds.
@@ -252,6 +301,8 @@ def score_run(
         'duration_s': duration_s,
         'wall_s': wall_s,
         'realtime_factor': rtf,
+        'cpu_s': cpu_s,
+        'realtime_factor_cpu': duration_s / cpu_s if cpu_s > 0 else float('nan'),
         'timings_ms': dict(timings_ms or {}),
         'seed': seed,
         'corruption': corruption,
@@ -310,8 +361,10 @@ def run_task(task: BenchTask) -> RunRecord:
 
     name = Path(task.source).name
     try:
-        dataset = open_dataset(task.source)
+        dataset: Any = open_dataset(task.source)
         name = dataset.name
+        if task.max_duration_s is not None:
+            dataset = FirstSeconds(dataset, task.max_duration_s)
         options = options_for(task)
         groundtruth = dataset.groundtruth
     except AdfVioError as err:
@@ -357,6 +410,7 @@ def run_task(task: BenchTask) -> RunRecord:
         n_resets=est.n_resets,
         duration_s=dataset.duration_s,
         wall_s=est.wall_s if math.isfinite(est.wall_s) else time.perf_counter() - t0,
+        cpu_s=est.cpu_s,
         timings_ms=est.timings_ms,
         criteria=task.criteria,
         seed=task.seed,
@@ -370,22 +424,45 @@ class _Estimate:
     position_covariances: FloatArray | None
     n_resets: int
     wall_s: float
+    cpu_s: float
     timings_ms: dict[str, float]
 
 
 def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
-    """Run the estimator on a dataset through the offline runner (the only estimator call)."""
-    run_dataset = importlib.import_module('adf_vio.vio.runner').run_dataset
-    result = run_dataset(dataset, options)
-    traj = result.trajectory
-    cov = getattr(result, 'covariances', None)
-    pos_cov = None if cov is None or len(cov) == 0 else np.asarray(cov)[:, :3, :3]
+    """Run the estimator through the offline runner (the same path as ``adf-vio run``).
+
+    A task's corruption wraps the inputs: :class:`~adf_vio.eval.corrupt.CorruptedDataset`
+    for IMU noise, :class:`~adf_vio.eval.corrupt.SwappingFrontEnd` around the estimator's
+    own front end for track swaps (both seeded by the task's seed).
+    """
+    from adf_vio.vio.estimator import Estimator
+    from adf_vio.vio.runner import run_dataset
+
+    corruption = dict(task.corruption)
+    swap = float(corruption.get('track_swap', 0.0))
+    imu = float(corruption.get('imu_noise', 1.0))
+    estimator = None
+    if imu > 1.0:
+        from adf_vio.eval.corrupt import CorruptedDataset
+
+        dataset = CorruptedDataset(dataset, imu, seed=task.seed)
+    if swap > 0.0:
+        from adf_vio.eval.corrupt import SwappingFrontEnd
+        from adf_vio.vio.frontend import FrontEnd
+
+        frontend = SwappingFrontEnd(
+            FrontEnd(dataset.calibration, options.frontend), swap, seed=task.seed
+        )
+        estimator = Estimator(options, dataset.calibration, frontend=frontend)
+    result = run_dataset(dataset, options, progress=False, estimator=estimator)
+    cov = np.asarray(result.covariances)
     return _Estimate(
-        trajectory=traj,
-        position_covariances=pos_cov,
-        n_resets=len(getattr(result, 'resets', ()) or ()),
-        wall_s=float(getattr(result, 'wall_s', float('nan'))),
-        timings_ms=dict(getattr(result, 'timings_ms', {}) or {}),
+        trajectory=result.trajectory,
+        position_covariances=cov[:, :3, :3] if cov.size else None,
+        n_resets=len(result.resets),
+        wall_s=float(result.wall_s),
+        cpu_s=float(result.cpu_s),
+        timings_ms=dict(result.stage_ms),
     )
 
 
@@ -485,11 +562,16 @@ def tasks_for(
     options_path: str | None = None,
     criteria: DivergenceCriteria | None = None,
     out_dir: str | None = None,
+    max_duration_s: float | None = None,
 ) -> list[BenchTask]:
     """All (source, config) tasks, sources outermost."""
     crit = criteria or DivergenceCriteria()
     cfgs = list(configs)
-    return [BenchTask(s, c, options_path, crit, out_dir=out_dir) for s in sources for c in cfgs]
+    return [
+        BenchTask(s, c, options_path, crit, out_dir=out_dir, max_duration_s=max_duration_s)
+        for s in sources
+        for c in cfgs
+    ]
 
 
 def replace_config(config: BenchConfig, **overrides: Any) -> BenchConfig:

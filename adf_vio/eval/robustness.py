@@ -40,6 +40,7 @@ def study_tasks(
     seeds: int = 3,
     options_path: str | None = None,
     criteria: DivergenceCriteria | None = None,
+    max_duration_s: float | None = None,
 ) -> list[BenchTask]:
     """The tasks of both sweeps (the uncorrupted level is shared by both).
 
@@ -55,7 +56,9 @@ def study_tasks(
         if lv not in levels:
             levels.append(lv)
     return [
-        BenchTask(s, c, options_path, crit, seed=seed, corruption=lv)
+        BenchTask(
+            s, c, options_path, crit, seed=seed, corruption=lv, max_duration_s=max_duration_s
+        )
         for s in sources
         for lv in levels
         for c in configs
