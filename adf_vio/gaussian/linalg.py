@@ -10,6 +10,7 @@ import logging
 
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
 from scipy.stats import chi2
 
@@ -42,8 +43,9 @@ def symmetrize(P: Array) -> Array:
 def cholesky_psd(P: Array, name: str = 'covariance') -> Array:
     """Lower Cholesky factor ``L`` with ``L L^T = P`` of a symmetric PSD matrix.
 
-    Tries the plain factorisation first; if it fails, retries with the documented diagonal
-    boosts in :data:`JITTERS` (relative to the mean variance) before giving up.
+    Tries the plain factorisation (LAPACK ``dpotrf``, which reads the lower triangle) first;
+    if it fails, retries on the symmetrised matrix with the documented diagonal boosts in
+    :data:`JITTERS` (relative to the mean variance) before giving up.
 
     Args:
         P: Symmetric positive (semi-)definite matrix, shape (n, n).
@@ -63,22 +65,18 @@ def cholesky_psd(P: Array, name: str = 'covariance') -> Array:
     if not np.all(np.isfinite(P)):
         msg = f'{name}: Cholesky failed, the matrix has non-finite entries'
         raise NumericalError(msg)
+    L, info = _potrf(P, lower=1, clean=1)
+    if info == 0:
+        out: Array = L
+        return out
     Ps = symmetrize(P)
-    try:
-        L0 = np.asarray(np.linalg.cholesky(Ps), dtype=np.float64)
-    except np.linalg.LinAlgError:
-        pass
-    else:
-        return L0
     n = P.shape[0]
     scale = max(float(np.mean(np.abs(np.diag(Ps)))) if n else 0.0, 1e-300)
     for j in JITTERS:
-        try:
-            L = np.asarray(np.linalg.cholesky(Ps + (j * scale) * np.eye(n)), dtype=np.float64)
-        except np.linalg.LinAlgError:
-            continue
-        log.debug('%s: Cholesky needed a relative diagonal boost of %g', name, j)
-        return L
+        L, info = _potrf(Ps + (j * scale) * np.eye(n), lower=1, clean=1)
+        if info == 0:
+            log.debug('%s: Cholesky needed a relative diagonal boost of %g', name, j)
+            return np.asarray(L, dtype=np.float64)
     eig_min = float(np.linalg.eigvalsh(Ps).min()) if n else 0.0
     msg = (
         f'{name}: Cholesky failed, the {n}x{n} matrix is not positive definite '

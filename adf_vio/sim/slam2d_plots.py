@@ -119,7 +119,7 @@ def plot_frames(
     fig, axes = plt.subplots(
         nm, nf, figsize=(2.9 * nf, 3.0 * nm), squeeze=False, constrained_layout=True
     )
-    lim = 1.35 * cfg.path_radius * 1.17
+    lim = 1.2 * cfg.path_radius
     half_fov = math.atan(cfg.image_half_width / cfg.focal)
     for row, (method, run) in enumerate(runs.items()):
         for col, k in enumerate(frames):
