@@ -682,7 +682,8 @@ class FrontEnd:
         if n_stereo:
             self._median_depth = float(np.median(new_depth[matched]))
         fails = np.where(matched, 0, fails + 1)
-        return np.where(matched, new_depth, depth), fails
+        # a track that failed forgets its depth: next time it searches all the hypotheses
+        return np.where(matched | todo, new_depth, depth), fails
 
 
 def draw_tracks(
