@@ -304,6 +304,13 @@ def test_a_frozen_frame_gives_no_features_and_the_continuing_tracks_get_new_ids(
     assert len(b) >= 0.9 * len(a)
     assert np.intersect1d(a.ids, b.ids).shape[0] == 0
     assert b.stats['n_tracked'] >= 0.9 * len(a)
+    # or, on request, a repeated image is tracked like any other (zero flow)
+    front = FrontEnd(_pinhole_stereo(), FrontEndOptions(drop_frozen=False))
+    a = front.process(StereoFrame(0, _crop(tex), _crop(tex, -10, 0)))
+    again = front.process(StereoFrame(1, _crop(tex), _crop(tex, -10, 0)))
+    assert again.stats['frozen'] == 0.0
+    np.testing.assert_array_equal(again.ids, a.ids)
+    np.testing.assert_allclose(again.left_px, a.left_px, atol=0.01)
 
 
 def test_heavy_blur_gives_few_features_without_crashing() -> None:

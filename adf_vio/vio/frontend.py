@@ -111,6 +111,9 @@ class FrontEndOptions:
         clahe_clip_limit: CLAHE clip limit [-].
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
+        drop_frozen: A left image identical to the previous one (a frozen or duplicated
+            stream) gives no features and the tracks continue under new ids; False: it is
+            tracked like any other frame (zero flow), e.g. for noise-free renders at rest.
     """
 
     max_features: int = 180
@@ -148,6 +151,7 @@ class FrontEndOptions:
     equalize: str = 'none'
     clahe_clip_limit: float = 2.0
     low_texture_std: float = 3.0
+    drop_frozen: bool = True
 
     def __post_init__(self) -> None:
         """Validate the options.
@@ -397,7 +401,11 @@ class FrontEnd:
         low_texture = stats['image_std'] < o.low_texture_std
         stats['low_texture'] = float(low_texture)
 
-        if self._prev_raw is not None and np.array_equal(left_raw, self._prev_raw):
+        if (
+            o.drop_frozen
+            and self._prev_raw is not None
+            and np.array_equal(left_raw, self._prev_raw)
+        ):
             # A repeated image carries no new information; report nothing, keep the tracks,
             # and give them new ids when they continue (a gap ends a track for the consumer).
             self._renumber = True
