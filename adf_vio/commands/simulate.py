@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     if args.exposure >= 1.0:
         msg = f'--exposure must be below 1 (got {args.exposure:g})'
         raise ConfigError(msg)
+    if args.trajectory is None and args.start != 0.0:
+        log.warning('--start %g is ignored: the procedural flight starts at 0', args.start)
     calibration = load_calibration(args.calibration) if args.calibration else None
     t_start = time.perf_counter()
     seq = make_sequence(
