@@ -15,6 +15,7 @@ from adf_vio.errors import ConfigError
 from adf_vio.eval.bench import (
     BenchConfig,
     RunRecord,
+    groundtruth_file,
     run_tasks,
     score_run,
     tasks_for,
@@ -130,6 +131,14 @@ def test_bad_configurations_backends_and_job_counts_are_errors() -> None:
         run_tasks([], n_jobs=0)
 
 
+def test_ground_truth_files_are_found_by_sequence_name(tmp_path: Path) -> None:
+    (tmp_path / 'MH_01_easy.csv').write_text('x')
+    assert groundtruth_file(tmp_path, '/bags/MH_01_easy') == tmp_path / 'MH_01_easy.csv'
+    assert groundtruth_file(tmp_path, '/x/MH_01_easy/mav0') == tmp_path / 'MH_01_easy.csv'
+    with pytest.raises(ConfigError, match=r'no ground truth for .*V1_01_easy.bag'):
+        groundtruth_file(tmp_path, '/bags/V1_01_easy.bag')
+
+
 def test_the_bench_command_rejects_missing_sources_in_one_line(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -137,14 +146,32 @@ def test_the_bench_command_rejects_missing_sources_in_one_line(
     assert 'no such sequence' in caplog.text
     assert main(['bench', '--out', str(tmp_path / 'o')]) == 1
     assert 'no sequences' in caplog.text
+    (tmp_path / 'R.md').write_text('no markers')
+    argv = [
+        'bench',
+        str(tmp_path),
+        '--out',
+        str(tmp_path / 'o'),
+        '--readme',
+        str(tmp_path / 'R.md'),
+    ]
+    assert main(argv) == 1
+    assert 'no <!-- bench-table:start --> ... <!-- bench-table:end --> block' in caplog.text
 
 
 def test_the_bench_runs_the_estimator_on_a_real_snippet_and_writes_the_table(
     euroc_micro: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / 'bench'
+    readme = tmp_path / 'README.md'
+    readme.write_text('# x\n<!-- bench-table:start -->\nold\n<!-- bench-table:end -->\nafter\n')
     argv = ['bench', str(euroc_micro), '--out', str(out), '--configs', 'ekf-ekf', 'ukf-ekf']
-    assert main([*argv, '--duration', '1.0', '--jobs', '1']) == 0
+    assert main([*argv, '--duration', '1.0', '--jobs', '1', '--readme', str(readme)]) == 0
+    text = readme.read_text()
+    assert 'old' not in text
+    assert text.endswith('<!-- bench-table:end -->\nafter\n')
+    assert '| Configuration | V1_01_easy_micro | Mean |' in text
+    assert 'real-time factor' in text
     md = (out / 'table.md').read_text().splitlines()
     assert [line.split(' | ')[0] for line in md[2:]] == ['| ekf-ekf', '| ukf-ekf']
     rows = list(csv.DictReader((out / 'runs.csv').open()))

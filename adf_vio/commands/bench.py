@@ -45,6 +45,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument('--config', metavar='YAML', help='base estimator options file')
     parser.add_argument(
+        '--gt-dir',
+        metavar='DIR',
+        help="ground truth per source from DIR/<name>.csv|.txt|.tum instead of the sources' "
+        'own (EuRoC bags carry no Odometry ground truth)',
+    )
+    parser.add_argument(
+        '--readme',
+        metavar='FILE',
+        help='replace the table between <!-- bench-table:start/end --> in FILE (README.md)',
+    )
+    parser.add_argument(
         '--duration',
         type=float,
         metavar='S',
@@ -136,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
     criteria = DivergenceCriteria(
         max_ate_m=args.max_ate, max_position_std_m=args.max_std, resets_diverge=not args.resets_ok
     )
+    if args.readme:
+        _check_readme(Path(args.readme))
     if args.robustness:
         return _robustness(args, sources, configs, criteria, out)
     tasks = tasks_for(
@@ -145,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         criteria=criteria,
         out_dir=str(out),
         max_duration_s=args.duration,
+        groundtruth_dir=args.gt_dir,
     )
     log.info(
         'bench: %d runs (%d sequences x %d configurations), %d jobs on %s',
@@ -168,6 +182,9 @@ def run(args: argparse.Namespace) -> int:
             f'| {r.sequence} | {r.config} | {ate} | {r.wall_s:.1f} | '
             f'{r.realtime_factor:.2f} | {status} |'
         )
+    if args.readme:
+        _update_readme(Path(args.readme), format_markdown(table), records)
+        log.info('bench: updated the table in %s', args.readme)
     log.info(
         'bench: wrote %s', ', '.join(str(out / n) for n in ('table.md', 'table.csv', 'runs.csv'))
     )
@@ -237,3 +254,36 @@ def _robustness(
         plot_study(points, folder)
     print(text, end='')
     return 0
+
+
+START, END = '<!-- bench-table:start -->', '<!-- bench-table:end -->'
+
+
+def _check_readme(path: Path) -> None:
+    """Fail early when ``path`` has no table block to replace."""
+    from adf_vio.errors import ConfigError
+
+    text = path.read_text() if path.is_file() else ''
+    if START not in text or END not in text:
+        msg = f'{path}: no {START} ... {END} block to replace'
+        raise ConfigError(msg)
+
+
+def _update_readme(path: Path, table_md: str, records: list[Any]) -> None:
+    """Replace the text between the bench-table markers of ``path`` with the new table."""
+    import statistics
+
+    text = path.read_text()
+    rtf = [
+        r.realtime_factor_cpu for r in records if r.realtime_factor_cpu == r.realtime_factor_cpu
+    ]
+    speed = (
+        f'Median real-time factor {statistics.median(rtf):.2f}x per CPU core '
+        f'(data seconds per CPU second; runs.csv has every run and stage).'
+        if rtf
+        else ''
+    )
+    block = f'{START}\n{table_md}\n{speed}\n{END}'
+    head, rest = text.split(START, 1)
+    tail = rest.split(END, 1)[1]
+    path.write_text(head + block + tail)

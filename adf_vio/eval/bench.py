@@ -96,6 +96,8 @@ class BenchTask:
         corruption: Robustness study levels ``{'track_swap': 0.05, 'imu_noise': 2.0}``.
         out_dir: Where to write the estimate (``<sequence>/<config>.tum``), or None.
         max_duration_s: Run only the first this many seconds of the sequence (None: all).
+        groundtruth_path: Ground truth file to use instead of the dataset's own (TUM or EuRoC
+            CSV), e.g. for EuRoC bags, whose ground truth is not an Odometry topic.
     """
 
     source: str
@@ -106,6 +108,7 @@ class BenchTask:
     corruption: tuple[tuple[str, float], ...] = ()
     out_dir: str | None = None
     max_duration_s: float | None = None
+    groundtruth_path: str | None = None
 
 
 class FirstSeconds:
@@ -366,7 +369,12 @@ def run_task(task: BenchTask) -> RunRecord:
         if task.max_duration_s is not None:
             dataset = FirstSeconds(dataset, task.max_duration_s)
         options = options_for(task)
-        groundtruth = dataset.groundtruth
+        if task.groundtruth_path is not None:
+            from adf_vio.io.trajectory import read_trajectory
+
+            groundtruth = read_trajectory(task.groundtruth_path)
+        else:
+            groundtruth = dataset.groundtruth
     except AdfVioError as err:
         return score_run(
             sequence=name,
@@ -563,15 +571,58 @@ def tasks_for(
     criteria: DivergenceCriteria | None = None,
     out_dir: str | None = None,
     max_duration_s: float | None = None,
+    groundtruth_dir: str | None = None,
 ) -> list[BenchTask]:
-    """All (source, config) tasks, sources outermost."""
+    """All (source, config) tasks, sources outermost.
+
+    Args:
+        sources: ASL folders or bags.
+        configs: The configurations.
+        options_path: Base options YAML.
+        criteria: Divergence bounds.
+        out_dir: Where runs write their estimates.
+        max_duration_s: Run window from the start [s].
+        groundtruth_dir: Folder of ground-truth files ``<name>.csv`` / ``.txt`` / ``.tum``
+            (``<name>``: the source's file or folder name without suffix), used instead of the
+            datasets' own.
+
+    Raises:
+        ConfigError: ``groundtruth_dir`` lacks the file of a source.
+    """
     crit = criteria or DivergenceCriteria()
     cfgs = list(configs)
-    return [
-        BenchTask(s, c, options_path, crit, out_dir=out_dir, max_duration_s=max_duration_s)
-        for s in sources
-        for c in cfgs
-    ]
+    tasks = []
+    for s in sources:
+        gt = None if groundtruth_dir is None else str(groundtruth_file(groundtruth_dir, s))
+        tasks += [
+            BenchTask(
+                s,
+                c,
+                options_path,
+                crit,
+                out_dir=out_dir,
+                max_duration_s=max_duration_s,
+                groundtruth_path=gt,
+            )
+            for c in cfgs
+        ]
+    return tasks
+
+
+def groundtruth_file(folder: str | Path, source: str | Path) -> Path:
+    """The ground-truth file of a source in ``folder``: ``<name>.csv``, ``.txt`` or ``.tum``.
+
+    Raises:
+        ConfigError: None of them exists.
+    """
+    p = Path(source)
+    name = p.parent.name if p.name == 'mav0' else p.stem
+    cands = [Path(folder) / f'{name}{ext}' for ext in ('.csv', '.txt', '.tum')]
+    for c in cands:
+        if c.is_file():
+            return c
+    msg = f'{folder}: no ground truth for {source} (looked for {", ".join(c.name for c in cands)})'
+    raise ConfigError(msg)
 
 
 def replace_config(config: BenchConfig, **overrides: Any) -> BenchConfig:
@@ -673,7 +724,7 @@ def plot_bench(records: Sequence[RunRecord], table: Any, folder: Path) -> list[P
         table.sequences,
         {row.name: row.values for row in table.rows},
         written[2],
-        title='RMS ATE: EKF vs UKF (moment-matching) prediction and update',
+        title='RMS ATE, EKF vs UKF (prediction-update)',
     )
     return written
 

@@ -118,7 +118,7 @@ def plot_config_comparison(
         path: Output PNG.
         title: Plot title.
     """
-    fig = _figure(max(5.0, 1.6 * len(sequences) + 2), 3.6)
+    fig = _figure(max(6.5, 1.8 * len(sequences) + 2), 3.8)
     ax = fig.subplots()
     k = max(len(ate_by_config), 1)
     width = 0.8 / k
@@ -133,7 +133,7 @@ def plot_config_comparison(
             ax.plot(pos[bad], np.zeros(int(bad.sum())), 'x', color=color, ms=8, mew=2)
     ax.set_xticks(x, list(sequences), fontsize=8)
     ax.set_ylabel('RMS ATE [m]')
-    ax.set_title(title + ' (x: diverged)', fontsize=9)
+    ax.set_title(f'{title}; x = diverged', fontsize=9)
     ax.grid(alpha=0.3, axis='y')
     ax.legend(fontsize=7)
     _save(fig, path)
