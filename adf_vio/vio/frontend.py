@@ -218,7 +218,8 @@ class FrameFeatures:
             n_stereo_skipped (not tried this frame, see ``stereo_retry_interval``),
             parallax_px (median frame-to-frame flow of the tracked points, in undistorted
             pixels), mean_track_length (frames), image_mean, image_std, low_texture and
-            frozen (0/1 flags), time_ms (wall clock of :meth:`FrontEnd.process`).
+            frozen (0/1 flags), time_ms (wall clock of :meth:`FrontEnd.process`), and its
+            stages track_ms (LK + RANSAC), detect_ms, stereo_ms (with undistortion) [ms].
     """
 
     stamp_ns: int
@@ -392,8 +393,8 @@ class FrontEnd:
             (
                 'n_features', 'n_tracked', 'n_new', 'n_stereo', 'n_lost_flow', 'n_lost_fb',
                 'n_ransac_rejected', 'ransac_skipped', 'n_stereo_rejected', 'n_stereo_skipped',
-                'parallax_px',
-                'mean_track_length', 'low_texture', 'frozen',
+                'parallax_px', 'mean_track_length', 'low_texture', 'frozen',
+                'track_ms', 'detect_ms', 'stereo_ms',
             ),
             0.0,
         )  # fmt: skip
@@ -425,6 +426,7 @@ class FrontEnd:
         n_prev = int(ids.shape[0])
 
         # 1. temporal tracking with a forward-backward check
+        t1 = time.perf_counter()
         if n_prev > 0 and self._prev_pyr is not None:
             fwd, ok = self._lk(self._prev_pyr, pyr, px)
             ok &= self._inside(fwd, self._size0)
@@ -457,6 +459,8 @@ class FrontEnd:
         stats['n_tracked'] = float(ids.shape[0])
 
         # 3. new corners
+        t2 = time.perf_counter()
+        stats['track_ms'] = (t2 - t1) * 1e3
         if ids.shape[0] < o.detect_threshold * o.max_features and not low_texture:
             new = self._detect(pyr, px, o.max_features - int(ids.shape[0]))
             n_new = int(new.shape[0])
@@ -478,6 +482,8 @@ class FrontEnd:
         right_norm = np.full_like(left_px, np.nan)
 
         # 4. stereo matching
+        t3 = time.perf_counter()
+        stats['detect_ms'] = (t3 - t2) * 1e3
         if right_raw is not None and ids.shape[0] > 0 and not low_texture:
             right_pyr = self._equalize(right_raw)
             depth, fails = self._stereo(
@@ -495,6 +501,7 @@ class FrontEnd:
         self._ids, self._px, self._age, self._depth, self._fails = ids, px, age, depth, fails
         self._norm = norm
         self._prev_pyr = pyr
+        stats['stereo_ms'] = (time.perf_counter() - t3) * 1e3
         stats['n_features'] = float(ids.shape[0])
         stats['mean_track_length'] = float(age.mean()) if age.shape[0] else 0.0
         stats['time_ms'] = (time.perf_counter() - t0) * 1e3
