@@ -14,6 +14,7 @@ from adf_vio.cli import main
 from adf_vio.errors import ConfigError
 from adf_vio.eval.bench import (
     BenchConfig,
+    FirstSeconds,
     RunRecord,
     groundtruth_file,
     run_tasks,
@@ -129,6 +130,11 @@ def test_bad_configurations_backends_and_job_counts_are_errors() -> None:
         run_tasks([], backend='slurm')
     with pytest.raises(ConfigError, match='--jobs must be >= 1'):
         run_tasks([], n_jobs=0)
+
+
+def test_a_run_window_must_be_positive() -> None:
+    with pytest.raises(ConfigError, match='must be positive, got 0 s'):
+        FirstSeconds(object(), 0.0)
 
 
 def test_ground_truth_files_are_found_by_sequence_name(tmp_path: Path) -> None:
