@@ -185,6 +185,20 @@ def test_tracks_follow_a_known_image_shift_to_a_tenth_of_a_pixel() -> None:
     assert np.all(np.isnan(b.right_px))
 
 
+def test_grid_bucketing_spreads_the_corners_into_a_low_contrast_half() -> None:
+    tex = _crop(_texture(13)).astype(np.float32)
+    tex[:, W // 2 :] = 128 + (tex[:, W // 2 :] - 128) * 0.25
+    img = np.clip(tex, 0, 255).astype(np.uint8)
+    frame = StereoFrame(0, img, img)
+    spread = FrontEnd(_pinhole_stereo(), FrontEndOptions(stereo=False)).process(frame)
+    assert len(spread) == 180
+    assert np.mean(spread.left_px[:, 0] >= W // 2) > 0.35
+    # without the grid, the strongest corners (all in the left half) win
+    one_cell = FrontEndOptions(stereo=False, grid_cols=1, grid_rows=1)
+    greedy = FrontEnd(_pinhole_stereo(), one_cell).process(frame)
+    assert np.mean(greedy.left_px[:, 0] >= W // 2) < 0.05
+
+
 def test_stereo_disparity_of_a_fronto_parallel_plane_matches_its_depth() -> None:
     tex = _texture(2)
     depth = 2.5
