@@ -15,6 +15,10 @@ import rclpy
 from nav_msgs.msg import Odometry
 
 from adf_vio.ros import convert
+from adf_vio.ros.qos import ensure_dds_profile
+
+# Before any rclpy.init in this process: a 16 MB SHM segment for images (see qos.py).
+ensure_dds_profile()
 
 pytestmark = pytest.mark.ros
 TOPIC = '/test/odometry'

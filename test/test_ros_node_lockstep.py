@@ -58,21 +58,12 @@ def _stop(proc: subprocess.Popen[bytes]) -> int:
 
 
 def offline_outputs(bag: Path) -> list[tuple[int, np.ndarray]]:
-    """(stamp, position) of every frame output of the offline run on the same bag."""
+    """(stamp, position) of every frame output of the offline run (``adf-vio run``'s path)."""
     from adf_vio.io import open_dataset
     from adf_vio.vio.options import Options
+    from adf_vio.vio.runner import run_dataset
 
-    dataset = open_dataset(bag)
-    try:
-        from adf_vio.vio.runner import run_dataset
-    except ImportError:  # the runner is not merged yet: the same Estimator, fed the stream
-        from adf_vio.vio.estimator import Estimator, run_items
-
-        est = Estimator(Options(), dataset.calibration)
-        outs = run_items(est, list(dataset.stream()))
-        return [(o.stamp_ns, np.asarray(o.position)) for o in outs]
-    result = run_dataset(dataset, Options())
-    traj = result.trajectory
+    traj = run_dataset(open_dataset(bag), Options(), progress=False).trajectory
     return [(int(s), np.asarray(p)) for s, p in zip(traj.stamps_ns, traj.positions, strict=True)]
 
 

@@ -142,10 +142,11 @@ def test_a_jump_back_in_time_clears_the_buffer_and_is_flagged() -> None:
     seq = Sequencer(clock=FakeClock(), jump_back_s=1.0)
     seq.push_imu(_imu(5_000 * MS))
     seq.push_frame(_frame(5_000 * MS))
+    seq.push_imu(_imu(5_005 * MS))
     assert len(_drain(seq)) == 2
     seq.push_imu(_imu(0))
     assert seq.jumped_back
-    assert seq.counts['imu_late'] == 0
+    assert seq.counts == {'imu_cleared_time_jump': 1, 'frame_cleared_time_jump': 0}
     assert seq.pending == (1, 0)
 
 

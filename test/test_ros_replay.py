@@ -17,8 +17,11 @@ from sensor_msgs.msg import Image, Imu
 
 from adf_vio.io.bag import BagWriter
 from adf_vio.io.types import ImuSample, StereoFrame
-from adf_vio.ros.qos import sensor_qos
+from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
 from adf_vio.ros.replay import header_stamp_ns
+
+# Before any rclpy.init in this process: a 16 MB SHM segment for images (see qos.py).
+ensure_dds_profile()
 
 pytestmark = pytest.mark.ros
 T0 = 1_700_000_000_000_000_000

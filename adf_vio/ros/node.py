@@ -98,6 +98,28 @@ def _topic_type(msg_type: Any) -> str:
     return f'{mod}/msg/{msg_type.__name__}'
 
 
+class _FeatureTap:
+    """The estimator's own front end, remembering the last two frames' features (debug image)."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.last: Any = None
+        self.previous: Any = None
+
+    def process(self, frame: StereoFrame) -> Any:
+        features = self.inner.process(frame)
+        self.previous, self.last = self.last, features
+        return features
+
+    def reset(self) -> None:
+        self.last = self.previous = None
+        if hasattr(self.inner, 'reset'):
+            self.inner.reset()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
 class VioNode(Node):
     """Subscribes to IMU + stereo, feeds the estimator in stamp order, publishes its outputs."""
 
@@ -252,7 +274,12 @@ class VioNode(Node):
     def _make_estimator(self) -> Any:
         from adf_vio.vio.estimator import Estimator
 
-        return Estimator(self.options, self.calibration)
+        self.tap = None
+        if self.p['publish_debug_image']:
+            from adf_vio.vio.frontend import FrontEnd
+
+            self.tap = _FeatureTap(FrontEnd(self.calibration, self.options.frontend))
+        return Estimator(self.options, self.calibration, frontend=self.tap)
 
     def _setup_tf(self) -> None:
         if not self.p['publish_tf']:
@@ -288,7 +315,8 @@ class VioNode(Node):
             incompatible_qos=lambda _e, k=key: self._on_incompatible(k),
             message_lost=lambda e, k=key: self._on_lost(k, e),
         )
-        qos = sensor_qos(reliable, int(self.p['qos_depth']))
+        depth = int(self.p['qos_depth']) * (10 if key == 'imu' else 1)  # IMU: 10x the rate
+        qos = sensor_qos(reliable, depth)
         cb = self._on_imu if key == 'imu' else (lambda m, k=key: self._on_image(k, m))
         self.subs[key] = self.create_subscription(msg_type, topic, cb, qos, event_callbacks=events)
         self.reliable[key] = reliable
@@ -378,9 +406,8 @@ class VioNode(Node):
         while self._running:
             with self.lock:
                 if self._reset_requested is not None:
+                    # The queued items stay: they are in order and feed the new start-up.
                     reason, self._reset_requested = self._reset_requested, None
-                    self.sequencer.clear()
-                    self.pairer.clear()
                     item: Any = ('reset', reason)
                 elif self.sequencer.jumped_back:
                     self.sequencer.jumped_back = False
@@ -507,15 +534,12 @@ class VioNode(Node):
         self.tf_pub.publish(self._tf_type(transforms=[tf]))
 
     def _publish_debug(self, frame: StereoFrame) -> None:
-        features = getattr(self.estimator, 'last_features', None)
-        if features is None:
-            img = frame.left
-            msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']))
-        else:
-            from adf_vio.vio.frontend import draw_tracks
+        from adf_vio.vio.frontend import draw_tracks
 
-            img = draw_tracks(frame, features, getattr(self.estimator, 'previous_features', None))
-            msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']), 'bgr8')
+        if self.tap is None or self.tap.last is None:
+            return
+        img = draw_tracks(frame, self.tap.last, self.tap.previous)
+        msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']), 'bgr8')
         self.debug_pub.publish(msg)
 
     def _publish_status(

@@ -135,6 +135,8 @@ class Sequencer:
         if self._last_out_ns is not None and stamp_ns < self._last_out_ns - int(
             self.jump_back_s * 1e9
         ):
+            self.counts['imu_cleared_time_jump'] += len(self._imu)
+            self.counts['frame_cleared_time_jump'] += len(self._frames)
             self.clear()
             self.jumped_back = True
 
