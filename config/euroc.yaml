@@ -81,6 +81,9 @@ visual:
   min_observations: 3
   # A track this long is used (and restarted) even if still tracked. Default: 12.
   max_track_length: 12
+  # Frames of a track used in its update at most, evenly spaced with the first and the last (0:
+  # all) [-]; bounds the update cost. Default: 6.
+  max_frames_per_track: 6
   # Triangulated depth in every observing camera at least [m]. Default: 0.2.
   min_depth: 0.2
   # ... at most [m]. Default: 60.0.
@@ -143,8 +146,10 @@ frontend:
   detect_threshold: 0.95
   # Tracks closer than this to the image border are dropped [px]. Default: 5.
   border_px: 5
-  # Lucas-Kanade window side [px] (odd). Default: 21.
-  lk_window_px: 21
+  # Lucas-Kanade window side of the temporal tracking [px] (odd; 15 drifts less than 21 on the
+  # synthetic flight, 0.94 vs 1.14 px at the 90th percentile after 3 frames, and costs ~20 %
+  # less). Default: 15.
+  lk_window_px: 15
   # Pyramid levels above the full image [-]. Default: 3.
   lk_levels: 3
   # LK iterations per level [-]. Default: 20.
@@ -206,3 +211,7 @@ frontend:
   # Image intensity standard deviation below which a frame is flagged ``low_texture`` (black,
   # blank or blurred to nothing) [gray levels]. Default: 3.0.
   low_texture_std: 3.0
+  # A left image identical to the previous one (a frozen or duplicated stream) gives no features
+  # and the tracks continue under new ids; False: it is tracked like any other frame (zero flow),
+  # e.g. for noise-free renders at rest. Default: true.
+  drop_frozen: true

@@ -51,6 +51,14 @@ def test_mechanization_jacobians_match_central_differences() -> None:
     )
 
 
+def test_scalar_mean_propagation_equals_the_batched_mechanization() -> None:
+    x = random_imu_block()
+    for theta in (np.array([0.3, -0.2, 0.5]), np.array([1e-7, 0.0, -1e-7])):
+        u = imu.ImuStep(theta, np.array([0.5, 0.2, 9.7]), 0.005, G)
+        ref = imu.propagate(x[None, :], np.zeros((1, 12)), u)[0]
+        assert np.allclose(imu.propagate_mean(x, u), ref, atol=1e-15, rtol=1e-13)
+
+
 @pytest.mark.parametrize('kind', ['ekf', 'ukf'])
 def test_dead_reckoning_on_noiseless_imu_reproduces_the_trajectory(kind: str) -> None:
     seq = trajectory(10.0)

@@ -147,3 +147,18 @@ def test_projected_jacobian_predicts_the_residual_change_of_a_small_pose_perturb
     pred = meas.r0 - meas.H0 @ d[meas.cols]
     assert np.abs(residual(st.x + d) - pred).max() < 1e-8
     assert np.abs(residual(st.x + d) - meas.r0).max() > 1e-6
+
+
+def test_unbatched_triangulation_equals_the_batched_one() -> None:
+    from adf_vio.vio.triangulation import triangulate_one
+
+    K = 6
+    R = quat_to_rot(quat_exp(0.1 * RNG.standard_normal((K, 3))))
+    c = RNG.standard_normal((K, 3)) * 0.3
+    y = 0.2 * RNG.standard_normal((K, 2))
+    tri = triangulate(R[None], c[None], y, iterations=3)
+    X, z, rms, par = triangulate_one(R, c, y, iterations=3)
+    assert np.allclose(X, tri.point[0], atol=1e-9)
+    assert np.allclose(z, tri.depths[0], atol=1e-9)
+    assert abs(rms - tri.rms[0]) < 1e-9
+    assert abs(par - tri.parallax[0]) < 1e-9

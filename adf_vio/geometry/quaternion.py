@@ -145,17 +145,26 @@ def d_rotate_dq(q: Array, v: Array) -> Array:
     Returns:
         Jacobian, shape (..., 3, 4).
     """
-    w = q[..., 0]
-    u = q[..., 1:]
-    dw = 2.0 * (w[..., None] * v + np.cross(u, v))
-    uv = np.sum(u * v, axis=-1)
-    du = 2.0 * (
-        uv[..., None, None] * np.eye(3)
-        + u[..., :, None] * v[..., None, :]
-        - v[..., :, None] * u[..., None, :]
-        - w[..., None, None] * skew(v)
-    )
-    return np.concatenate([dw[..., :, None], du], axis=-1)
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    w, ux, uy, uz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    J = np.empty((*np.broadcast_shapes(q.shape[:-1], v.shape[:-1]), 3, 4))
+    uv = ux * vx + uy * vy + uz * vz
+    J[..., 0, 0] = w * vx + uy * vz - uz * vy
+    J[..., 1, 0] = w * vy + uz * vx - ux * vz
+    J[..., 2, 0] = w * vz + ux * vy - uy * vx
+    J[..., 0, 1] = uv
+    J[..., 0, 2] = ux * vy - vx * uy + w * vz
+    J[..., 0, 3] = ux * vz - vx * uz - w * vy
+    J[..., 1, 1] = uy * vx - vy * ux - w * vz
+    J[..., 1, 2] = uv
+    J[..., 1, 3] = uy * vz - vy * uz + w * vx
+    J[..., 2, 1] = uz * vx - vz * ux + w * vy
+    J[..., 2, 2] = uz * vy - vz * uy - w * vx
+    J[..., 2, 3] = uv
+    J *= 2.0
+    return J
 
 
 def d_rotate_inv_dq(q: Array, v: Array) -> Array:

@@ -165,7 +165,10 @@ class Estimator:
         self._init = _Init()
         self._last: _Imu | None = None
         self._tracks: dict[int, Track] = {}
-        self._prev_px: dict[int, Array] = {}
+        self._prev_px: tuple[npt.NDArray[np.int64], Array] = (
+            np.zeros(0, np.int64),
+            np.zeros((0, 2)),
+        )
         self._frame = 0
         self._lost_since: int | None = None
         self._predict_s = 0.0
@@ -331,23 +334,24 @@ class Estimator:
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
         ok = np.all(np.isfinite(left), axis=1)
-        present = set()
-        motion = []
+        present: set[int] = set()
         px = left * self.rig.focal
-        for i in np.flatnonzero(ok):
+        good = np.flatnonzero(ok)
+        tracks = self._tracks
+        for i in good:
             tid = int(ids[i])
             present.add(tid)
-            tr = self._tracks.get(tid)
+            tr = tracks.get(tid)
             if tr is None:
                 tr = Track([], [], [])
-                self._tracks[tid] = tr
+                tracks[tid] = tr
             tr.frames.append(frame)
             tr.left.append(left[i])
             tr.right.append(right[i])
-            prev = self._prev_px.get(tid)
-            if prev is not None:
-                motion.append(float(np.linalg.norm(px[i] - prev)))
-        self._prev_px = {int(ids[i]): px[i] for i in np.flatnonzero(ok)}
+        prev_ids, prev_px = self._prev_px
+        _, i_now, i_prev = np.intersect1d(ids[good], prev_ids, return_indices=True)
+        motion = np.linalg.norm(px[good][i_now] - prev_px[i_prev], axis=1)
+        self._prev_px = (ids[good], px[good])
         # candidates: ended tracks and tracks at the maximum length
         cands: list[Track] = []
         for tid in list(self._tracks):
@@ -380,7 +384,7 @@ class Estimator:
         gyro_mean = self._gyro_acc / max(self._gyro_n, 1)
         if (
             opts.zupt.enabled
-            and len(motion) >= 5
+            and motion.size >= 5
             and float(np.median(motion)) < opts.zupt.pixel_threshold
             and gyro_mean < opts.zupt.gyro_threshold
         ):

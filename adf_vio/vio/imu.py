@@ -23,12 +23,13 @@ orthogonal, so a unit ``q`` stays unit in every sample.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import d_quat_exp, quat_exp, quat_mul, quat_to_rot
+from adf_vio.geometry.quaternion import d_quat_exp, quat_exp
 
 Array = npt.NDArray[np.float64]
 
@@ -80,25 +81,65 @@ def propagate(X: Array, E: Array, u: ImuStep) -> Array:
         Propagated IMU blocks, shape (N, 19).
     """
     gyro, accel, dt, g = u
-    p, v, q = X[:, 0:3], X[:, 3:6], X[:, 6:10]
-    Ta, ba, bw = X[:, 10:13], X[:, 13:16], X[:, 16:19]
-    at = Ta * accel - ba
-    R = quat_to_rot(q) / np.sum(q * q, axis=1)[:, None, None]
-    acc = np.einsum('nij,nj->ni', R, at * dt + E[:, 0:3])
     out = X.copy()
-    out[:, 0:3] = p + v * dt
-    out[:, 3:6] = v + acc
-    out[:, 5] -= g * dt
-    dq = quat_exp((gyro - bw) * dt + E[:, 3:6])
-    out[:, 6:10] = quat_mul(q, dq)
-    out[:, 13:16] = ba + E[:, 6:9]
-    out[:, 16:19] = bw + E[:, 9:12]
+    w, ux, uy, uz = X[:, 6], X[:, 7], X[:, 8], X[:, 9]
+    # velocity increment (T_a a - b_a) dt + e_v in the body, rotated by R(q / |q|)
+    d = (X[:, 10:13] * accel - X[:, 13:16]) * dt + E[:, 0:3]
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    n2 = w * w + ux * ux + uy * uy + uz * uz
+    cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx  # u x d
+    ud = ux * dx + uy * dy + uz * dz
+    s0 = w * w - (ux * ux + uy * uy + uz * uz)
+    inv = 1.0 / n2
+    out[:, 0:3] += X[:, 3:6] * dt
+    out[:, 3] += (s0 * dx + 2.0 * (ud * ux + w * cx)) * inv
+    out[:, 4] += (s0 * dy + 2.0 * (ud * uy + w * cy)) * inv
+    out[:, 5] += (s0 * dz + 2.0 * (ud * uz + w * cz)) * inv - g * dt
+    # q' = q * exp((omega - b_w) dt + e_th)
+    e = quat_exp((gyro - X[:, 16:19]) * dt + E[:, 3:6])
+    bw_, bx, by, bz = e[:, 0], e[:, 1], e[:, 2], e[:, 3]
+    out[:, 6] = w * bw_ - ux * bx - uy * by - uz * bz
+    out[:, 7] = w * bx + ux * bw_ + uy * bz - uz * by
+    out[:, 8] = w * by - ux * bz + uy * bw_ + uz * bx
+    out[:, 9] = w * bz + ux * by - uy * bx + uz * bw_
+    out[:, 13:19] += E[:, 6:12]
     return out
 
 
 def propagate_mean(x: Array, u: ImuStep) -> Array:
-    """:func:`propagate` of one IMU block with zero noise, shape (19,)."""
-    out: Array = propagate(x[None, :], np.zeros((1, D_NOISE)), u)[0]
+    """:func:`propagate` of one IMU block with zero noise, shape (19,) (scalar code)."""
+    gyro, accel, dt, g = u
+    p0, p1, p2, v0, v1, v2, w, ux, uy, uz = (float(c) for c in x[:10])
+    t0, t1, t2, a0, a1, a2, g0, g1, g2 = (float(c) for c in x[10:19])
+    dx = (t0 * float(accel[0]) - a0) * dt
+    dy = (t1 * float(accel[1]) - a1) * dt
+    dz = (t2 * float(accel[2]) - a2) * dt
+    n2 = w * w + ux * ux + uy * uy + uz * uz
+    cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+    ud = ux * dx + uy * dy + uz * dz
+    s0 = w * w - (ux * ux + uy * uy + uz * uz)
+    th0 = (float(gyro[0]) - g0) * dt
+    th1 = (float(gyro[1]) - g1) * dt
+    th2 = (float(gyro[2]) - g2) * dt
+    a = math.sqrt(th0 * th0 + th1 * th1 + th2 * th2)
+    if a < 1e-6:
+        sa, ca = 0.5 - a * a / 48.0, 1.0 - a * a / 8.0
+    else:
+        sa, ca = math.sin(0.5 * a) / a, math.cos(0.5 * a)
+    bx, by, bz = sa * th0, sa * th1, sa * th2
+    out = x.copy()
+    out[:10] = (
+        p0 + v0 * dt,
+        p1 + v1 * dt,
+        p2 + v2 * dt,
+        v0 + (s0 * dx + 2.0 * (ud * ux + w * cx)) / n2,
+        v1 + (s0 * dy + 2.0 * (ud * uy + w * cy)) / n2,
+        v2 + (s0 * dz + 2.0 * (ud * uz + w * cz)) / n2 - g * dt,
+        w * ca - ux * bx - uy * by - uz * bz,
+        w * bx + ux * ca + uy * bz - uz * by,
+        w * by - ux * bz + uy * ca + uz * bx,
+        w * bz + ux * by - uy * bx + uz * ca,
+    )
     return out
 
 

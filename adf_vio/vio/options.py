@@ -110,6 +110,8 @@ class VisualOptions:
         max_updates: Successful track updates per frame at most [-] (HybVIO EuRoC: 20).
         min_observations: Frames a track needs before it is used [-].
         max_track_length: A track this long is used (and restarted) even if still tracked.
+        max_frames_per_track: Frames of a track used in its update at most, evenly spaced
+            with the first and the last (0: all) [-]; bounds the update cost.
         min_depth: Triangulated depth in every observing camera at least [m].
         max_depth: ... at most [m].
         min_parallax: Angle between the extreme observation rays at least [rad].
@@ -125,6 +127,7 @@ class VisualOptions:
     max_updates: int = 20
     min_observations: int = 3
     max_track_length: int = 12
+    max_frames_per_track: int = 6
     min_depth: float = 0.2
     max_depth: float = 60.0
     min_parallax: float = 0.005

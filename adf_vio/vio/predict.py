@@ -44,7 +44,7 @@ import numpy.typing as npt
 
 from adf_vio.gaussian.linalg import cholesky_psd
 from adf_vio.geometry.quaternion import d_normalize
-from adf_vio.vio.imu import D_NOISE, ImuStep, jacobians, propagate
+from adf_vio.vio.imu import D_NOISE, ImuStep, jacobians, propagate, propagate_mean
 from adf_vio.vio.state import D_IMU, Q_, FilterState
 
 Array = npt.NDArray[np.float64]
@@ -77,7 +77,7 @@ def ekf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
     """
     xi = state.x[:D_IMU]
     F, G = jacobians(xi, u)
-    state.x[:D_IMU] = propagate(xi[None, :], np.zeros((1, D_NOISE)), u)[0]
+    state.x[:D_IMU] = propagate_mean(xi, u)
     Pii = state.P[:D_IMU, :D_IMU]
     Pn = F @ Pii @ F.T + G @ Qd @ G.T
     state.P[:D_IMU, :D_IMU] = 0.5 * (Pn + Pn.T)

@@ -62,6 +62,13 @@ class FilterState:
         self.phi_dirty = False
         self.slot_frame = np.full(n_slots, -1, dtype=np.int64)
         self.slot_stamp = np.zeros(n_slots, dtype=np.int64)
+        self._lookup: dict[int, int] | None = None
+
+    def slot_lookup(self) -> dict[int, int]:
+        """Frame index -> slot, for the slots in use (cached until the trail changes)."""
+        if self._lookup is None:
+            self._lookup = {int(f): j for j, f in enumerate(self.slot_frame) if f >= 0}
+        return self._lookup
 
     def slot_index(self, j: int) -> npt.NDArray[np.intp]:
         """State indices of slot ``j``'s (p, q), shape (7,)."""
@@ -124,6 +131,7 @@ class FilterState:
         self.P[np.ix_(idx, idx)] = self.P[np.ix_(POSE_IDX, POSE_IDX)]
         self.slot_frame[j] = frame
         self.slot_stamp[j] = stamp_ns
+        self._lookup = None
         return j
 
     def pose_covariance(self) -> Array:

@@ -81,6 +81,24 @@ def triangulate(R: Array, c: Array, y: Array, iterations: int = 6) -> Triangulat
     return Triangulation(X, z, rms, parallax)
 
 
+def _solve3(A: Array, b: Array) -> Array:
+    """Solve a 3x3 system by Cramer's rule in scalar code (a LAPACK call costs ~20 us)."""
+    (a, b_, c), (d, e, f), (g, h, i) = A.tolist()
+    x, y, z = b.tolist()
+    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b_ * co1 + c * co2
+    if det == 0.0:
+        return np.full(3, np.nan)
+    inv = 1.0 / det
+    return np.array(
+        [
+            (co0 * x + (c * h - b_ * i) * y + (b_ * f - c * e) * z) * inv,
+            (co1 * x + (a * i - c * g) * y + (c * d - a * f) * z) * inv,
+            (co2 * x + (b_ * g - a * h) * y + (a * e - b_ * d) * z) * inv,
+        ]
+    )
+
+
 def triangulate_one(
     R: Array, c: Array, y: Array, iterations: int = 3
 ) -> tuple[Array, Array, float, float]:
@@ -103,7 +121,7 @@ def triangulate_one(
     bc = np.einsum('ki,ki->k', b, c)
     lhs = y.shape[0] * np.eye(3) - b.T @ b + 1e-9 * np.eye(3)
     rhs = c.sum(axis=0) - b.T @ bc
-    X = np.linalg.solve(lhs, rhs)
+    X = _solve3(lhs, rhs)
     Rt = np.ascontiguousarray(np.swapaxes(R, 1, 2))
     for _ in range(iterations):
         Xc = Rt @ (X - c)[:, :, None]
@@ -115,7 +133,7 @@ def triangulate_one(
         J = (Rt[:, :2, :] - u[:, :, None] * Rt[:, 2:3, :]) * zi[:, None, None]
         Jf = J.reshape(-1, 3)
         H = Jf.T @ Jf + 1e-9 * np.eye(3)
-        X = X + np.linalg.solve(H, Jf.T @ r.reshape(-1))
+        X = X + _solve3(H, Jf.T @ r.reshape(-1))
     Xc = (Rt @ (X - c)[:, :, None])[:, :, 0]
     z = Xc[:, 2]
     r = y - Xc[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]

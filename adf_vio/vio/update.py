@@ -112,25 +112,34 @@ def _camera_poses(p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig) -> t
 
 
 def observation_table(
-    track: Track, state: FilterState, use_right: bool
+    track: Track, state: FilterState, use_right: bool, max_frames: int = 0
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], Array] | None:
-    """The (slot, camera, point) of each observation of ``track`` still in the trail."""
-    slot_of = {int(f): j for j, f in enumerate(state.slot_frame) if f >= 0}
-    slots, cams, ys = [], [], []
-    for f, yl, yr in zip(track.frames, track.left, track.right, strict=True):
-        j = slot_of.get(f)
-        if j is None:
-            continue
-        slots.append(j)
-        cams.append(0)
-        ys.append(yl)
-        if use_right and np.all(np.isfinite(yr)):
-            slots.append(j)
-            cams.append(1)
-            ys.append(yr)
-    if len(set(slots)) < 1 or len(ys) < 3:
+    """The (slot, camera, point) of each observation of ``track`` still in the trail.
+
+    With ``max_frames > 0`` at most that many frames are used, evenly spaced.
+    """
+    slot_of = state.slot_lookup()
+    js = np.array([slot_of.get(f, -1) for f in track.frames], dtype=np.intp)
+    keep = js >= 0
+    n_keep = int(keep.sum())
+    if max_frames and n_keep > max_frames:
+        # evenly spaced frames, always the first and the last (the longest baseline)
+        idx = np.flatnonzero(keep)
+        chosen = idx[np.round(np.linspace(0, n_keep - 1, max_frames)).astype(np.intp)]
+        keep = np.zeros_like(keep)
+        keep[chosen] = True
+    if not np.any(keep):
         return None
-    return np.array(slots, dtype=np.intp), np.array(cams, dtype=np.intp), np.array(ys)
+    left = np.array(track.left)
+    right = np.array(track.right)
+    stereo = keep & np.isfinite(right).all(axis=1) if use_right else np.zeros_like(keep)
+    slots = np.concatenate([js[keep], js[stereo]])
+    if slots.size < 3:
+        return None
+    cams = np.concatenate(
+        [np.zeros(int(keep.sum()), np.intp), np.ones(int(stereo.sum()), np.intp)]
+    )
+    return slots, cams, np.concatenate([left[keep], right[stereo]])
 
 
 def linearize_track(
@@ -142,7 +151,7 @@ def linearize_track(
         The :class:`TrackMeasurement`, or a short reason string when the track is unusable
         (too few observations, bad depth, parallax or reprojection).
     """
-    table = observation_table(track, state, opts.use_right)
+    table = observation_table(track, state, opts.use_right, opts.max_frames_per_track)
     if table is None:
         return 'few'
     obs_slot, obs_cam, y = table
@@ -247,9 +256,12 @@ def ekf_update_linear(
     PHt = state.P[:, cols] @ H.T
     S = H @ PHt[cols] + (sigma * sigma) * np.eye(r.shape[0])
     try:
-        L = cholesky_psd(S, 'innovation covariance')
-    except NumericalError:
-        return float('inf')
+        L: Array = np.linalg.cholesky(S).astype(np.float64, copy=False)
+    except np.linalg.LinAlgError:
+        try:
+            L = cholesky_psd(S, 'innovation covariance')
+        except NumericalError:
+            return float('inf')
     v = cho_solve(L, r)
     nis = float(r @ v)
     if prob is not None and nis > gate_threshold(r.shape[0], prob):
