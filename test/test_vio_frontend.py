@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
@@ -214,6 +215,45 @@ def test_stereo_disparity_of_a_fronto_parallel_plane_matches_its_depth() -> None
     np.testing.assert_allclose(
         feats.left_norm[has, 0] - feats.right_norm[has, 0], d / F, atol=1e-3
     )
+
+
+@pytest.mark.parametrize('theta', [0.06, 0.2])
+def test_a_rotation_prior_keeps_the_tracks_under_fast_rotation(theta: float) -> None:
+    calibration = _pinhole_stereo()
+    K = calibration.cam0.K
+    R = Rotation.from_rotvec([0.3 * theta, theta, 0.1 * theta]).as_matrix()
+    H_k = K @ R @ np.linalg.inv(K)  # the image of a rotating camera (plane at infinity)
+    img0 = _crop(_texture(14))
+    img1 = cv2.warpPerspective(img0, H_k, (W, H), flags=cv2.INTER_LINEAR)
+    counts = {}
+    for name, prior in (('none', None), ('gyro', R)):
+        front = FrontEnd(calibration, FrontEndOptions(stereo=False))
+        a = front.process(StereoFrame(0, img0, img0))
+        b = front.process(StereoFrame(1, img1, img1), rotation_prior=prior)
+        true = np.hstack([a.left_px, np.ones((len(a), 1))]) @ H_k.T
+        true = true[:, :2] / true[:, 2:]
+        visible = np.all((true > 20) & (true < [W - 20, H - 20]), axis=1)
+        common, ia, ib = np.intersect1d(a.ids, b.ids, return_indices=True)
+        counts[name] = common.shape[0] / visible.sum()
+        if name == 'gyro':
+            assert counts[name] > 0.8
+            err = np.linalg.norm(b.left_px[ib] - true[ia], axis=1)
+            assert np.median(err) < 0.25
+            assert err.max() < 1.0
+    # 33 px (0.06 rad) of image motion: the pyramid alone copes; 112 px (0.2 rad) it does not
+    assert counts['none'] > 0.85 if theta < 0.1 else counts['none'] < 0.3
+
+
+def test_a_malformed_rotation_prior_is_ignored_with_a_warning(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    tex = _texture(15)
+    front = FrontEnd(_pinhole_stereo(), FrontEndOptions(stereo=False))
+    a = front.process(StereoFrame(0, _crop(tex), _crop(tex)))
+    with caplog.at_level(logging.WARNING, logger='adf_vio.vio.frontend'):
+        b = front.process(StereoFrame(1, _crop(tex, 2, 0), _crop(tex, 2, 0)), np.eye(2))
+    assert 'rotation prior of shape (2, 2) ignored' in caplog.text
+    assert b.stats['n_tracked'] >= 0.9 * len(a)
 
 
 def test_ransac_rejects_a_patch_moving_against_the_epipolar_geometry() -> None:

@@ -75,7 +75,8 @@ class FrontEndOptions:
         lk_window_px: Lucas-Kanade window side of the temporal tracking [px] (odd; 15 drifts
             less than 21 on the synthetic flight, 0.94 vs 1.14 px at the 90th percentile after
             3 frames, and costs ~20 % less).
-        lk_levels: Pyramid levels above the full image [-].
+        lk_levels: Pyramid levels above the full image [-] (4: a 33 px image motion keeps 95 %
+            of the tracks without a rotation prior, 3 keeps 56 %).
         lk_max_iterations: LK iterations per level [-].
         lk_epsilon: LK convergence threshold on the update [px].
         lk_min_eigenvalue: LK minimum eigenvalue of the spatial gradient matrix (OpenCV
@@ -129,7 +130,7 @@ class FrontEndOptions:
     detect_threshold: float = 0.95
     border_px: int = 5
     lk_window_px: int = 15
-    lk_levels: int = 3
+    lk_levels: int = 4
     lk_max_iterations: int = 20
     lk_epsilon: float = 0.03
     lk_min_eigenvalue: float = 1e-4
@@ -370,11 +371,18 @@ class FrontEnd:
 
     # --- main entry ----------------------------------------------------------------------------
 
-    def process(self, frame: StereoFrame) -> FrameFeatures:
+    def process(
+        self, frame: StereoFrame, rotation_prior: FloatArray | None = None
+    ) -> FrameFeatures:
         """Track, detect and stereo-match one frame.
 
         Args:
             frame: The stereo pair (uint8 mono images of the calibrated size).
+            rotation_prior: Optional R_CkCk-1, shape (3, 3): the rotation taking cam0 vectors
+                of the previous frame into this frame's cam0 (e.g. integrated gyro,
+                R_CB R_BkBk-1 R_BC). It seeds the temporal LK at the rotated bearing of each
+                track, which keeps tracks under fast rotation (the LK pyramid alone reaches
+                ~50 px). None: each track starts at its previous position.
 
         Returns:
             The live tracks of this frame.
@@ -428,7 +436,9 @@ class FrontEnd:
         # 1. temporal tracking with a forward-backward check
         t1 = time.perf_counter()
         if n_prev > 0 and self._prev_pyr is not None:
-            fwd, ok = self._lk(self._prev_pyr, pyr, px)
+            fwd, ok = self._lk(
+                self._prev_pyr, pyr, px, guess=self._predict(norm, px, rotation_prior)
+            )
             ok &= self._inside(fwd, self._size0)
             stats['n_lost_flow'] = float(n_prev - ok.sum())
             if np.any(ok):
@@ -514,6 +524,27 @@ class FrontEnd:
         )
 
     # --- stages --------------------------------------------------------------------------------
+
+    def _predict(
+        self, norm: FloatArray, px: NDArray[np.float32], rotation: FloatArray | None
+    ) -> NDArray[np.float32] | None:
+        """Rotated bearings of the tracks projected into cam0 (points at infinity), or None."""
+        if rotation is None:
+            return None
+        R = np.asarray(rotation, dtype=np.float64)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+            self._warn_once(
+                'prior', f'rotation prior of shape {R.shape} ignored (need finite 3x3)'
+            )
+            return None
+        rays = np.hstack([norm, np.ones((norm.shape[0], 1))]) @ R.T
+        guess = px.copy()
+        front = rays[:, 2] > 1e-3
+        if np.any(front):
+            guess[front] = self.cam0.project(rays[front]).astype(np.float32)
+        bad = ~(np.all(np.isfinite(guess), axis=1) & self._inside(guess, self._size0))
+        guess[bad] = px[bad]
+        return guess
 
     def _ransac(
         self, prev_n: FloatArray, cur_n: FloatArray, stats: dict[str, float]
