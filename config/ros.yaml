@@ -43,19 +43,20 @@ vio_node:
       accel_random_walk: -1.0
       noise_scale: 2.0
       random_walk_scale: 2.0
-      accel_scale_random_walk: 1.0e-05
     init:
       gravity_samples: 20
       static_accel_std: 0.3
-      static_gyro_norm: 0.05
-      velocity_std_static: 0.001
-      velocity_std_moving: 1.0
-      orientation_var: 0.001
+      static_gyro_std: 0.02
+      static_gyro_norm: 0.15
+      velocity_std: 1.0
+      orientation_var: 2.5e-05
+      orientation_var_moving: 0.001
       yaw_var: 1.0e-06
       gyro_bias_std: 0.01
       accel_bias_std: 0.1
       accel_scale_std: 0.005
       gyro_bias_from_rest: true
+      gyro_bias_std_rest: 0.02
     trail:
       size: 20
       recent: 14
@@ -65,12 +66,14 @@ vio_node:
       max_updates: 20
       min_observations: 3
       max_track_length: 12
+      max_frames_per_track: 6
       min_depth: 0.2
       max_depth: 60.0
       min_parallax: 0.005
-      triangulation_iterations: 6
+      triangulation_iterations: 3
       max_reprojection_px: 4.0
       use_right: true
+      ukf_retriangulate: false
     zupt:
       enabled: true
       pixel_threshold: 0.3
@@ -80,3 +83,43 @@ vio_node:
       min_tracks: 8
       max_lost_s: 2.0
       max_position_std: 50.0
+    frontend:
+      max_features: 180
+      min_distance_px: 20.0
+      quality_level: 0.001
+      min_corner_eigenvalue: 0.0002
+      block_size: 3
+      detect_level: 1
+      grid_cols: 8
+      grid_rows: 5
+      detect_threshold: 0.95
+      border_px: 5
+      lk_window_px: 15
+      lk_levels: 3
+      lk_max_iterations: 20
+      lk_epsilon: 0.03
+      lk_min_eigenvalue: 0.0001
+      fb_threshold_px: 0.5
+      fb_lk_levels: 1
+      ransac: true
+      ransac_threshold_px: 1.0
+      ransac_confidence: 0.99
+      ransac_min_parallax_px: 1.0
+      stereo: true
+      stereo_lk_levels: 0
+      stereo_lk_levels_seeded: 0
+      stereo_lk_window_px: 21
+      stereo_lk_max_iterations: 10
+      stereo_depth_guess_m: 3.0
+      stereo_depth_hypotheses_m:
+      - 0.6
+      - 1.2
+      - 6.0
+      stereo_retry_interval: 4
+      stereo_epipolar_threshold_px: 1.5
+      stereo_lr_threshold_px: 1.0
+      stereo_min_depth_m: 0.1
+      equalize: none
+      clahe_clip_limit: 2.0
+      low_texture_std: 3.0
+      drop_frozen: true

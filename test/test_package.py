@@ -83,3 +83,45 @@ def test_pip_wheel_puts_adf_vio_on_path_despite_setup_cfg(tmp_path: Path) -> Non
     )  # fmt: skip
     assert (prefix / 'bin' / 'adf-vio').exists()
     assert (prefix / 'bin' / 'vio_node').exists()
+
+
+def test_built_bag_replay_feeds_built_vio_node_in_lockstep(
+    colcon_install: Path, ros_domain: int, tmp_path: Path
+) -> None:
+    import numpy as np
+
+    from adf_vio.io.bag import BagWriter
+    from adf_vio.io.calibration import default_calibration
+    from adf_vio.io.types import ImuSample, StereoFrame
+
+    calib = default_calibration()
+    bag = tmp_path / 'noise_bag'
+    rng = np.random.default_rng(0)
+    t0 = 1_700_000_000_000_000_000
+    with BagWriter(bag, calibration=calib) as w:
+        for k in range(100):  # 0.5 s: 200 Hz IMU at rest, 20 Hz blocky-noise stereo
+            s = t0 + k * 5_000_000
+            w.write_imu(ImuSample(s, np.zeros(3), np.array([0.0, 0.0, 9.81])))
+            if k % 10 == 0:
+                img = np.kron(rng.integers(0, 256, (60, 94), dtype=np.uint8), np.ones((8, 8)))
+                w.write_stereo(StereoFrame(s, img.astype(np.uint8), img.astype(np.uint8)))
+    lib = colcon_install / 'adf_vio' / 'lib' / 'adf_vio'
+    setup = f'. {colcon_install}/setup.bash'
+    node = subprocess.Popen(
+        ['bash', '-c', f'{setup} && exec {lib / "vio_node"} --ros-args -p calibration:={bag}'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        replay = subprocess.run(
+            ['bash', '-c', f'{setup} && exec {lib / "bag_replay"} {bag} --rate 0 --lockstep'],
+            capture_output=True, text=True, timeout=120, check=False,
+        )  # fmt: skip
+    finally:
+        node.send_signal(signal.SIGINT)
+        out, _ = node.communicate(timeout=20)
+        node.kill()
+    assert replay.returncode == 0, replay.stderr
+    assert 'lockstep: 10 frames, 10 acknowledged' in replay.stderr
+    assert node.returncode == 0, out
+    assert '"frames_processed": 10' in out
+    assert 'Traceback' not in out + replay.stderr

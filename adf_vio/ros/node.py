@@ -133,7 +133,7 @@ class VioNode(Node):
             value = _coerce(self.get_parameter(name).value, default)
             if type(value) is not type(default):
                 kind = type(default).__name__
-                msg = f'parameter {name} must be a {kind}, got {value!r}'
+                msg = f'parameter {name} must be of type {kind}, got {value!r}'
                 raise ConfigError(msg)
             self.p[name] = value
         for name in PARAMETERS:

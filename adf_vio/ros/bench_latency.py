@@ -1,0 +1,140 @@
+"""Benchmark: does vio_node keep up with a bag replayed at real time? Drops and latency.
+
+``python -m adf_vio.ros.bench_latency BAG [--rate 1.0] [--calibration PATH] [-p name:=value]``
+
+Starts ``vio_node`` as its own process, replays BAG from this process (the same
+:class:`~adf_vio.ros.replay.Replayer` as ``bag_replay``, reliable QoS, not lockstep) and
+listens to ``/vio/odometry`` and ``/vio/status``. The latency of a frame is the wall time from
+the publication of its second image (when, at ``--rate 1.0``, the image stamp "happens") to
+the arrival of its Odometry here. Prints frames published / processed / dropped (the node's
+own counters) and latency percentiles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _percentiles(values: list[float]) -> str:
+    if not values:
+        return 'n/a'
+    v = np.asarray(values)
+    p50, p95, p99 = np.percentile(v, [50, 95, 99])
+    return f'p50 {p50:.1f}  p95 {p95:.1f}  p99 {p99:.1f}  max {v.max():.1f} ms (n={len(v)})'
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; returns 0, or 1 when frames were dropped or latency p95 > 50 ms."""
+    parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.bench_latency')
+    parser.add_argument('bag', type=Path)
+    parser.add_argument('--rate', type=float, default=1.0)
+    parser.add_argument('--calibration', default=None, help='default: <bag>/calibration.yaml')
+    parser.add_argument('-p', dest='params', action='append', default=[], help='node parameter')
+    parser.add_argument('--p95-limit-ms', type=float, default=50.0)
+    args = parser.parse_args(argv)
+
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    from adf_vio.ros.convert import stamp_to_ns
+    from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
+    from adf_vio.ros.replay import Replayer, ReplayOptions
+
+    ensure_dds_profile()
+    calib = args.calibration
+    if calib is None and (args.bag / 'calibration.yaml').is_file():
+        calib = str(args.bag / 'calibration.yaml')
+    node_cmd = [sys.executable, '-m', 'adf_vio.ros.node', '--ros-args']
+    if calib:
+        node_cmd += ['-p', f'calibration:={calib}']
+    for p in args.params:
+        node_cmd += ['-p', p]
+    log_path = Path(os.environ.get('TMPDIR', '/tmp')) / f'adf_vio_bench_node_{os.getpid()}.log'
+    log_file = log_path.open('wb')
+    node_proc = subprocess.Popen(node_cmd, stdout=log_file, stderr=log_file)
+
+    rclpy.init()
+    listener = rclpy.create_node('bench_listener')
+    published: dict[int, float] = {}
+    received: dict[int, float] = {}
+    statuses: list[dict[str, Any]] = []
+
+    def on_odom(msg: Any) -> None:
+        received.setdefault(stamp_to_ns(msg.header.stamp), time.time())
+
+    listener.create_subscription(Odometry, '/vio/odometry', on_odom, sensor_qos(True, 1000))
+    listener.create_subscription(
+        String, '/vio/status', lambda m: statuses.append(json.loads(m.data)), 1000
+    )
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(listener)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+
+    replay_node = rclpy.create_node('bench_replay')
+    options = ReplayOptions(bag=args.bag, rate=args.rate, wait_s=30.0)
+    replayer = Replayer(replay_node, options, on_frame=published.__setitem__)
+    try:
+        deadline = time.monotonic() + 30
+        while listener.count_publishers('/vio/odometry') == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        replayer.wait_for_subscribers()
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        counts = replayer.run()
+        replay_s = time.monotonic() - t0
+        time.sleep(2.0)
+    finally:
+        replayer.close()
+        node_proc.send_signal(signal.SIGINT)
+        try:
+            node_proc.wait(timeout=20)
+        finally:
+            node_proc.kill()
+            log_file.close()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+    text = log_path.read_text(errors='replace')
+    summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})', text)
+    node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
+    lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
+    process = [float(s['process_ms']) for s in statuses]
+    n_frames = int(counts['frames'])
+    dropped = int(sum(drops.values())) if drops else 0
+    print(
+        f'bag {args.bag}: {n_frames} stereo frames, {counts["messages"]} messages, '
+        f'replayed in {replay_s:.2f} s at rate {args.rate:g}'
+    )
+    print(
+        f'node: frames in {node_counts.get("frames_in")}, processed '
+        f'{node_counts.get("frames_processed")}, imu in {node_counts.get("imu_in")}, '
+        f'processed {node_counts.get("imu_processed")}; drops {json.dumps(drops)}'
+    )
+    print(
+        f'odometry received for {len(lat)} of {n_frames} frames '
+        f'({n_frames - len(lat)} without output: start-up before initialisation or dropped)'
+    )
+    print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
+    print(f'node processing per frame (status process_ms): {_percentiles(process)}')
+    print(f'node log: {log_path}')
+    ok = dropped == 0 and bool(lat) and float(np.percentile(lat, 95)) <= args.p95_limit_ms
+    print('PASS' if ok else 'FAIL', f'(no drops and p95 <= {args.p95_limit_ms:g} ms)')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""config/ros.yaml maps every estimator option and node parameter; the node reads it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+from conftest import REPO
+
+from adf_vio.ros.node import PARAMETERS
+from adf_vio.ros.params import flatten, nested, ros_params_yaml
+from adf_vio.vio.options import Options, options_to_flat
+
+CONFIG = REPO / 'config' / 'ros.yaml'
+
+
+def test_ros_yaml_has_every_estimator_option_and_node_parameter() -> None:
+    data = yaml.safe_load(CONFIG.read_text())
+    params = flatten(data['vio_node']['ros__parameters'])
+    expected = {**PARAMETERS, **options_to_flat(Options())}
+    assert sorted(params) == sorted(expected), 'regenerate: python -m adf_vio.ros.params'
+    assert CONFIG.read_text() == ros_params_yaml()
+
+
+def test_nested_and_flatten_are_inverse() -> None:
+    flat = {'a': 1, 'b.c': 2.0, 'b.d.e': 'x'}
+    assert nested(flat) == {'a': 1, 'b': {'c': 2.0, 'd': {'e': 'x'}}}
+    assert flatten(nested(flat)) == flat
+
+
+@pytest.mark.ros
+def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
+    ros_domain: int,
+) -> None:
+    base = [
+        sys.executable,
+        '-m',
+        'adf_vio.cli',
+        'node',
+        '--ros-args',
+        '--params-file',
+        str(CONFIG),
+    ]
+    proc = subprocess.Popen(
+        [*base, '-p', 'visual.pixel_sigma:=2', '-p', 'update:=ukf'],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    time.sleep(6.0)
+    proc.send_signal(2)
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    assert "parameter imu_topic = '/imu0'" in out
+    assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.0)' in out
+    assert "parameter update = 'ukf' (override; default 'ekf')" in out
+    assert 'parameter trail.size = 20' in out
+    bad = subprocess.run(
+        [*base, '-p', 'update:=magic', '-p', 'path_max_length:=long'],
+        capture_output=True, text=True, timeout=30, check=False,
+    )  # fmt: skip
+    assert bad.returncode == 1
+    assert "parameter path_max_length must be of type int, got 'long'" in bad.stderr + bad.stdout
+    assert 'Traceback' not in bad.stderr + bad.stdout
+    bad = subprocess.run(
+        [*base, '-p', 'update:=magic'], capture_output=True, text=True, timeout=30, check=False
+    )
+    assert bad.returncode == 1
+    assert "update must be 'ekf', 'ukf' or 'hybrid', got 'magic'" in bad.stderr + bad.stdout
