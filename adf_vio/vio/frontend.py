@@ -4,7 +4,9 @@ METHOD.md §4 "Front end". Per stereo frame:
 
 1. optional histogram equalisation / CLAHE of both images;
 2. pyramidal Lucas-Kanade (Bouguet 2001; ``cv2.calcOpticalFlowPyrLK``) of the live cam0 tracks
-   from the previous cam0 image, with a forward-backward check (Kalal et al. 2010);
+   from the previous cam0 image, seeded at the previous position or, when the caller passes a
+   rotation prior (the gyro), at the rotated bearing as HybVIO does; then a forward-backward
+   check (Kalal et al. 2010);
 3. RANSAC on the temporal tracks: the 5-point essential-matrix solver (Nistér 2004;
    ``cv2.findEssentialMat``) on undistorted normalized coordinates, threshold in pixels
    divided by the focal length, with OpenCV's USAC (LO-RANSAC, deterministic seed): on a
