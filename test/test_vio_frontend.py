@@ -256,39 +256,64 @@ def test_a_malformed_rotation_prior_is_ignored_with_a_warning(
     assert b.stats['n_tracked'] >= 0.9 * len(a)
 
 
-def test_ransac_rejects_a_patch_moving_against_the_epipolar_geometry() -> None:
-    bg, fg, bad = _texture(3), _texture(4), _texture(5)
-    fg_box = (slice(250, 420), slice(60, 300))  # rows, cols of a nearer plane
-    bad_box = (slice(60, 220), slice(420, 700))  # an independently moving object
+_FG_BOX = (slice(250, 420), slice(60, 300))  # rows, cols of a nearer plane
+_BAD_BOX = (slice(60, 220), slice(420, 700))  # an independently moving object
 
-    def image(shift_bg: int, shift_fg: int, shift_bad: int) -> np.ndarray:
-        img = _crop(bg, shift_bg, 0).copy()
-        img[fg_box] = _crop(fg, shift_fg, 0)[fg_box]
-        img[bad_box] = _crop(bad, 0, shift_bad)[bad_box]
-        return img
 
-    # sideways camera translation: the far plane moves 6 px, the near one 12 px, horizontally;
-    # the object moves 6 px vertically, which no horizontal epipolar geometry explains (with
-    # flows of ~4 px a forward-motion geometry fits them all within the 1 px threshold)
+def _two_planes_and_an_object(shift_bg: int, shift_fg: int, shift_bad: int) -> np.ndarray:
+    """A sideways-translating camera sees two planes move horizontally, an object vertically."""
+    img = _crop(_texture(3), shift_bg, 0).copy()
+    img[_FG_BOX] = _crop(_texture(4), shift_fg, 0)[_FG_BOX]
+    img[_BAD_BOX] = _crop(_texture(5), 0, shift_bad)[_BAD_BOX]
+    return img
+
+
+def _in_bad(p: np.ndarray, margin: int) -> np.ndarray:
+    return (
+        (p[:, 1] >= 60 + margin)
+        & (p[:, 1] < 220 - margin)
+        & (p[:, 0] >= 420 + margin)
+        & (p[:, 0] < 700 - margin)
+    )
+
+
+@pytest.mark.parametrize(
+    ('shifts', 'prior'),
+    [
+        # with flows of ~4 px and no prior, a forward-motion geometry fits the object within the
+        # 1 px threshold: the 5-point RANSAC needs 6 px here; the gyro's 2-point does with 4
+        ((6, 12, 6), None),
+        ((4, 9, 5), np.eye(3)),
+    ],
+    ids=['five-point', 'two-point-with-rotation-prior'],
+)
+def test_ransac_rejects_a_patch_moving_against_the_epipolar_geometry(
+    shifts: tuple[int, int, int], prior: np.ndarray | None
+) -> None:
     front = FrontEnd(_pinhole_stereo(), FrontEndOptions(stereo=False, max_features=250))
-    a = front.process(StereoFrame(0, image(0, 0, 0), image(0, 0, 0)))
-    b = front.process(StereoFrame(1, image(6, 12, 6), image(6, 12, 6)))
-
-    def in_bad(p: np.ndarray, margin: int) -> np.ndarray:
-        return (
-            (p[:, 1] >= 60 + margin)
-            & (p[:, 1] < 220 - margin)
-            & (p[:, 0] >= 420 + margin)
-            & (p[:, 0] < 700 - margin)
-        )
-
-    inside = in_bad(a.left_px, 12)
-    outside = ~in_bad(a.left_px, -12)
+    img0, img1 = _two_planes_and_an_object(0, 0, 0), _two_planes_and_an_object(*shifts)
+    a = front.process(StereoFrame(0, img0, img0))
+    b = front.process(StereoFrame(1, img1, img1), rotation_prior=prior)
+    inside = _in_bad(a.left_px, 12)
+    outside = ~_in_bad(a.left_px, -12)
     assert inside.sum() >= 15
     survived = np.isin(a.ids, b.ids)
     assert b.stats['n_ransac_rejected'] >= 0.9 * inside.sum()
     assert survived[inside].mean() <= 0.1
     assert survived[outside].mean() >= 0.9
+    assert b.stats['ransac_two_point'] == (prior is not None)
+
+
+def test_a_wrong_rotation_prior_falls_back_to_the_five_point_ransac() -> None:
+    front = FrontEnd(_pinhole_stereo(), FrontEndOptions(stereo=False, max_features=250))
+    img0, img1 = _two_planes_and_an_object(0, 0, 0), _two_planes_and_an_object(6, 12, 6)
+    a = front.process(StereoFrame(0, img0, img0))
+    wrong = Rotation.from_rotvec([0.0, 0.0, 0.05]).as_matrix()  # 3 deg of roll that was not
+    b = front.process(StereoFrame(1, img1, img1), rotation_prior=wrong)
+    assert b.stats['ransac_two_point'] == 0.0
+    survived = np.isin(a.ids, b.ids)
+    assert survived[~_in_bad(a.left_px, -12)].mean() >= 0.9
+    assert survived[_in_bad(a.left_px, 12)].mean() <= 0.1
 
 
 def test_rendered_scene_tracks_and_stereo_matches_agree_with_the_true_projections() -> None:

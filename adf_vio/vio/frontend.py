@@ -91,6 +91,10 @@ class FrontEndOptions:
             undistorted pixels) [px].
         ransac_confidence: RANSAC confidence [-].
         ransac_min_parallax_px: Skip RANSAC when the median track flow is smaller [px].
+        ransac_two_point: With a rotation prior, use the 2-point RANSAC on the translation
+            (HybVIO; robust when the motion is mostly rotation, where the 5-point solver is
+            degenerate); the 5-point solver remains the fallback.
+        ransac_two_point_hypotheses: Random pairs tried by the 2-point RANSAC [-].
         stereo: Match tracks into cam1.
         stereo_lk_levels: Pyramid levels of the stereo LK of tracks without a stereo depth,
             run from each depth hypothesis in turn (a 1D search along the epipolar line; on
@@ -142,6 +146,8 @@ class FrontEndOptions:
     ransac_threshold_px: float = 1.0
     ransac_confidence: float = 0.99
     ransac_min_parallax_px: float = 1.0
+    ransac_two_point: bool = True
+    ransac_two_point_hypotheses: int = 64
     stereo: bool = True
     stereo_lk_levels: int = 0
     stereo_lk_levels_seeded: int = 0
@@ -189,6 +195,7 @@ class FrontEndOptions:
             ('fb_lk_levels', 0 <= self.fb_lk_levels <= 8),
             ('ransac_threshold_px', self.ransac_threshold_px > 0),
             ('ransac_confidence', 0 < self.ransac_confidence < 1),
+            ('ransac_two_point_hypotheses', self.ransac_two_point_hypotheses >= 1),
             ('stereo_depth_guess_m', self.stereo_depth_guess_m > 0),
             ('stereo_depth_hypotheses_m', all(d > 0 for d in self.stereo_depth_hypotheses_m)),
             ('stereo_retry_interval', self.stereo_retry_interval >= 1),
@@ -404,7 +411,7 @@ class FrontEnd:
                 'n_features', 'n_tracked', 'n_new', 'n_stereo', 'n_lost_flow', 'n_lost_fb',
                 'n_ransac_rejected', 'ransac_skipped', 'n_stereo_rejected', 'n_stereo_skipped',
                 'parallax_px', 'mean_track_length', 'low_texture', 'frozen',
-                'track_ms', 'detect_ms', 'stereo_ms',
+                'track_ms', 'detect_ms', 'stereo_ms', 'ransac_two_point',
             ),
             0.0,
         )  # fmt: skip
@@ -457,7 +464,7 @@ class FrontEnd:
             if ids.shape[0] > 0:
                 flow = np.linalg.norm(norm - prev_n, axis=1) * self.cam0.fu
                 stats['parallax_px'] = float(np.median(flow))
-                keep = self._ransac(prev_n, norm, stats)
+                keep = self._ransac(prev_n, norm, stats, rotation_prior)
                 ids, px, age, norm = ids[keep], px[keep], age[keep], norm[keep]
                 depth, fails = depth[keep], fails[keep]
         else:
@@ -549,7 +556,11 @@ class FrontEnd:
         return guess
 
     def _ransac(
-        self, prev_n: FloatArray, cur_n: FloatArray, stats: dict[str, float]
+        self,
+        prev_n: FloatArray,
+        cur_n: FloatArray,
+        stats: dict[str, float],
+        rotation: FloatArray | None = None,
     ) -> NDArray[np.bool_]:
         o = self.options
         keep: NDArray[np.bool_] = np.all(np.isfinite(prev_n), axis=1) & np.all(
@@ -558,6 +569,15 @@ class FrontEnd:
         if not o.ransac or keep.sum() < 8 or stats['parallax_px'] < o.ransac_min_parallax_px:
             stats['ransac_skipped'] = 1.0
             return keep
+        R = None if rotation is None else np.asarray(rotation, dtype=np.float64)
+        if o.ransac_two_point and R is not None and R.shape == (3, 3) and np.all(np.isfinite(R)):
+            idx = np.flatnonzero(keep)
+            inl2 = self._ransac_two_point(prev_n[idx], cur_n[idx], R)
+            if inl2 is not None:
+                stats['ransac_two_point'] = 1.0
+                stats['n_ransac_rejected'] = float((~inl2).sum())
+                keep[idx[~inl2]] = False
+                return keep
         idx = np.flatnonzero(keep)
         found: Any = cv2.findEssentialMat(
             prev_n[idx],
@@ -575,6 +595,43 @@ class FrontEnd:
         stats['n_ransac_rejected'] = float((~inl).sum())
         keep[idx[~inl]] = False
         return keep
+
+    def _ransac_two_point(
+        self, prev_n: FloatArray, cur_n: FloatArray, R: FloatArray
+    ) -> NDArray[np.bool_] | None:
+        """2-point RANSAC on the translation direction given the rotation (Kneip et al. 2011).
+
+        With R known, x1^T [t]x R x0 = 0 is linear in t: a . t = 0 with a = (R x0) x x1, so two
+        tracks give t = a_i x a_j. Hypotheses from seeded random pairs; the inliers are within
+        ``ransac_threshold_px`` of their epipolar line. Tracks that only rotate fit any t.
+
+        Returns:
+            The inlier mask, or None when fewer than half the tracks fit (the prior is then
+            likely off, and the caller falls back to the 5-point solver).
+        """
+        o = self.options
+        n = prev_n.shape[0]
+        x0 = np.hstack([prev_n, np.ones((n, 1))]) @ R.T
+        x1 = np.hstack([cur_n, np.ones((n, 1))])
+        a = np.cross(x0, x1)
+        rng = np.random.default_rng(n)
+        pairs = rng.integers(0, n, size=(o.ransac_two_point_hypotheses, 2))
+        t = np.cross(a[pairs[:, 0]], a[pairs[:, 1]])
+        norm_t = np.linalg.norm(t, axis=1)
+        t = t[norm_t > 1e-12] / norm_t[norm_t > 1e-12, None]
+        if t.shape[0] == 0:
+            return None
+        # epipolar lines l = [t]x (R x0) in image 1, per hypothesis and track: (H, n, 3)
+        lines = np.cross(t[:, None, :], x0[None, :, :])
+        num = np.abs(np.einsum('hnk,nk->hn', lines, x1))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            dist = num / np.hypot(lines[..., 0], lines[..., 1]) * self.cam0.fu
+        inliers = dist < o.ransac_threshold_px
+        best = int(np.argmax(inliers.sum(axis=1)))
+        inl: NDArray[np.bool_] = inliers[best]
+        if inl.sum() < 0.5 * n:
+            return None
+        return inl
 
     def _detect(
         self, img: NDArray[np.uint8], px: NDArray[np.float32], n_want: int
