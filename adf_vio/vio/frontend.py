@@ -603,7 +603,9 @@ class FrontEnd:
 
         With R known, x1^T [t]x R x0 = 0 is linear in t: a . t = 0 with a = (R x0) x x1, so two
         tracks give t = a_i x a_j. Hypotheses from seeded random pairs; the inliers are within
-        ``ransac_threshold_px`` of their epipolar line. Tracks that only rotate fit any t.
+        ``ransac_threshold_px`` of their epipolar line. The pairs are drawn from the tracks the
+        rotation alone does not explain (tracks that only rotate fit any t); with fewer than 8
+        of those the motion is taken as a pure rotation and they are rejected.
 
         Returns:
             The inlier mask, or None when fewer than half the tracks fit (the prior is then
@@ -613,9 +615,17 @@ class FrontEnd:
         n = prev_n.shape[0]
         x0 = np.hstack([prev_n, np.ones((n, 1))]) @ R.T
         x1 = np.hstack([cur_n, np.ones((n, 1))])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            derotated = np.linalg.norm(x0[:, :2] / x0[:, 2:] - cur_n, axis=1) * self.cam0.fu
+        movers = np.flatnonzero(~(derotated < o.ransac_threshold_px))
+        if movers.shape[0] < 8:
+            # (near) pure rotation: t is unobservable and would fit any single outlier;
+            # keep the tracks that the rotation explains
+            inl_rot: NDArray[np.bool_] = derotated < o.ransac_threshold_px
+            return inl_rot if inl_rot.sum() >= 0.5 * n else None
         a = np.cross(x0, x1)
         rng = np.random.default_rng(n)
-        pairs = rng.integers(0, n, size=(o.ransac_two_point_hypotheses, 2))
+        pairs = movers[rng.integers(0, movers.shape[0], size=(o.ransac_two_point_hypotheses, 2))]
         t = np.cross(a[pairs[:, 0]], a[pairs[:, 1]])
         norm_t = np.linalg.norm(t, axis=1)
         t = t[norm_t > 1e-12] / norm_t[norm_t > 1e-12, None]
