@@ -182,3 +182,32 @@ def test_fuzzed_imu_messages_convert_to_finite_samples_or_raise(values: list[flo
         return
     assert np.all(np.isfinite(out.gyro))
     assert np.all(np.isfinite(out.accel))
+
+
+@pytest.mark.parametrize('frame_id', ['odom', 'o', 'map_frame', 'abcdefgh'])
+def test_hand_serialised_path_deserialises_to_the_poses(frame_id: str) -> None:
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message
+
+    n = 50
+    stamps = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 50_000_000
+    positions = RNG.normal(size=(n, 3))
+    q = RNG.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    msg = deserialize_message(
+        convert.path_cdr(123_456_789_012, frame_id, stamps, positions, q), Path
+    )
+    assert msg.header.frame_id == frame_id
+    assert convert.stamp_to_ns(msg.header.stamp) == 123_456_789_012
+    assert len(msg.poses) == n
+    for i in (0, 1, n - 1):
+        ps = msg.poses[i]
+        assert ps.header.frame_id == frame_id
+        assert convert.stamp_to_ns(ps.header.stamp) == stamps[i]
+        p, o = ps.pose.position, ps.pose.orientation
+        np.testing.assert_array_equal([p.x, p.y, p.z], positions[i])
+        np.testing.assert_array_equal([o.w, o.x, o.y, o.z], q[i])
+    empty = deserialize_message(
+        convert.path_cdr(0, frame_id, stamps[:0], positions[:0], q[:0]), Path
+    )
+    assert len(empty.poses) == 0

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import rclpy
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import Image, Imu
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -53,10 +54,12 @@ class Peer:
         self.imu_odom: list[Odometry] = []
         self.status: list[dict[str, Any]] = []
         self.debug: list[Image] = []
+        self.path: list[PathMsg] = []
         sub = self.node.create_subscription
         sub(Odometry, '/vio/odometry', self.odom.append, sensor_qos(True, 1000))
         sub(Odometry, '/vio/odometry_imu', self.imu_odom.append, sensor_qos(True, 1000))
         sub(Image, '/vio/debug_image', self.debug.append, sensor_qos(True, 10))
+        sub(PathMsg, '/vio/path', self.path.append, sensor_qos(True, 100))
         sub(String, '/vio/status', lambda m: self.status.append(json.loads(m.data)), 1000)
         self.reset = self.node.create_client(Trigger, '/vio/reset')
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
@@ -198,6 +201,7 @@ def test_nan_imu_gaps_reordering_and_resets_never_publish_nan(peer: Peer, tmp_pa
         publish_imu_odometry=True,
         publish_debug_image=True,
         max_pending_frames=1000,
+        path_max_length=5,
     )
     rng = np.random.default_rng(1)
     nan_sent = 0
@@ -235,6 +239,10 @@ def test_nan_imu_gaps_reordering_and_resets_never_publish_nan(peer: Peer, tmp_pa
         assert msg.header.frame_id == 'odom'
         assert msg.child_frame_id == 'base_link'
     assert len(peer.imu_odom) > len(peer.odom)
+    assert [len(p.poses) for p in peer.path][:6] == [1, 2, 3, 4, 5, 5]
+    assert max(len(p.poses) for p in peer.path) == 5
+    last_pose = peer.path[-1].poses[-1].pose.position
+    assert last_pose.x == peer.odom[-1].pose.pose.position.x
     assert peer.debug
     assert peer.debug[-1].encoding == 'bgr8'
     assert (peer.debug[-1].width, peer.debug[-1].height) == (W, H)

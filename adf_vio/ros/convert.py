@@ -8,6 +8,7 @@ Images: ``mono8`` is used as is; ``mono16`` is scaled to 8 bits (``>> 8``); ``rg
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -293,3 +294,57 @@ def odometry_is_finite(msg: Odometry) -> bool:
         and np.all(np.isfinite(np.asarray(msg.pose.covariance)))
         and np.all(np.isfinite(np.asarray(msg.twist.covariance)))
     )
+
+
+def _cdr_string(buf: bytearray, text: str) -> None:
+    data = text.encode() + b'\x00'
+    _align(buf, 4)
+    buf += struct.pack('<I', len(data))
+    buf += data
+
+
+def _align(buf: bytearray, n: int) -> None:
+    # CDR alignment counts from the end of the 4-byte encapsulation header.
+    pad = (-(len(buf) - 4)) % n
+    buf += b'\x00' * pad
+
+
+def path_cdr(
+    stamp_ns: int,
+    frame_id: str,
+    stamps_ns: NDArray[np.int64],
+    positions: NDArray[np.float64],
+    orientations_wxyz: NDArray[np.float64],
+) -> bytes:
+    """A ``nav_msgs/Path`` serialised to CDR (little endian) directly, for ``publish(bytes)``.
+
+    rclpy converts a Path of 2000 PoseStamped in about 100 ms; this takes about 1 ms.
+
+    Args:
+        stamp_ns: Header stamp of the path [ns].
+        frame_id: Frame of the path and of every pose.
+        stamps_ns: Pose stamps, shape (N,) [ns].
+        positions: shape (N, 3) [m].
+        orientations_wxyz: shape (N, 4), w x y z.
+
+    Returns:
+        The serialised message (with its encapsulation header).
+    """
+    buf = bytearray(b'\x00\x01\x00\x00')
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    buf += struct.pack('<iI', sec, nsec)
+    _cdr_string(buf, frame_id)
+    n = len(stamps_ns)
+    _align(buf, 4)
+    buf += struct.pack('<I', n)
+    q = np.asarray(orientations_wxyz, dtype=np.float64).reshape(n, 4)
+    poses = np.hstack([np.asarray(positions, dtype=np.float64).reshape(n, 3), q[:, 1:], q[:, :1]])
+    fid = frame_id.encode() + b'\x00'
+    for i in range(n):
+        _align(buf, 4)
+        s, ns = divmod(int(stamps_ns[i]), 1_000_000_000)
+        buf += struct.pack('<iII', s, ns, len(fid))
+        buf += fid
+        _align(buf, 8)
+        buf += poses[i].tobytes()
+    return bytes(buf)

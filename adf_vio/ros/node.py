@@ -175,8 +175,6 @@ class VioNode(Node):
             if self.p['publish_debug_image']
             else None
         )
-        self.path = Path()
-        self.path.header.frame_id = str(self.p['odom_frame'])
         self._poses: deque[Any] = deque(maxlen=max(1, int(self.p['path_max_length'])))
         self.tf_pub = None
         self._setup_tf()
@@ -516,10 +514,14 @@ class VioNode(Node):
         return np.array(state.P[V_, V_], dtype=np.float64)
 
     def _publish_path(self, odom: Odometry) -> None:
-        self._poses.append(convert.pose_stamped(odom))
-        self.path.header.stamp = odom.header.stamp
-        self.path.poses = list(self._poses)
-        self.path_pub.publish(self.path)
+        # Serialised by hand: rclpy takes ~100 ms for a Path of 2000 poses, this ~2 ms.
+        stamp, position, q = convert.odometry_to_arrays(odom)
+        self._poses.append((stamp, position, q))
+        stamps = np.array([s for s, _, _ in self._poses], dtype=np.int64)
+        positions = np.array([p for _, p, _ in self._poses])
+        orientations = np.array([o for _, _, o in self._poses])
+        frame = str(self.p['odom_frame'])
+        self.path_pub.publish(convert.path_cdr(stamp, frame, stamps, positions, orientations))
 
     def _publish_tf(self, out: Any) -> None:
         if self.tf_pub is None:

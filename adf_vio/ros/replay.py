@@ -171,7 +171,7 @@ class Replayer:
         deadline = time.monotonic() + self.o.wait_s
 
         sensors = [t for t, typ in self.types.items() if typ in (IMU_TYPE, IMAGE_TYPE)]
-        needed = sensors if self.o.lockstep and sensors else list(self.pubs)
+        needed = sensors or list(self.pubs)  # other topics (ground truth) are optional
 
         def unmatched() -> list[str]:
             out = [t for t in needed if self.pubs[t].get_subscription_count() == 0]
