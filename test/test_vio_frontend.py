@@ -100,6 +100,8 @@ def test_real_snippet_keeps_about_180_spread_tracks_that_live_through_the_whole_
     for f in feats:
         assert np.unique(f.ids).shape[0] == len(f)
         assert f.left_px.shape == f.left_norm.shape == f.right_px.shape == (len(f), 2)
+        assert np.all(np.isfinite(f.left_px))
+        assert np.all(np.isfinite(f.left_norm))
 
 
 def test_real_snippet_tracks_have_near_zero_parallax_and_follow_the_image_motion(

@@ -482,6 +482,9 @@ class FrontEnd:
         stats['track_ms'] = (t2 - t1) * 1e3
         if ids.shape[0] < o.detect_threshold * o.max_features and not low_texture:
             new = self._detect(pyr, px, o.max_features - int(ids.shape[0]))
+            new_norm = self.cam0.undistort(new.astype(np.float64))
+            finite = np.all(np.isfinite(new_norm), axis=1)  # always, inside a sane calibration
+            new, new_norm = new[finite], new_norm[finite]
             n_new = int(new.shape[0])
             stats['n_new'] = float(n_new)
             if n_new:
@@ -493,7 +496,7 @@ class FrontEnd:
                 age = np.concatenate([age, np.ones(n_new, dtype=np.int64)])
                 depth = np.concatenate([depth, np.full(n_new, np.nan)])
                 fails = np.concatenate([fails, np.zeros(n_new, dtype=np.int64)])
-                norm = np.vstack([norm, self.cam0.undistort(new.astype(np.float64))])
+                norm = np.vstack([norm, new_norm])
 
         left_px = px.astype(np.float64)
         left_norm = norm
