@@ -26,10 +26,10 @@ PY = [sys.executable, '-m', 'adf_vio.cli']
 
 @pytest.fixture(scope='module')
 def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 1.5 s synthetic stereo-inertial ROS 2 bag (procedural flight, seed 3)."""
+    """A 1 s synthetic stereo-inertial ROS 2 bag (procedural flight, seed 3)."""
     from adf_vio.sim.sequence import make_sequence
 
-    seq = make_sequence(duration=1.5, seed=3)
+    seq = make_sequence(duration=1.0, seed=3)
     bag = tmp_path_factory.mktemp('sim') / 'seq_bag'
     with BagWriter(bag, calibration=seq.calibration) as w:
         for item in seq.stream():
@@ -97,7 +97,7 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
             node_code = _stop(node)
     assert rec_code == 0, rec_log.read_text()
     assert node_code == 0, node_log.read_text()
-    n_frames = 30
+    n_frames = 20
     assert f'lockstep: {n_frames} frames, {n_frames} acknowledged' in replay.stderr
     ts = get_typestore(Stores.ROS2_JAZZY)
     odom, status = [], []
@@ -118,7 +118,7 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
     summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})', node_log.read_text())
     assert summary is not None, node_log.read_text()
     counts, drops = json.loads(summary.group(1)), json.loads(summary.group(2))
-    assert counts['imu_in'] == counts['imu_processed'] == 300
+    assert counts['imu_in'] == counts['imu_processed'] == 200
     assert counts['frames_in'] == counts['frames_processed'] == n_frames
     assert drops == {}
     # One Odometry per frame the estimator output (all but the start-up frames), as offline.

@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     process = [float(s['process_ms']) for s in statuses]
+    cpu = [float(s['process_cpu_ms']) for s in statuses]
     n_frames = int(counts['frames'])
     dropped = int(sum(drops.values())) if drops else 0
     print(
@@ -129,7 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         f'({n_frames - len(lat)} without output: start-up before initialisation or dropped)'
     )
     print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
-    print(f'node processing per frame (status process_ms): {_percentiles(process)}')
+    print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
+    print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
+    load = os.getloadavg()
+    print(
+        f'machine: {os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}'
+    )
     print(f'node log: {log_path}')
     ok = dropped == 0 and bool(lat) and float(np.percentile(lat, 95)) <= args.p95_limit_ms
     print('PASS' if ok else 'FAIL', f'(no drops and p95 <= {args.p95_limit_ms:g} ms)')

@@ -451,6 +451,7 @@ class VioNode(Node):
             return
         frame: StereoFrame = item
         t0 = time.perf_counter()
+        self._cpu0 = time.thread_time()
         out = self.estimator.feed_stereo(frame)
         self.counts['frames_processed'] += 1
         odom = self._odometry(out) if out is not None else None
@@ -562,6 +563,7 @@ class VioNode(Node):
             'resets': int(getattr(self.estimator, 'reset_count', 0)),
             'reset_reason': str(getattr(self.estimator, 'reset_reason', '')),
             'process_ms': round((time.perf_counter() - t0) * 1e3, 3),
+            'process_cpu_ms': round((time.thread_time() - self._cpu0) * 1e3, 3),
             'queue_ms': None if arrival is None else round((now - arrival) * 1e3, 3),
             'counts': dict(self.counts),
             'drops': drops,
