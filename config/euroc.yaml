@@ -10,6 +10,9 @@ prediction: 'ukf'
 update: 'ekf'
 # Frames of moment-matching update in hybrid mode [-]. Default: 40.
 hybrid_frames: 40
+# 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
+# (each sample held until the next one). Default: 'midpoint'.
+imu_integration: 'midpoint'
 # Gravity magnitude [m/s^2]. Default: 9.81.
 gravity: 9.81
 
@@ -50,16 +53,17 @@ init:
   orientation_var_moving: 0.001
   # Extra variance of the yaw-rotating quaternion direction [-]. Default: 1.0e-06.
   yaw_var: 1.0e-06
-  # Initial gyro bias std [rad/s]. Default: 0.01.
-  gyro_bias_std: 0.01
+  # Initial gyro bias std [rad/s]. Default: 0.03.
+  gyro_bias_std: 0.03
   # Initial accel bias std [m/s^2]. Default: 0.1.
   accel_bias_std: 0.1
   # Initial std of the diagonal T_a [-]. Default: 0.005.
   accel_scale_std: 0.005
-  # Initialise the gyro bias with the mean rate when at rest. Default: true.
+  # When the start is at rest (IMU window quiet, confirmed by still images at the second frame),
+  # measure the gyro bias with the window's mean rate. Default: true.
   gyro_bias_from_rest: true
-  # Its std then [rad/s] (loose: a slow turn can look like rest). Default: 0.02.
-  gyro_bias_std_rest: 0.02
+  # The std of that measurement [rad/s]. Default: 0.002.
+  gyro_bias_std_rest: 0.002
 
 # Pose trail (HybVIO-like slots).
 trail:
@@ -150,8 +154,9 @@ frontend:
   # synthetic flight, 0.94 vs 1.14 px at the 90th percentile after 3 frames, and costs ~20 %
   # less). Default: 15.
   lk_window_px: 15
-  # Pyramid levels above the full image [-]. Default: 3.
-  lk_levels: 3
+  # Pyramid levels above the full image [-] (4: a 33 px image motion keeps 95 % of the tracks
+  # without a rotation prior, 3 keeps 56 %). Default: 4.
+  lk_levels: 4
   # LK iterations per level [-]. Default: 20.
   lk_max_iterations: 20
   # LK convergence threshold on the update [px]. Default: 0.03.
@@ -173,6 +178,12 @@ frontend:
   ransac_confidence: 0.99
   # Skip RANSAC when the median track flow is smaller [px]. Default: 1.0.
   ransac_min_parallax_px: 1.0
+  # With a rotation prior, use the 2-point RANSAC on the translation (HybVIO; robust when the
+  # motion is mostly rotation, where the 5-point solver is degenerate); the 5-point solver
+  # remains the fallback. Default: true.
+  ransac_two_point: true
+  # Random pairs tried by the 2-point RANSAC [-]. Default: 64.
+  ransac_two_point_hypotheses: 64
   # Match tracks into cam1. Default: true.
   stereo: true
   # Pyramid levels of the stereo LK of tracks without a stereo depth, run from each depth

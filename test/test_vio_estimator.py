@@ -81,16 +81,33 @@ def test_an_imu_gap_resets_the_filter() -> None:
     assert not est.initialised
 
 
-def test_static_start_gives_gravity_aligned_orientation_and_gyro_bias() -> None:
+def test_static_start_gives_gravity_aligned_orientation_and_a_gyro_bias_once_images_are_still() -> (
+    None
+):
+    from adf_vio.geometry.quaternion import rotate
+    from vio_minisim import Features
+
     est = Estimator(Options(), calibration(), frontend=object())
     tilt = np.array([0.3, -0.2, 9.8])
     bias = np.array([0.002, -0.001, 0.003])
-    for k in range(25):
+    for k in range(20):
         est.feed_imu(ImuSample(k * 5_000_000, bias, tilt))
     assert est.state is not None
-    from adf_vio.geometry.quaternion import rotate
-
     up = rotate(est.state.x[6:10], tilt / np.linalg.norm(tilt))
     assert np.allclose(up, [0, 0, 1], atol=1e-9)
-    assert np.allclose(est.state.x[16:19], bias)
+    assert not est.start_static
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-0.5, 0.5, size=(30, 2))
+    feats = Features(np.arange(30), pts, np.full((30, 2), np.nan))
+    stamp = 20 * 5_000_000
+    for _ in range(3):
+        for _k in range(10):
+            stamp += 5_000_000
+            est.feed_imu(ImuSample(stamp, bias, tilt))
+        out = est.feed_features(stamp, feats)
+    assert est.start_static
+    assert out is not None
+    assert out.zupt
+    assert np.allclose(out.gyro_bias, bias, atol=3e-4)
+    assert np.linalg.norm(out.velocity) < 0.01
     assert dataclasses.is_dataclass(est.options)

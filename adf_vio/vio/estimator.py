@@ -175,6 +175,8 @@ class Estimator:
         self._gyro_acc = 0.0
         self._gyro_n = 0
         self._updates_done = 0
+        self._rest_gyro: Array | None = None
+        self.start_static = False
 
     @property
     def frontend(self) -> Any:
@@ -225,9 +227,9 @@ class Estimator:
         P[TA_, TA_] = o.accel_scale_std**2 * np.eye(3)
         P[BA_, BA_] = o.accel_bias_std**2 * np.eye(3)
         P[BW_, BW_] = o.gyro_bias_std**2 * np.eye(3)
-        if static and o.gyro_bias_from_rest:
-            st.x[BW_] = gyr.mean(axis=0)
-            P[BW_, BW_] = o.gyro_bias_std_rest**2 * np.eye(3)
+        # the rest window's mean rate is used as a gyro-bias measurement once the images
+        # confirm the rest (the IMU alone cannot tell rest from a slow, steady turn)
+        self._rest_gyro = gyr.mean(axis=0) if static and o.gyro_bias_from_rest else None
         st.P[:D_IMU, :D_IMU] = P
         # unused slots hold copies of the current pose (a valid, consistent state)
         for j in range(st.n_slots):
@@ -242,7 +244,7 @@ class Estimator:
                 st.P[np.ix_(idx, idk)] = P[np.ix_(pose, pose)]
                 st.P[np.ix_(idk, idx)] = P[np.ix_(pose, pose)]
         self.state = st
-        self.start_static = static
+        self.start_static = False
         self.gravity_body = a_mean / np.linalg.norm(a_mean)
         log.info(
             'initialised at %.3f s from %d accelerometer samples (%s, gravity in body %s)',
@@ -262,8 +264,13 @@ class Estimator:
         else:
             ekf_predict(self.state, u, Qd)
 
-    def _advance(self, stamp_ns: int) -> None:
-        """Propagate with the last sample (held) from its stamp to ``stamp_ns``."""
+    def _advance(self, stamp_ns: int, new: _Imu | None = None) -> None:
+        """Propagate from the last sample's stamp to ``stamp_ns``.
+
+        With the next sample ``new`` (``imu_integration: midpoint``) the interval uses the
+        mean of the two samples (second order); otherwise the last sample is held (the
+        partial interval up to a frame, and ``imu_integration: forward``).
+        """
         last = self._last
         if last is None or self.state is None:
             return
@@ -271,7 +278,10 @@ class Estimator:
         if dt <= 0.0:
             return
         t0 = time.perf_counter()
-        self._step(dt, last.gyro, last.accel)
+        if new is not None and self.options.imu_integration == 'midpoint':
+            self._step(dt, 0.5 * (last.gyro + new.gyro), 0.5 * (last.accel + new.accel))
+        else:
+            self._step(dt, last.gyro, last.accel)
         self._predict_s += time.perf_counter() - t0
         last.stamp_ns = stamp_ns
 
@@ -300,8 +310,9 @@ class Estimator:
             if len(self._init.accel) >= self.options.init.gravity_samples:
                 self._initialise(sample.stamp_ns)
             return None
-        self._advance(sample.stamp_ns)
-        self._last = _Imu(sample.stamp_ns, gyro, accel)
+        new = _Imu(sample.stamp_ns, gyro, accel)
+        self._advance(sample.stamp_ns, new)
+        self._last = new
         self._gyro_acc += float(np.linalg.norm(gyro - self.state.x[BW_]))
         self._gyro_n += 1
         x = self.state.x
@@ -352,12 +363,27 @@ class Estimator:
         _, i_now, i_prev = np.intersect1d(ids[good], prev_ids, return_indices=True)
         motion = np.linalg.norm(px[good][i_now] - prev_px[i_prev], axis=1)
         self._prev_px = (ids[good], px[good])
-        # candidates: ended tracks and tracks at the maximum length
+        still = bool(motion.size >= 5 and float(np.median(motion)) < opts.zupt.pixel_threshold)
+        if self._rest_gyro is not None and motion.size >= 5:
+            if still:
+                # rest confirmed by the images: the rest window's mean rate measures b_w
+                cols = np.arange(16, 19, dtype=np.intp)
+                r = self._rest_gyro - st.x[BW_]
+                sig = opts.init.gyro_bias_std_rest
+                ekf_update_linear(st, r, np.eye(3), cols, sig, prob=None)
+                self.start_static = True
+                log.info('start at rest confirmed by the images: gyro bias measured')
+            self._rest_gyro = None
+        # candidates: ended tracks and tracks at the maximum length (shorter while starting:
+        # the first updates come after a few frames instead of max_track_length)
+        max_len = min(
+            opts.visual.max_track_length, max(opts.visual.min_observations, frame // 2 + 1)
+        )
         cands: list[Track] = []
         for tid in list(self._tracks):
             tr = self._tracks[tid]
             ended = tid not in present
-            if ended or len(tr.frames) >= opts.visual.max_track_length:
+            if ended or len(tr.frames) >= max_len:
                 if len(tr.frames) >= opts.visual.min_observations:
                     cands.append(tr)
                 del self._tracks[tid]
@@ -382,12 +408,7 @@ class Estimator:
         # zero-velocity update
         zupt = False
         gyro_mean = self._gyro_acc / max(self._gyro_n, 1)
-        if (
-            opts.zupt.enabled
-            and motion.size >= 5
-            and float(np.median(motion)) < opts.zupt.pixel_threshold
-            and gyro_mean < opts.zupt.gyro_threshold
-        ):
+        if opts.zupt.enabled and still and gyro_mean < opts.zupt.gyro_threshold:
             H = np.eye(3)
             cols = np.arange(3, 6, dtype=np.intp)
             ekf_update_linear(st, -st.x[V_], H, cols, opts.zupt.velocity_sigma, prob=None)

@@ -67,8 +67,9 @@ class InitOptions:
         gyro_bias_std: Initial gyro bias std [rad/s].
         accel_bias_std: Initial accel bias std [m/s^2].
         accel_scale_std: Initial std of the diagonal T_a [-].
-        gyro_bias_from_rest: Initialise the gyro bias with the mean rate when at rest.
-        gyro_bias_std_rest: Its std then [rad/s] (loose: a slow turn can look like rest).
+        gyro_bias_from_rest: When the start is at rest (IMU window quiet, confirmed by still
+            images at the second frame), measure the gyro bias with the window's mean rate.
+        gyro_bias_std_rest: The std of that measurement [rad/s].
     """
 
     gravity_samples: int = 20
@@ -79,11 +80,11 @@ class InitOptions:
     orientation_var: float = 2.5e-5
     orientation_var_moving: float = 1e-3
     yaw_var: float = 1e-6
-    gyro_bias_std: float = 0.01
+    gyro_bias_std: float = 0.03
     accel_bias_std: float = 0.1
     accel_scale_std: float = 0.005
     gyro_bias_from_rest: bool = True
-    gyro_bias_std_rest: float = 0.02
+    gyro_bias_std_rest: float = 0.002
 
 
 @dataclass(frozen=True)
@@ -178,6 +179,8 @@ class Options:
         update: 'ekf', 'ukf' (moment matching of the visual measurement) or 'hybrid'
             (ukf until ``hybrid_frames`` frames have passed, ekf after).
         hybrid_frames: Frames of moment-matching update in hybrid mode [-].
+        imu_integration: 'midpoint' (the mean of consecutive samples over their interval,
+            second order) or 'forward' (each sample held until the next one).
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
         frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
@@ -186,6 +189,7 @@ class Options:
     prediction: str = 'ukf'
     update: str = 'ekf'
     hybrid_frames: int = 40
+    imu_integration: str = 'midpoint'
     gravity: float = 9.81
     noise: NoiseOptions = field(default_factory=NoiseOptions)
     init: InitOptions = field(default_factory=InitOptions)
@@ -201,6 +205,12 @@ class Options:
             raise ConfigError(msg)
         if self.update not in ('ekf', 'ukf', 'hybrid'):
             msg = f"options: update must be 'ekf', 'ukf' or 'hybrid', got {self.update!r}"
+            raise ConfigError(msg)
+        if self.imu_integration not in ('midpoint', 'forward'):
+            msg = (
+                "options: imu_integration must be 'midpoint' or 'forward', "
+                f'got {self.imu_integration!r}'
+            )
             raise ConfigError(msg)
         if self.trail.size < 3 or not 1 <= self.trail.recent <= self.trail.size:
             msg = (
