@@ -81,11 +81,10 @@ def test_an_imu_gap_resets_the_filter() -> None:
     assert not est.initialised
 
 
-def test_static_start_gives_gravity_aligned_orientation_and_a_gyro_bias_once_images_are_still() -> (
-    None
-):
-    from adf_vio.geometry.quaternion import rotate
+def test_static_start_aligns_gravity_and_measures_the_gyro_bias_once_images_are_still() -> None:
     from vio_minisim import Features
+
+    from adf_vio.geometry.quaternion import rotate
 
     est = Estimator(Options(), calibration(), frontend=object())
     tilt = np.array([0.3, -0.2, 9.8])
