@@ -1,0 +1,77 @@
+"""Estimator options: the YAML file, unknown keys, types, dotted flat keys."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from adf_vio.errors import ConfigError
+from adf_vio.vio.options import (
+    Options,
+    format_options,
+    load_options,
+    options_from_flat,
+    options_to_flat,
+)
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'euroc.yaml'
+
+
+def test_config_file_holds_every_parameter_at_its_default() -> None:
+    loaded = load_options(CONFIG)
+    ours = {k: v for k, v in options_to_flat(loaded).items() if not k.startswith('frontend.')}
+    defaults = {
+        k: v for k, v in options_to_flat(Options()).items() if not k.startswith('frontend.')
+    }
+    assert ours == defaults
+    text = CONFIG.read_text()
+    for key in options_to_flat(Options()):
+        assert f'{key.split(".")[-1]}:' in text, key
+
+
+def test_unknown_key_is_an_error_listing_the_valid_keys(tmp_path: Path) -> None:
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text('visual:\n  pixel_sigmaa: 2.0\n')
+    with pytest.raises(
+        ConfigError, match=r'unknown key\(s\) pixel_sigmaa; valid keys: .*pixel_sigma'
+    ):
+        load_options(cfg)
+
+
+def test_wrong_types_and_values_are_errors(tmp_path: Path) -> None:
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text('trail:\n  size: many\n')
+    with pytest.raises(ConfigError, match=r'trail.size: expected int'):
+        load_options(cfg)
+    cfg.write_text('prediction: pf\n')
+    with pytest.raises(ConfigError, match="prediction must be 'ekf' or 'ukf'"):
+        load_options(cfg)
+    cfg.write_text('- a list\n')
+    with pytest.raises(ConfigError, match='expected a mapping'):
+        load_options(cfg)
+    cfg.write_text('a: [1\n')
+    with pytest.raises(ConfigError, match='not valid YAML'):
+        load_options(cfg)
+    with pytest.raises(ConfigError, match='cannot read'):
+        load_options(tmp_path / 'missing.yaml')
+    with pytest.raises(ConfigError, match='update must be'):
+        Options(update='pf')
+    with pytest.raises(ConfigError, match='imu_integration'):
+        Options(imu_integration='rk4')
+
+
+def test_flat_dotted_keys_round_trip_and_reject_unknown_keys() -> None:
+    base = Options()
+    flat = options_to_flat(base)
+    assert flat['visual.max_updates'] == 20
+    assert all(isinstance(v, (bool, int, float, str, tuple)) for v in flat.values())
+    changed = options_from_flat({'visual.pixel_sigma': 2.5, 'prediction': 'ekf'}, base)
+    assert changed.visual.pixel_sigma == 2.5
+    assert changed.prediction == 'ekf'
+    assert options_from_flat(flat, base) == base
+    assert dataclasses.replace(changed, prediction='ukf').visual.pixel_sigma == 2.5
+    with pytest.raises(ConfigError, match=r"unknown key 'visual\.nope'"):
+        options_from_flat({'visual.nope': 1})
+    assert 'trail.size: 20' in format_options(base)
