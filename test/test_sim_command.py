@@ -51,6 +51,7 @@ def test_simulate_writes_an_asl_folder_a_bag_and_the_truth(generated: Path):
     gt = asl.groundtruth
     assert gt is not None
     assert len(gt) == 60
+    assert np.array_equal(gt.stamps_ns, [s.stamp_ns for s in imu])  # exact integer ns
     assert asl.defects.total == 0
     assert (generated / 'mav0' / 'cam0' / 'sensor.yaml').is_file()
     truth = np.load(generated / 'truth.npz')

@@ -96,7 +96,7 @@ class SplineMotion:
         tt = self._t(t)
         quat_xyzw = self.rotation(tt).as_quat()
         return Trajectory(
-            stamps_ns=(self.t0_ns + np.round(tt * 1e9)).astype(np.int64),
+            stamps_ns=self.t0_ns + np.round(tt * 1e9).astype(np.int64),  # int: exact ns
             positions=self.position(tt),
             orientations_wxyz=np.asarray(quat_xyzw[:, [3, 0, 1, 2]], dtype=np.float64),
             velocities=self.velocity(tt),

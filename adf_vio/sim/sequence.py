@@ -11,6 +11,7 @@ Stamps: IMU sample k at ``t0_ns + k * 5_000_000`` ns, frame j at ``t0_ns + j * 5
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -102,7 +103,9 @@ class SimSequence:
 
     def groundtruth(self) -> TrajectoryT:
         """Body poses and velocities at the IMU stamps (EuRoC's 200 Hz ground truth)."""
-        return self.motion.trajectory(self.imu.t)
+        return dataclasses.replace(
+            self.motion.trajectory(self.imu.t), stamps_ns=self.imu_stamps_ns
+        )
 
     def imu_samples(self) -> Iterator[ImuSample]:
         """The IMU samples in time order."""
