@@ -324,7 +324,10 @@ def _block_apply(
 def _block(m: Array, P: Array, idx: Index, name: str) -> tuple[Array, Array, npt.NDArray[np.intp]]:
     m = _as_vec(m)
     P = _as_mat(P, m.shape[0], name)
-    a: npt.NDArray[np.intp] = np.arange(m.shape[0])[idx]
+    if isinstance(idx, np.ndarray) and idx.ndim == 1 and idx.dtype.kind in 'iu' and idx.size:
+        a: npt.NDArray[np.intp] = np.arange(m.shape[0])[idx] if idx.min() < 0 else idx
+    else:
+        a = np.arange(m.shape[0])[idx]
     if a.size == 0:
         msg = f'{name}: the block index selects no state'
         raise ValueError(msg)
@@ -444,8 +447,9 @@ def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
     m, P, a = _block(m, P, idx, 'ukf_update_block: P')
     y = _as_vec(y)
     P_a = P[:, a]
-    L = cholesky_psd(P_a[a], 'ukf_update_block: P_aa')
-    mu, S0, C_a = moment_match(h, m[a], P_a[a], 'ukf_update_block: P_aa', chol=L)
+    P_aa = P_a[a]
+    L = cholesky_psd(P_aa, 'ukf_update_block: P_aa')
+    mu, S0, C_a = moment_match(h, m[a], P_aa, 'ukf_update_block: P_aa', chol=L)
     S = symmetrize(S0 + _as_mat(R, mu.shape[0], 'ukf_update_block: R'))
     C = P_a @ cho_solve(L, C_a)
     v = y - mu

@@ -193,21 +193,26 @@ def camera_frame(poses: Array, points: Array) -> Array:
 
 def project(X: Array, cfg: Slam2dConfig) -> Array:
     """The camera ``h``: rows ``(x, y, theta, p_x, p_y)`` (N, 5) -> image coordinate (N, 1)."""
-    q = camera_frame(X[:, :3], X[:, 3:5])
-    y: Array = (cfg.focal * q[:, 0] / q[:, 1] + cfg.principal)[:, None]
+    d0 = X[:, 3] - X[:, 0]
+    d1 = X[:, 4] - X[:, 1]
+    c, s = np.cos(X[:, 2]), np.sin(X[:, 2])
+    y: Array = (cfg.focal * (c * d0 + s * d1) / (c * d1 - s * d0) + cfg.principal)[:, None]
     return y
 
 
 def project_jacobian(x: Array, cfg: Slam2dConfig) -> Array:
-    """Analytic Jacobian of :func:`project` at one row ``x`` (5,) -> (1, 5)."""
-    th = x[2]
-    q1, q2 = camera_frame(x[None, :3], x[None, 3:5])[0]
+    """Analytic Jacobian of :func:`project` at one row ``x`` (5,) -> (1, 5).
+
+    With ``q = R^T d``, ``d = p_i - p``: ``dy/dq = (f / q_2, -f q_1 / q_2^2)``,
+    ``dq/dp_i = R^T = -dq/dp`` and ``dq/dtheta = (q_2, -q_1)``.
+    """
+    x0, x1, th, f0, f1 = (float(v) for v in x)
     c, s = math.cos(th), math.sin(th)
-    dy_dq = np.array([cfg.focal / q2, -cfg.focal * q1 / q2**2])
-    RT = np.array([[c, s], [-s, c]])
-    dq_dth = np.array([q2, -q1])
-    J: Array = np.concatenate([-dy_dq @ RT, [dy_dq @ dq_dth], dy_dq @ RT])[None, :]
-    return J
+    d0, d1 = f0 - x0, f1 - x1
+    q1, q2 = c * d0 + s * d1, c * d1 - s * d0
+    a, b = cfg.focal / q2, -cfg.focal * q1 / (q2 * q2)
+    g0, g1 = a * c - b * s, a * s + b * c  # dy/dq R^T
+    return np.array([[-g0, -g1, a * q2 - b * q1, g0, g1]])
 
 
 def visible(pose: Array, features: Array, cfg: Slam2dConfig) -> npt.NDArray[np.bool_]:
