@@ -35,6 +35,7 @@ vio_node:
     prediction: ukf
     update: ekf
     hybrid_frames: 40
+    imu_integration: midpoint
     gravity: 9.81
     noise:
       gyro_noise_density: -1.0
@@ -52,11 +53,11 @@ vio_node:
       orientation_var: 2.5e-05
       orientation_var_moving: 0.001
       yaw_var: 1.0e-06
-      gyro_bias_std: 0.01
+      gyro_bias_std: 0.03
       accel_bias_std: 0.1
       accel_scale_std: 0.005
       gyro_bias_from_rest: true
-      gyro_bias_std_rest: 0.02
+      gyro_bias_std_rest: 0.002
     trail:
       size: 20
       recent: 14
@@ -95,7 +96,7 @@ vio_node:
       detect_threshold: 0.95
       border_px: 5
       lk_window_px: 15
-      lk_levels: 3
+      lk_levels: 4
       lk_max_iterations: 20
       lk_epsilon: 0.03
       lk_min_eigenvalue: 0.0001
@@ -105,6 +106,8 @@ vio_node:
       ransac_threshold_px: 1.0
       ransac_confidence: 0.99
       ransac_min_parallax_px: 1.0
+      ransac_two_point: true
+      ransac_two_point_hypotheses: 64
       stereo: true
       stereo_lk_levels: 0
       stereo_lk_levels_seeded: 0

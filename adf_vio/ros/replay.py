@@ -136,7 +136,8 @@ class Replayer:
                 _log.warning('%s: message type %s not installed; skipped', topic, available[topic])
                 continue
             out = options.remap.get(topic, topic)
-            self.pubs[topic] = node.create_publisher(cls, out, sensor_qos(True, 100))
+            depth = 1000 if available[topic] == IMU_TYPE else 100
+            self.pubs[topic] = node.create_publisher(cls, out, sensor_qos(True, depth))
             self.types[topic] = available[topic]
             if out != topic:
                 _log.info('publishing %s as %s', topic, out)
@@ -287,6 +288,12 @@ class Replayer:
         for s in stamps:
             self.acks.discard(s)
 
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Wait until every reliable subscriber acknowledged everything published."""
+        from rclpy.duration import Duration
+
+        return all(p.wait_for_all_acked(Duration(seconds=timeout_s)) for p in self.pubs.values())
+
     def close(self) -> None:
         """Close the bag."""
         self.reader.close()
@@ -400,6 +407,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         replayer.wait_for_subscribers()
         t = time.monotonic()
         counts = replayer.run()
+        if not replayer.flush():
+            _log.warning('some subscribers did not acknowledge every message within 5 s')
         dt = time.monotonic() - t
         _log.info(
             'published %d messages (%d stereo frames) in %.2f s; %s',
