@@ -152,6 +152,9 @@ def test_the_bench_command_rejects_missing_sources_in_one_line(
     assert 'no such sequence' in caplog.text
     assert main(['bench', '--out', str(tmp_path / 'o')]) == 1
     assert 'no sequences' in caplog.text
+    argv = ['bench', '--simulate', '--sim-trajectories', str(tmp_path), '--out', str(tmp_path)]
+    assert main(argv) == 1
+    assert 'MH_01_easy.txt: trajectory to simulate not found' in caplog.text
     (tmp_path / 'R.md').write_text('no markers')
     argv = [
         'bench',

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--sim-duration', type=float, default=60.0, help='synthetic sequence length [s]'
     )
     parser.add_argument(
-        '--groundtruth-dir',
+        '--sim-trajectories',
         metavar='DIR',
         help='folder of the EuRoC ground truths the synthetic sequences follow '
         '(default ../shared/data/euroc/groundtruth)',
@@ -197,7 +197,7 @@ def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
 
     from adf_vio.eval.sequences import STANDARD_SEQUENCES, default_groundtruth_dir, generate
 
-    gt_dir = Path(args.groundtruth_dir) if args.groundtruth_dir else default_groundtruth_dir()
+    gt_dir = Path(args.sim_trajectories) if args.sim_trajectories else default_groundtruth_dir()
     specs = [
         type(s)(s.name, s.groundtruth_file, s.start_s, args.sim_duration, s.seed)
         for s in STANDARD_SEQUENCES

@@ -78,7 +78,7 @@ def generate(
     source = groundtruth_dir / spec.groundtruth_file
     if not source.is_file():
         msg = (
-            f'{source}: trajectory to simulate not found; pass --groundtruth-dir with the EuRoC '
+            f'{source}: trajectory to simulate not found; pass --sim-trajectories with the EuRoC '
             'ground-truth files (MH_01_easy.txt, V1_02_medium.csv, V2_01_easy.csv)'
         )
         raise ConfigError(msg)
