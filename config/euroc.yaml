@@ -100,6 +100,13 @@ visual:
   max_reprojection_px: 4.0
   # Use right-camera observations (stereo) [-]. Default: true.
   use_right: true
+  # Linearise all of a frame's candidate tracks at once, at the frame's prior state (vectorised;
+  # the sequential updates correct each innovation to first order); False relinearises each track
+  # after the previous update [-]. Default: true.
+  batch_linearize: true
+  # With batch_linearize, how many candidates beyond max_updates are linearised (replacements for
+  # rejected tracks) [-]. Default: 10.
+  spare_candidates: 10
   # In the moment-matching update, re-triangulate the point at every sigma point (PIVO's X(x))
   # instead of keeping the mean's triangulation [-]. Default: false.
   ukf_retriangulate: false

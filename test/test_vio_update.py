@@ -162,3 +162,27 @@ def test_unbatched_triangulation_equals_the_batched_one() -> None:
     assert np.allclose(z, tri.depths[0], atol=1e-9)
     assert abs(rms - tri.rms[0]) < 1e-9
     assert abs(par - tri.parallax[0]) < 1e-9
+
+
+def test_batched_linearisation_equals_one_track_at_a_time() -> None:
+    from adf_vio.vio.update import linearize_tracks
+
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig, 6)
+    tracks = [_track(st, rig, X + RNG.standard_normal(3), noise=1e-3) for _ in range(4)]
+    tracks[1] = Track(tracks[1].frames[2:], tracks[1].left[2:], [np.full(2, np.nan)] * 4)
+    tracks.append(_track(st, rig, np.array([400.0, 0.0, 0.0])))
+    tracks.append(Track(tracks[0].frames[:1], tracks[0].left[:1], [np.full(2, np.nan)]))
+    opts = VisualOptions()
+    batch = linearize_tracks(tracks, st, rig, opts)
+    for tr, mb in zip(tracks, batch, strict=True):
+        ms = linearize_track(tr, st, rig, opts)
+        if isinstance(ms, str):
+            assert mb == ms
+            continue
+        assert not isinstance(mb, str)
+        assert np.allclose(mb.point, ms.point, atol=1e-9)
+        assert np.allclose(mb.r0, ms.r0, atol=1e-10)
+        assert np.allclose(np.abs(mb.H0), np.abs(ms.H0), atol=1e-9)
+        assert np.array_equal(mb.cols, ms.cols)
+    assert sum(isinstance(m, str) for m in batch) == 2

@@ -35,10 +35,10 @@ from adf_vio.vio.state import BA_, BW_, D_IMU, P_, Q_, TA_, V_, FilterState
 from adf_vio.vio.update import (
     Rig,
     Track,
-    ekf_update,
     ekf_update_linear,
     gate_threshold,
     linearize_track,
+    linearize_tracks,
     ukf_update,
 )
 
@@ -390,18 +390,27 @@ class Estimator:
         cands.sort(key=lambda t: -len(t.frames))
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
         n_up = n_rej = 0
-        for tr in cands:
-            if n_up >= opts.visual.max_updates:
+        vo = opts.visual
+        if vo.batch_linearize:
+            # all candidates linearised at the frame's prior state in one batch; the later
+            # updates correct the innovation to first order, r0 - H0 (x - x_prior)
+            cands = cands[: vo.max_updates + vo.spare_candidates]
+            x_prior = st.x.copy()
+            lin = linearize_tracks(cands, st, self.rig, vo)
+        for k, tr in enumerate(cands):
+            if n_up >= vo.max_updates:
                 break
-            meas = linearize_track(tr, st, self.rig, opts.visual)
+            meas = lin[k] if vo.batch_linearize else linearize_track(tr, st, self.rig, vo)
             if isinstance(meas, str):
                 continue
             if use_ukf:
-                nis = ukf_update(self.state, meas, self.rig, opts.visual, self.sigma)
+                nis = ukf_update(st, meas, self.rig, vo, self.sigma)
             else:
-                nis = ekf_update(st, meas, self.sigma, opts.visual.chi2_prob)
-            st = self.state
-            if np.isfinite(nis) and nis <= gate_threshold(meas.r0.shape[0], opts.visual.chi2_prob):
+                r0 = meas.r0
+                if vo.batch_linearize:
+                    r0 = r0 - meas.H0 @ (st.x[meas.cols] - x_prior[meas.cols])
+                nis = ekf_update_linear(st, r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob)
+            if np.isfinite(nis) and nis <= gate_threshold(meas.r0.shape[0], vo.chi2_prob):
                 n_up += 1
             else:
                 n_rej += 1

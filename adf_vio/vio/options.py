@@ -119,6 +119,11 @@ class VisualOptions:
         triangulation_iterations: Gauss-Newton iterations of the triangulation [-].
         max_reprojection_px: Triangulated point rejected above this RMS reprojection [px].
         use_right: Use right-camera observations (stereo) [-].
+        batch_linearize: Linearise all of a frame's candidate tracks at once, at the frame's
+            prior state (vectorised; the sequential updates correct each innovation to first
+            order); False relinearises each track after the previous update [-].
+        spare_candidates: With batch_linearize, how many candidates beyond max_updates are
+            linearised (replacements for rejected tracks) [-].
         ukf_retriangulate: In the moment-matching update, re-triangulate the point at every
             sigma point (PIVO's X(x)) instead of keeping the mean's triangulation [-].
     """
@@ -135,6 +140,8 @@ class VisualOptions:
     triangulation_iterations: int = 3
     max_reprojection_px: float = 4.0
     use_right: bool = True
+    batch_linearize: bool = True
+    spare_candidates: int = 10
     ukf_retriangulate: bool = False
 
 

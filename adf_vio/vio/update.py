@@ -207,6 +207,111 @@ def linearize_track(
     )
 
 
+def linearize_tracks(
+    tracks: list[Track], state: FilterState, rig: Rig, opts: VisualOptions
+) -> list[TrackMeasurement | str]:
+    """:func:`linearize_track` for many tracks at once (the same results, one batch).
+
+    The observations are padded to the longest track with a mask; the triangulation (midpoint
+    start, Gauss-Newton), the checks and the Jacobians are computed for all tracks in a few
+    vectorised calls; only the null-space QR and the assembly stay per track.
+    """
+    out: list[TrackMeasurement | str] = ['few'] * len(tracks)
+    tables = []
+    for i, tr in enumerate(tracks):
+        tb = observation_table(tr, state, opts.use_right, opts.max_frames_per_track)
+        if tb is not None:
+            tables.append((i, *tb))
+    if not tables:
+        return out
+    B = len(tables)
+    Kn = np.array([t[1].size for t in tables])
+    Km = int(Kn.max())
+    mask = np.arange(Km)[None, :] < Kn[:, None]
+    slot = np.zeros((B, Km), np.intp)
+    cam = np.zeros((B, Km), np.intp)
+    y = np.zeros((B, Km, 2))
+    for b, (_, sl, cm, yy) in enumerate(tables):
+        k = sl.size
+        slot[b, :k], cam[b, :k], y[b, :k] = sl, cm, yy
+    x = state.x
+    base = D_IMU + D_SLOT * slot
+    p = x[base[..., None] + np.arange(3)]
+    q = x[base[..., None] + np.arange(3, 7)]
+    Rb = quat_to_rot(q)
+    R_BC = rig.R_BC[cam]
+    R = Rb @ R_BC
+    c = p + np.einsum('bkij,bkj->bki', Rb, rig.p_BC[cam])
+    Rt = np.swapaxes(R, -1, -2)
+    m = mask.astype(np.float64)
+    # midpoint start: sum_k (I - b b^T)(X - c_k) = 0 over the valid observations
+    ray = np.concatenate([y, np.ones((B, Km, 1))], axis=-1)
+    bw = np.einsum('bkij,bkj->bki', R, ray)
+    bw /= np.linalg.norm(bw, axis=-1, keepdims=True)
+    bm = bw * m[..., None]
+    lhs = Kn[:, None, None] * np.eye(3) - np.einsum('bki,bkj->bij', bm, bw) + 1e-9 * np.eye(3)
+    rhs = np.einsum('bki->bi', c * m[..., None]) - np.einsum(
+        'bki,bk->bi', bm, np.einsum('bki,bki->bk', bw, c)
+    )
+    X = np.linalg.solve(lhs, rhs[..., None])[..., 0]
+    for _ in range(opts.triangulation_iterations):
+        Xc = np.einsum('bkij,bkj->bki', Rt, X[:, None, :] - c)
+        zi = m / np.where(np.abs(Xc[..., 2]) < 1e-9, 1e-9, Xc[..., 2])
+        u = Xc[..., :2] * zi[..., None]
+        r = (y - u) * m[..., None]
+        J = (Rt[..., :2, :] - u[..., :, None] * Rt[..., 2:3, :]) * zi[..., None, None]
+        H = np.einsum('bkia,bkic->bac', J, J) + 1e-9 * np.eye(3)
+        g = np.einsum('bkia,bki->ba', J, r)
+        X = X + np.linalg.solve(H, g[..., None])[..., 0]
+    Xc = np.einsum('bkij,bkj->bki', Rt, X[:, None, :] - c)
+    z = np.where(mask, Xc[..., 2], 1.0)
+    zi = 1.0 / np.where(np.abs(z) < 1e-9, 1e-9, z)
+    proj = Xc[..., :2] * zi[..., None]
+    res = (y - proj) * m[..., None]
+    rms = np.sqrt(np.einsum('bki,bki->b', res, res) / Kn)
+    cosang = np.einsum('bki,bli->bkl', bw, bw)
+    cosang = np.where(mask[:, :, None] & mask[:, None, :], cosang, 1.0)
+    parallax = np.arccos(np.clip(cosang.min(axis=(1, 2)), -1.0, 1.0))
+    zmin = np.where(mask, z, np.inf).min(axis=1)
+    zmax = np.where(mask, z, -np.inf).max(axis=1)
+    Jp = np.zeros((B, Km, 2, 3))
+    Jp[..., 0, 0] = zi
+    Jp[..., 1, 1] = zi
+    Jp[..., :, 2] = -proj * zi[..., None]
+    JpRc = Jp @ np.swapaxes(R_BC, -1, -2)
+    Hf = Jp @ Rt
+    dq = d_rotate_inv_dq(q, X[:, None, :] - p)
+    proj_t = np.eye(4) - q[..., :, None] * q[..., None, :]
+    Hq = JpRc @ (dq @ proj_t)
+    for b, (i, sl, cm, yy) in enumerate(tables):
+        if np.unique(sl).size < min(2, opts.min_observations) and not np.any(cm == 1):
+            continue
+        Xb = X[b]
+        if not np.all(np.isfinite(Xb)) or zmin[b] < opts.min_depth or zmax[b] > opts.max_depth:
+            out[i] = 'depth'
+            continue
+        if parallax[b] < opts.min_parallax:
+            out[i] = 'parallax'
+            continue
+        if rms[b] * rig.focal > opts.max_reprojection_px:
+            out[i] = 'reprojection'
+            continue
+        K = sl.size
+        slots, local = np.unique(sl, return_inverse=True)
+        Hx4 = np.zeros((K, 2, slots.size, D_SLOT))
+        rows = np.arange(K)
+        Hx4[rows, :, local, 0:3] = -Hf[b, :K]
+        Hx4[rows, :, local, 3:7] = Hq[b, :K]
+        Hx = Hx4.reshape(2 * K, D_SLOT * slots.size)
+        Qf, _ = np.linalg.qr(Hf[b, :K].reshape(2 * K, 3), mode='complete')
+        A = Qf[:, 3:]
+        cols = (D_IMU + D_SLOT * slots[:, None] + np.arange(D_SLOT)).reshape(-1)
+        out[i] = TrackMeasurement(
+            slots, sl, cm, yy, Xb, A, A.T @ res[b, :K].reshape(-1), A.T @ Hx, cols.astype(np.intp)
+        )
+    return out
+
+
 @functools.lru_cache(maxsize=512)
 def gate_threshold(dof: int, prob: float) -> float:
     """Cached :func:`adf_vio.gaussian.chi2_threshold` (scipy's ppf costs ~0.2 ms a call)."""
