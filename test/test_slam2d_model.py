@@ -142,3 +142,15 @@ def test_the_summary_leaves_diverged_runs_out_and_counts_them(tmp_path) -> None:
     lines = (tmp_path / 'r.csv').read_text().splitlines()
     assert lines[0] == 'study,method,level,run,rmse_path,rmse_map'
     assert lines[2] == 'swap,ekf,0.1,1,nan,nan'
+
+
+def test_a_run_whose_covariance_breaks_down_is_recorded_as_diverged(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from adf_vio.sim.slam2d import run_one
+
+    rows = run_one('init-noise', 0, 0, Slam2dConfig(prior_feature_std=math.nan))
+    assert [r.method for r in rows] == ['ekf', 'ukf']
+    assert all(math.isnan(r.rmse_path) and math.isnan(r.rmse_map) for r in rows)
+    assert 'init-noise level 0.0001 run 0: ukf diverged' in caplog.text
+    assert 'Cholesky failed' in caplog.text

@@ -71,3 +71,13 @@ def test_an_unknown_level_is_one_error_line_listing_the_valid_ones(
     argv = ['slam2d', '--study', 'init-noise', '--levels', '0.5', '--out', str(tmp_path)]
     assert cli.main(argv) == 1
     assert 'level 0.5 is not one of the init-noise levels (0.0001 0.0025' in caplog.text
+
+
+def test_an_output_directory_that_cannot_be_made_is_one_error_line(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    argv = ['slam2d', '--study', 'swap', '--out', str(blocker / 'sub')]
+    assert cli.main(argv) == 1
+    assert f'cannot create the output directory {blocker / "sub"}' in caplog.text

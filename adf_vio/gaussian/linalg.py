@@ -6,6 +6,7 @@ The filters never invert a matrix: every ``A^{-1} B`` is a Cholesky solve (dynam
 
 from __future__ import annotations
 
+import functools
 import logging
 
 import numpy as np
@@ -120,8 +121,11 @@ def cho_solve(L: Array, B: Array) -> Array:
     return out
 
 
+@functools.lru_cache(maxsize=1024)
 def chi2_threshold(dof: int, prob: float = 0.95) -> float:
     """The ``prob`` quantile of the chi-square distribution with ``dof`` degrees of freedom.
+
+    Cached per ``(dof, prob)`` (scipy's ``ppf`` costs about 0.2 ms a call).
 
     Args:
         dof: Degrees of freedom (the measurement dimension), >= 1.
