@@ -32,6 +32,7 @@ vio_node:
     max_pending_frames: 4
     max_pending_imu: 4000
     wait_warning_s: 5.0
+    time_jump_back_s: 0.5
     prediction: ukf
     update: ekf
     hybrid_frames: 40
@@ -74,6 +75,8 @@ vio_node:
       triangulation_iterations: 3
       max_reprojection_px: 4.0
       use_right: true
+      batch_linearize: true
+      spare_candidates: 10
       ukf_retriangulate: false
     zupt:
       enabled: true

@@ -102,6 +102,13 @@ def test_a_frame_is_released_on_timeout_when_the_imu_stops() -> None:
     seq.push_frame(_frame(50 * MS))
     assert _drain(seq) == [('imu', 0)]
     clock.t = 0.6
+    assert _drain(seq) == []  # armed: the callbacks may still deliver IMU held by DDS
+    clock.t = 0.62
+    seq.push_imu(_imu(5 * MS))  # they did: start again
+    assert _drain(seq) == [('imu', 5 * MS)]
+    clock.t = 0.64
+    assert _drain(seq) == []
+    clock.t = 0.7
     assert _drain(seq) == [('frame', 50 * MS)]
     assert seq.counts['frame_timeout'] == 1
     seq.push_imu(_imu(20 * MS))  # arrives after the frame: late
@@ -175,4 +182,35 @@ def test_imu_after_the_last_frame_leaves_once_the_stream_has_been_quiet() -> Non
     seq.push_imu(_imu(5 * MS))
     assert _drain(seq) == [('imu', 0), ('frame', 0)]
     clock.t = 0.6
+    assert _drain(seq) == []
+    clock.t = 0.66
     assert _drain(seq) == [('imu', 5 * MS)]
+
+
+def test_pending_images_of_a_previous_loop_pass_are_dropped_not_paired() -> None:
+    pairer = StereoPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
+    pairer.add('left', 2_000 * MS, IMG)  # the last left image of pass 1, right never came
+    assert pairer.add('left', 0, IMG) is None  # pass 2 starts
+    assert pairer.counts['unpaired_left'] == 1
+    frame = pairer.add('right', 0, IMG)
+    assert frame is not None
+    assert frame.stamp_ns == 0
+
+
+def test_old_pass_imu_arriving_after_the_new_pass_images_is_dropped() -> None:
+    clock = FakeClock()
+    seq = Sequencer(clock=clock, jump_back_s=0.5)
+    for k in range(10):
+        seq.push_imu(_imu((1_000 + k * 5) * MS))
+    seq.push_frame(_frame(1_000 * MS))
+    _drain(seq)
+    seq.push_frame(_frame(0))  # new pass: its images overtook the old pass' last IMU
+    assert seq.jumped_back
+    seq.push_imu(_imu(1_050 * MS))  # old pass, delivered late
+    seq.push_imu(_imu(0))
+    assert seq.counts['imu_cleared_time_jump'] == 9 + 1  # 9 were pending at the jump
+    assert _drain(seq) == [('imu', 0), ('frame', 0)]
+    clock.t = 3.0  # after the guard, a forward jump (an IMU gap) is data again
+    seq.push_imu(_imu(900 * MS))
+    assert seq.counts['imu_cleared_time_jump'] == 10
+    assert seq.pending == (1, 0)

@@ -80,6 +80,8 @@ PARAMETERS: dict[str, object] = {
     'max_pending_frames': 4,
     'max_pending_imu': 4000,
     'wait_warning_s': 5.0,
+    # A stamp this much older than the stream position is a jump back (bag loop): reset.
+    'time_jump_back_s': 0.5,
 }
 
 
@@ -146,12 +148,16 @@ class VioNode(Node):
         self.drops: Counter[str] = Counter()
         self.lock = threading.Condition()
         tol_ns = int(float(self.p['stereo_sync_tolerance_s']) * 1e9)
-        self.pairer = StereoPairer(tolerance_ns=tol_ns, max_pending=8, counts=self.drops)
+        jump_ns = int(float(self.p['time_jump_back_s']) * 1e9)
+        self.pairer = StereoPairer(
+            tolerance_ns=tol_ns, max_pending=8, jump_back_ns=jump_ns, counts=self.drops
+        )
         self.sequencer = Sequencer(
             imu_timeout_s=float(self.p['imu_timeout_s']),
             image_delay_s=float(self.p['image_delay_s']),
             max_frames=int(self.p['max_pending_frames']),
             max_imu=int(self.p['max_pending_imu']),
+            jump_back_s=float(self.p['time_jump_back_s']),
             counts=self.drops,
         )
         self._reset_requested: str | None = None
@@ -409,7 +415,6 @@ class VioNode(Node):
                     item: Any = ('reset', reason)
                 elif self.sequencer.jumped_back:
                     self.sequencer.jumped_back = False
-                    self.pairer.clear()
                     item = ('reset', 'time jumped back (bag loop?)')
                 else:
                     item = self.sequencer.pop()

@@ -37,11 +37,14 @@ class StereoPairer:
     Attributes:
         tolerance_ns: Largest left/right stamp difference of a pair [ns].
         max_pending: Unpaired images kept per side; older ones are dropped and counted.
+        jump_back_ns: Pending images this much newer than an arriving one belong to a previous
+            pass over a looped bag and are dropped (counted) [ns].
         counts: Drop counters (``unpaired_left``, ``unpaired_right``, ``duplicate_image``).
     """
 
     tolerance_ns: int = 1_000_000
     max_pending: int = 8
+    jump_back_ns: int = 500_000_000
     counts: Counter[str] = field(default_factory=Counter)
     _pending: dict[str, dict[int, NDArray[np.uint8]]] = field(
         default_factory=lambda: {'left': {}, 'right': {}}
@@ -63,6 +66,10 @@ class StereoPairer:
             raise ValueError(msg)
         other = 'right' if side == 'left' else 'left'
         mine, theirs = self._pending[side], self._pending[other]
+        for name, pending in self._pending.items():  # images of a previous pass (bag loop)
+            for s in [s for s in pending if s > stamp_ns + self.jump_back_ns]:
+                del pending[s]
+                self.counts[f'unpaired_{name}'] += 1
         if stamp_ns in mine:
             self.counts['duplicate_image'] += 1
             return None
@@ -110,6 +117,9 @@ class Sequencer:
         max_frames: Pending frames kept; the oldest is dropped and counted beyond it.
         max_imu: Pending IMU samples kept; the oldest is released beyond it.
         jump_back_s: A stamp this much older than the last released one is a time jump [s].
+        confirm_s: A release on wall time happens only after the condition held this long with
+            nothing pushed meanwhile [s]: after the process was descheduled (a loaded
+            machine), the callbacks first deliver what DDS already holds.
         counts: Drop counters (``imu_late``, ``imu_duplicate``, ``frame_late``,
             ``frame_duplicate``, ``frame_overflow``) and ``frame_timeout`` (released on timeout).
         clock: Wall clock [s] (monotonic).
@@ -119,7 +129,8 @@ class Sequencer:
     image_delay_s: float = 0.1
     max_frames: int = 4
     max_imu: int = 4000
-    jump_back_s: float = 1.0
+    jump_back_s: float = 0.5
+    confirm_s: float = 0.05
     counts: Counter[str] = field(default_factory=Counter)
     clock: Callable[[], float] = time.monotonic
     _imu: list[tuple[int, int, float, ImuSample]] = field(default_factory=list)
@@ -129,6 +140,11 @@ class Sequencer:
     _last_imu_ns: int | None = None
     _last_frame_ns: int | None = None
     _newest_imu_ns: int | None = None
+    _last_push: float = 0.0
+    _armed_at: float | None = None
+    _guard_until: float = 0.0
+    _since_jump_ns: int | None = None
+    jump_guard_s: float = 2.0
     jumped_back: bool = False
 
     def _check_jump(self, stamp_ns: int) -> None:
@@ -139,11 +155,42 @@ class Sequencer:
             self.counts['frame_cleared_time_jump'] += len(self._frames)
             self.clear()
             self.jumped_back = True
+            self._guard_until = self.clock() + self.jump_guard_s
+            self._since_jump_ns = stamp_ns
+
+    def _old_pass(self, stamp_ns: int) -> bool:
+        """Whether a message arriving just after a jump back still belongs to the old pass.
+
+        Topics are delivered independently: the first images of a new pass can overtake the
+        last IMU samples of the previous one. For ``jump_guard_s`` after a jump, a stamp far
+        ahead of everything since the jump is from the old pass.
+        """
+        if self._since_jump_ns is None or self.clock() >= self._guard_until:
+            self._since_jump_ns = None
+            return False
+        if stamp_ns > self._since_jump_ns + int(self.jump_back_s * 1e9):
+            return True
+        self._since_jump_ns = max(self._since_jump_ns, stamp_ns)
+        return False
+
+    def _wall_release(self, now: float) -> bool:
+        """Whether a wall-time release may happen now (see ``confirm_s``)."""
+        if self._armed_at is None or self._last_push > self._armed_at:
+            self._armed_at = now
+            return False
+        if now - self._armed_at >= self.confirm_s:
+            self._armed_at = None
+            return True
+        return False
 
     def push_imu(self, sample: ImuSample) -> None:
         """Add an IMU sample (late or duplicate samples are dropped and counted)."""
+        self._last_push = self.clock()
         self._check_jump(sample.stamp_ns)
         s = sample.stamp_ns
+        if self._old_pass(s):
+            self.counts['imu_cleared_time_jump'] += 1
+            return
         if self._last_imu_ns is not None and s <= self._last_imu_ns:
             key = 'imu_duplicate' if s == self._last_imu_ns else 'imu_late'
             self.counts[key] += 1
@@ -161,8 +208,12 @@ class Sequencer:
 
     def push_frame(self, frame: StereoFrame) -> None:
         """Add a stereo frame (late, duplicate or overflowing frames are dropped and counted)."""
+        self._last_push = self.clock()
         self._check_jump(frame.stamp_ns)
         s = frame.stamp_ns
+        if self._old_pass(s):
+            self.counts['frame_cleared_time_jump'] += 1
+            return
         if s == self._last_frame_ns:
             self.counts['frame_duplicate'] += 1
             return
@@ -188,15 +239,16 @@ class Sequencer:
             s = self._imu[0][0]
             ready = frame is not None and s <= frame[0]
             delay = int(self.image_delay_s * 1e9)
-            stale = (self._newest_imu_ns is not None and self._newest_imu_ns - s > delay) or (
-                now - self._imu[0][2] >= self.imu_timeout_s
-            )
-            if ready or (frame is None and stale) or len(self._imu) > self.max_imu:
+            ahead = self._newest_imu_ns is not None and self._newest_imu_ns - s > delay
+            if ready or (frame is None and ahead) or len(self._imu) > self.max_imu:
+                return self._release_imu()
+            quiet = frame is None and now - self._imu[0][2] >= self.imu_timeout_s
+            if quiet and self._wall_release(now):
                 return self._release_imu()
         if frame is not None:
             covered = self._newest_imu_ns is not None and self._newest_imu_ns >= frame[0]
             timed_out = now - frame[1] >= self.imu_timeout_s
-            if covered or timed_out:
+            if covered or (timed_out and self._wall_release(now)):
                 if not covered:
                     self.counts['frame_timeout'] += 1
                 self._frames.pop(0)
