@@ -233,3 +233,12 @@ def run_minisim(
     C = np.array([o.pose_covariance for o in outs])
     n_p, n_o = pose_nees(ref_t, est_t, C, r.alignment)
     return MiniRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean)
+
+
+def run_sim_projections(
+    trajectory_file: Any, start: float, duration: float, options: Any, *, seed: int = 1
+) -> Any:
+    """:func:`adf_vio.vio.simrun.run_projections` (kept here for the tests' imports)."""
+    from adf_vio.vio.simrun import run_projections
+
+    return run_projections(trajectory_file, start, duration, options, seed=seed)

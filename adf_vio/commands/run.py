@@ -62,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
     print(f'poses: {len(result.trajectory)} written to {args.out}')
     gt = groundtruth_of(ds)
     if gt is not None and len(result.trajectory) >= 3:
+        from adf_vio.eval.align import Alignment
         from adf_vio.eval.metrics import ate, pose_nees
+        from adf_vio.vio.runner import posyaw_alignment
 
         res = ate(gt, result.trajectory)
         summary['ate_rmse_m'] = res.stats.rmse
@@ -71,10 +73,18 @@ def run(args: argparse.Namespace) -> int:
             tr = result.trajectory
             idx = np.searchsorted(tr.stamps_ns, res.stamps_ns)
             sub = Trajectory(tr.stamps_ns[idx], tr.positions[idx], tr.orientations_wxyz[idx])
-            n_p, n_o = pose_nees(res.ref, sub, result.covariances[idx], res.alignment)
+            R, t = posyaw_alignment(
+                sub.positions, res.ref.positions, sub.orientations_wxyz, res.ref.orientations_wxyz
+            )
+            n_p, n_o = pose_nees(
+                res.ref, sub, result.covariances[idx], Alignment(R, t, 1.0, 'se3')
+            )
             summary['nees_position'] = n_p.mean
             summary['nees_orientation'] = n_o.mean
-            print(f'NEES: position {n_p.mean:.2f}, orientation {n_o.mean:.2f} (3 dof each)')
+            print(
+                f'NEES (position + yaw alignment): position {n_p.mean:.2f}, '
+                f'orientation {n_o.mean:.2f} (3 dof each, ideal 3)'
+            )
         except Exception as exc:
             log.warning('NEES not computed: %s', exc)
     else:

@@ -50,11 +50,20 @@ STATUSES = ('initialising', 'tracking', 'lost', 'reset')
 
 
 class Features(Protocol):
-    """What the estimator reads of a tracked frame (the front end's FrameFeatures)."""
+    """What the estimator reads of a tracked frame (the front end's FrameFeatures).
 
-    ids: npt.NDArray[np.int64]
-    left_norm: Array
-    right_norm: Array
+    ``ids`` (M,) track ids; ``left_norm`` (M, 2) undistorted normalised left points;
+    ``right_norm`` (M, 2) the right ones, NaN where the stereo match is missing.
+    """
+
+    @property
+    def ids(self) -> npt.NDArray[np.int64]: ...
+
+    @property
+    def left_norm(self) -> Array: ...
+
+    @property
+    def right_norm(self) -> Array: ...
 
 
 @dataclass(frozen=True)

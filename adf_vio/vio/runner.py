@@ -231,3 +231,43 @@ def groundtruth_of(dataset: Any) -> Trajectory | None:
     if callable(gt):
         gt = gt()
     return gt if isinstance(gt, Trajectory) else None
+
+
+def posyaw_alignment(
+    est: Array, ref: Array, est_q: Array | None = None, ref_q: Array | None = None
+) -> tuple[Array, Array]:
+    """A rotation about z and a translation mapping the estimate onto the reference.
+
+    The 4-DoF gauge of VIO (yaw and position are unobservable). With orientations, the yaw is
+    the circular mean of the yaw of ``R_ref R_est^T`` over the poses (well defined also when
+    the trajectory is a vertical line, where positions do not fix it); without, the
+    least-squares yaw of the centred positions. The translation maps the centroids. Used for
+    the NEES, which a full SE(3) alignment of positions corrupts on near-degenerate
+    trajectories (the rotation about the line is then arbitrary).
+
+    Args:
+        est: Estimated positions, shape (N, 3).
+        ref: Associated reference positions, shape (N, 3).
+        est_q: Estimated orientations (wxyz), shape (N, 4), or None.
+        ref_q: Reference orientations (wxyz), shape (N, 4), or None.
+
+    Returns:
+        ``(R (3, 3), t (3,))`` with ``ref ~ R est + t``.
+    """
+    from adf_vio.geometry.quaternion import quat_to_rot
+
+    me, mr = est.mean(axis=0), ref.mean(axis=0)
+    if est_q is not None and ref_q is not None:
+        D = quat_to_rot(ref_q) @ np.swapaxes(quat_to_rot(est_q), -1, -2)
+        yaw = float(np.arctan2(np.sum(D[:, 1, 0] - D[:, 0, 1]), np.sum(D[:, 0, 0] + D[:, 1, 1])))
+    else:
+        e, r = est - me, ref - mr
+        yaw = float(
+            np.arctan2(
+                np.sum(e[:, 0] * r[:, 1] - e[:, 1] * r[:, 0]),
+                np.sum(e[:, 0] * r[:, 0] + e[:, 1] * r[:, 1]),
+            )
+        )
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return R, mr - R @ me

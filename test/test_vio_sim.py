@@ -1,0 +1,38 @@
+"""The estimator on the simulator's projections of landmarks along real EuRoC flights.
+
+15 s windows of the three shared trajectories (MH_01_easy from 20 s, V1_02_medium and
+V2_01_easy from 10 s), in motion at the start; the 60 s runs with rendered images and the
+real front end are benchmarks (README, ``adf-vio run``), not tests.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from vio_minisim import run_sim_projections
+
+from adf_vio.vio.options import Options
+
+WINDOWS = [('MH_01_easy.txt', 20.0), ('V1_02_medium.csv', 10.0), ('V2_01_easy.csv', 10.0)]
+
+
+@pytest.mark.parametrize(('name', 'start'), WINDOWS)
+def test_moment_matching_prediction_is_accurate_and_consistent_on_real_flights(
+    groundtruth_dir: Path, name: str, start: float
+) -> None:
+    run = run_sim_projections(groundtruth_dir / name, start, 15.0, Options(prediction='ukf'))
+    assert run.estimator.reset_count == 0
+    assert run.ate_rmse < 0.03
+    # average NEES (3 dof, ideal 3): not over-confident, not uselessly loose
+    assert 0.1 < run.nees_position < 6.0
+    assert 0.1 < run.nees_orientation < 6.0
+
+
+def test_moment_matching_is_no_worse_than_the_ekf_on_the_mh01_flight(
+    groundtruth_dir: Path,
+) -> None:
+    name, start = WINDOWS[0]
+    ekf = run_sim_projections(groundtruth_dir / name, start, 15.0, Options(prediction='ekf'))
+    ukf = run_sim_projections(groundtruth_dir / name, start, 15.0, Options(prediction='ukf'))
+    assert ukf.ate_rmse <= 1.05 * ekf.ate_rmse + 0.002
