@@ -114,6 +114,11 @@ def main(argv: list[str] | None = None) -> int:
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     process = [float(s['process_ms']) for s in statuses]
     cpu = [float(s['process_cpu_ms']) for s in statuses]
+    waits = [
+        float(s['queue_ms']) - float(s['process_ms'])
+        for s in statuses
+        if s.get('queue_ms') is not None
+    ]
     n_frames = int(counts['frames'])
     dropped = int(sum(drops.values())) if drops else 0
     print(
@@ -132,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
     print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
     print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
+    print(f'node queueing per frame (stereo pair complete -> processing): {_percentiles(waits)}')
     load = os.getloadavg()
     print(
         f'machine: {os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}'
