@@ -8,13 +8,23 @@ HELP = "publish a bag's IMU and images with their recorded stamps (same as bag_r
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the command's arguments."""
-    parser.add_argument('args', nargs=argparse.REMAINDER, help='bag_replay arguments')
+    """Register the command's arguments (those of bag_replay, plus --ros-args)."""
+    from adf_vio.ros.replay import add_arguments as replay_arguments  # no rclpy import
+
+    replay_arguments(parser)
+    parser.add_argument(
+        '--ros-args',
+        dest='ros_args',
+        nargs=argparse.REMAINDER,
+        default=None,
+        help='arguments for rclpy (last)',
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the replay; returns its exit code."""
-    from adf_vio.ros.replay import main
+    from adf_vio.ros.replay import run as replay
 
-    code: int = main(['bag_replay', *args.args])
+    ros_args = [] if args.ros_args is None else ['--ros-args', *args.ros_args]
+    code: int = replay(args, ros_args)
     return code

@@ -299,11 +299,8 @@ class Replayer:
         self.reader.close()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The bag_replay argument parser."""
-    p = argparse.ArgumentParser(
-        prog='bag_replay', description='Publish a ROS 1 / ROS 2 bag with its recorded stamps.'
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register bag_replay's arguments (shared by ``bag_replay`` and ``adf-vio replay``)."""
     p.add_argument('bag', type=Path, help='ROS 2 bag folder (sqlite3/mcap) or ROS 1 .bag file')
     p.add_argument(
         '--rate', type=float, default=1.0, help='1.0 = real time, 0 = as fast as possible'
@@ -326,6 +323,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         '--lockstep-timeout', type=float, default=10.0, help='wait this long per frame [s]'
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The bag_replay argument parser."""
+    p = argparse.ArgumentParser(
+        prog='bag_replay', description='Publish a ROS 1 / ROS 2 bag with its recorded stamps.'
+    )
+    add_arguments(p)
     return p
 
 
@@ -387,17 +392,21 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run bag_replay; returns 0 when done, 1 on a bad bag or argument, 0 on Ctrl-C."""
-    import rclpy
-
     argv = list(argv) if argv is not None else sys.argv
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format='[bag_replay] %(levelname)s: %(message)s')
     own, ros_args = split_ros_args(argv[1:])
-    args = build_parser().parse_args(own)
+    return run(build_parser().parse_args(own), ros_args)
+
+
+def run(args: argparse.Namespace, ros_args: Sequence[str] = ()) -> int:
+    """Replay with parsed arguments; returns 0 when done or interrupted, 1 on bad input."""
+    import rclpy
+
     from adf_vio.ros.qos import ensure_dds_profile
 
     ensure_dds_profile()
-    rclpy.init(args=[argv[0], *ros_args])
+    rclpy.init(args=['bag_replay', *ros_args])
     replayer = None
     code = 0
     try:
