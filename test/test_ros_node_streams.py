@@ -195,7 +195,9 @@ def test_a_best_effort_camera_is_accepted_and_a_missing_stream_named(
     assert '"left_in": 1' in node.text()
 
 
-def test_nan_imu_gaps_reordering_and_resets_never_publish_nan(peer: Peer, tmp_path: Path) -> None:
+def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_nan(
+    peer: Peer, tmp_path: Path
+) -> None:
     node = NodeProcess(
         tmp_path / 'node.log',
         publish_imu_odometry=True,
@@ -221,7 +223,13 @@ def test_nan_imu_gaps_reordering_and_resets_never_publish_nan(peer: Peer, tmp_pa
                 peer.send_imu(stamp - 5 * MS)
             peer.send_imu(stamp, gyro)
             if k % 10 == 0:
-                peer.send_stereo(stamp, _texture(k // 10))
+                j = k // 10
+                img = _texture(j)
+                if 12 <= j < 16:
+                    img = np.zeros((H, W), np.uint8)  # black frames
+                elif 16 <= j < 20:
+                    img = _texture(15)  # a frozen camera: identical frames
+                peer.send_stereo(stamp, img)
             if k == 300:
                 future = peer.reset.call_async(Trigger.Request())
                 assert _wait(future.done)
