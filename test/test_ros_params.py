@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 from conftest import REPO
@@ -70,3 +71,55 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
     )
     assert bad.returncode == 1
     assert "update must be 'ekf', 'ukf' or 'hybrid', got 'magic'" in bad.stderr + bad.stdout
+
+
+def _calib_args(drop: str = '') -> list[str]:
+    from adf_vio.io.calibration import default_calibration
+
+    c = default_calibration()
+    args: list[str] = []
+
+    def arr(v: object) -> str:
+        return '[' + ','.join(repr(float(x)) for x in np.asarray(v).reshape(-1)) + ']'
+
+    for name, cam in (('cam0', c.cam0), ('cam1', c.cam1)):
+        if name == drop:
+            continue
+        args += [
+            '-p',
+            f'calib.{name}.width:={cam.width}',
+            '-p',
+            f'calib.{name}.height:={cam.height}',
+        ]
+        args += ['-p', f'calib.{name}.intrinsics:={arr(cam.intrinsics)}']
+        args += ['-p', f'calib.{name}.distortion:={arr(cam.distortion)}']
+        args += ['-p', f'calib.{name}.T_BS:={arr(cam.T_BS)}']
+    imu = c.imu
+    for key in (
+        'gyro_noise_density',
+        'gyro_random_walk',
+        'accel_noise_density',
+        'accel_random_walk',
+    ):
+        args += ['-p', f'calib.imu.{key}:={float(getattr(imu, key))!r}']
+    return args
+
+
+@pytest.mark.ros
+def test_the_calibration_can_be_given_as_ros_parameters(ros_domain: int) -> None:
+    base = [sys.executable, '-m', 'adf_vio.cli', 'node', '--ros-args']
+    proc = subprocess.Popen(
+        [*base, *_calib_args()], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    time.sleep(6.0)
+    proc.send_signal(2)
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    assert 'calibration from the ROS parameters calib.cam0.T_BS, calib.cam0.distortion' in out
+    bad = subprocess.run(
+        [*base, *_calib_args(drop='cam1')], capture_output=True, text=True, timeout=30, check=False
+    )
+    assert bad.returncode == 1
+    text = bad.stderr + bad.stdout
+    assert 'ROS parameters calib.*: calibration is missing key(s) cam1' in text
+    assert 'Traceback' not in text

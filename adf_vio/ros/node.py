@@ -85,6 +85,28 @@ PARAMETERS: dict[str, object] = {
 }
 
 
+#: Calibration given as ROS parameters (not in config/ros.yaml: unset unless given), the
+#: layout of the calibration YAML (``adf_vio/data/euroc_calibration.yaml``); T_BS is 16
+#: numbers, row major.
+CALIB_PARAMETERS: tuple[str, ...] = tuple(
+    [
+        f'calib.{cam}.{key}'
+        for cam in ('cam0', 'cam1')
+        for key in ('width', 'height', 'intrinsics', 'distortion', 'T_BS', 'rate_hz')
+    ]
+    + [
+        f'calib.imu.{key}'
+        for key in (
+            'gyro_noise_density',
+            'gyro_random_walk',
+            'accel_noise_density',
+            'accel_random_walk',
+            'rate_hz',
+            'T_BS',
+        )
+    ]
+)
+
 _DYNAMIC = ParameterDescriptor(dynamic_typing=True)
 
 
@@ -252,6 +274,17 @@ class VioNode(Node):
         log = self.get_logger()
         path = str(self.p['calibration'])
         files = [str(self.p[k]) for k in ('cam0_yaml', 'cam1_yaml', 'imu_yaml')]
+        inline = {}
+        for name in CALIB_PARAMETERS:
+            self.declare_parameter(name, None, _DYNAMIC)
+            value = self.get_parameter(name).value
+            if value is not None:
+                inline[name] = value
+        if inline:
+            if path or any(files):
+                msg = 'give the calibration either as calib.* parameters or as files, not both'
+                raise ConfigError(msg)
+            return self._inline_calibration(inline)
         if path:
             log.info(f'calibration from {path}')
             return load_calibration(path)
@@ -274,6 +307,39 @@ class VioNode(Node):
             f'{default_calibration_path()}'
         )
         return default_calibration()
+
+    def _inline_calibration(self, values: dict[str, Any]) -> Calibration:
+        """A calibration from ``calib.*`` parameters, checked by the calibration YAML loader."""
+        import tempfile
+        from pathlib import Path as FilePath
+
+        import yaml
+
+        from adf_vio.errors import DataError
+        from adf_vio.io.calibration import load_calibration_yaml
+        from adf_vio.ros.params import nested
+
+        data = nested({k.removeprefix('calib.'): v for k, v in values.items()})
+        for section in data.values():
+            for key, value in section.items():
+                if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+                    seq = [float(v) for v in value]
+                    section[key] = (
+                        [seq[i : i + 4] for i in range(0, 16, 4)]
+                        if key == 'T_BS' and len(seq) == 16
+                        else seq
+                    )
+        with tempfile.TemporaryDirectory() as tmp:
+            f = FilePath(tmp) / 'calibration.yaml'
+            f.write_text(yaml.safe_dump(data))
+            try:
+                calib = load_calibration_yaml(f)
+            except DataError as exc:
+                text = str(exc).replace(f'{f}: ', '').replace(str(f), 'calib')
+                msg = f'ROS parameters calib.*: {text}'
+                raise ConfigError(msg) from None
+        self.get_logger().info(f'calibration from the ROS parameters {", ".join(sorted(values))}')
+        return calib
 
     def _make_estimator(self) -> Any:
         from adf_vio.vio.estimator import Estimator
