@@ -207,6 +207,8 @@ def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_na
     )
     rng = np.random.default_rng(1)
     nan_sent = 0
+    reordered = 0
+    held: tuple[int, np.ndarray] = (0, np.zeros(3))
     try:
         peer.wait_matched()
         assert peer.reset.wait_for_service(timeout_sec=15.0)
@@ -221,7 +223,13 @@ def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_na
                 nan_sent += 1
             if k % 53 == 7:  # a duplicated (re-sent) sample
                 peer.send_imu(stamp - 5 * MS)
-            peer.send_imu(stamp, gyro)
+            if k % 40 == 15:  # two samples between frames swapped on the wire
+                held = (stamp, gyro)
+            else:
+                peer.send_imu(stamp, gyro)
+            if k % 40 == 16:
+                peer.send_imu(*held)
+                reordered += 1
             if k % 10 == 0:
                 j = k // 10
                 img = _texture(j)
@@ -267,6 +275,8 @@ def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_na
     imu_dropped = sum(v for k, v in drops.items() if k.startswith('imu'))
     assert counts['imu_in'] == 400 + 8
     assert counts['imu_in'] == counts['imu_processed'] + imu_dropped  # nothing silently lost
+    assert reordered >= 9
+    assert drops.get('imu_late', 0) == 0  # swapped samples are put back in order
     assert counts['frames_in'] == counts['frames_processed'] == 40
 
 
