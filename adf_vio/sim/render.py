@@ -197,7 +197,9 @@ class StereoRenderer:
         F = self.faces
         n_faces = F.texture.shape[0]
         key = F.texture[face] * n_faces + face
-        order = np.argsort(key, kind='stable')
+        # Small integer keys: numpy's stable sort is then a radix sort (linear time).
+        small = key.astype(np.int16) if n_faces * N_TEXTURES < 32767 else key
+        order = np.argsort(small, kind='stable')
         key_s = key[order]
         d = dirs[:, order]
         ts = t[order].astype(np.float32)
@@ -290,7 +292,7 @@ def _sample(
     l0 = np.floor(level).astype(np.int64)
     w = (level - l0).astype(np.float32)
     out = np.zeros(u.shape[0], dtype=np.float32)
-    order = np.argsort(l0, kind='stable')
+    order = np.argsort(l0.astype(np.int8), kind='stable')  # radix sort
     counts = np.bincount(l0, minlength=len(pyramid))
     starts = np.r_[0, np.cumsum(counts)]
     for lv in range(len(pyramid)):
