@@ -52,7 +52,7 @@ def test_the_summary_averages_non_diverged_runs_and_counts_the_rest(tmp_path: Pa
     assert (swapped.mean_ate_m, swapped.diverged, swapped.runs) == (0.5, 1, 2)
     assert ('track_swap', 0.0, 'ukf-ekf') not in points  # its only run had inflated IMU noise
     text = format_study(list(points.values()))
-    assert '| track_swap | 0.1 | 0.500 ± 0.000 (1/2 div.) |' in text
+    assert '| track_swap | 0.1 | 0.5000 ± 0.0000 (1/2 div.) |' in text
     written = plot_study(list(points.values()), tmp_path)
     assert [p.name for p in written] == [
         'bench_robustness_track_swap.png',

@@ -137,7 +137,7 @@ def format_study(points: Sequence[StudyPoint]) -> str:
             if q is None:
                 cells.append('')
                 continue
-            ate = '---' if math.isnan(q.mean_ate_m) else f'{q.mean_ate_m:.3f} ± {q.std_ate_m:.3f}'
+            ate = '---' if math.isnan(q.mean_ate_m) else f'{q.mean_ate_m:.4f} ± {q.std_ate_m:.4f}'
             cells.append(f'{ate} ({q.diverged}/{q.runs} div.)')
         lines.append(f'| {sweep} | {level:g} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines) + '\n'
