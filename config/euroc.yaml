@@ -13,6 +13,10 @@ hybrid_frames: 40
 # 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
 # (each sample held until the next one). Default: 'midpoint'.
 imu_integration: 'midpoint'
+# BLAS threads of the process, set when an Estimator is built (0: leave as is). The filter's
+# matrices are small; multithreaded OpenBLAS made the test suite 15x slower on the 2-core machine
+# (7 min 52 s vs 30 s). Default: 1.
+blas_threads: 1
 # Gravity magnitude [m/s^2]. Default: 9.81.
 gravity: 9.81
 

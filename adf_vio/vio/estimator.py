@@ -130,6 +130,21 @@ class _Init:
     accel: list[Array] = field(default_factory=list)
 
 
+def limit_blas_threads(n: int) -> bool:
+    """Limit the process's BLAS thread pools to ``n`` threads (threadpoolctl).
+
+    Returns:
+        False (with a debug log) when threadpoolctl is not installed.
+    """
+    try:
+        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
+    except ImportError:
+        log.debug('threadpoolctl not installed: BLAS threads left as they are')
+        return False
+    threadpool_limits(limits=n, user_api='blas')
+    return True
+
+
 class Estimator:
     """HybVIO's filter with EKF or moment-matching prediction and update (module docstring).
 
@@ -145,6 +160,8 @@ class Estimator:
     ) -> None:
         self.options = options
         self.calibration = calibration
+        if options.blas_threads > 0:
+            limit_blas_threads(options.blas_threads)
         self.rig = Rig.from_calibration(calibration)
         self._frontend = frontend
         imu = calibration.imu

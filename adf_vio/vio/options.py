@@ -188,6 +188,9 @@ class Options:
         hybrid_frames: Frames of moment-matching update in hybrid mode [-].
         imu_integration: 'midpoint' (the mean of consecutive samples over their interval,
             second order) or 'forward' (each sample held until the next one).
+        blas_threads: BLAS threads of the process, set when an Estimator is built (0: leave
+            as is). The filter's matrices are small; multithreaded OpenBLAS made the test
+            suite 15x slower on the 2-core machine (7 min 52 s vs 30 s).
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
         frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
@@ -197,6 +200,7 @@ class Options:
     update: str = 'ekf'
     hybrid_frames: int = 40
     imu_integration: str = 'midpoint'
+    blas_threads: int = 1
     gravity: float = 9.81
     noise: NoiseOptions = field(default_factory=NoiseOptions)
     init: InitOptions = field(default_factory=InitOptions)
