@@ -11,6 +11,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
     parser.add_argument('source', help='EuRoC ASL folder, ROS 2 bag folder or ROS 1 .bag')
     parser.add_argument('--config', help='options YAML (default: the built-in defaults)')
+    parser.add_argument(
+        '--calibration',
+        help="calibration YAML or EuRoC mav0 folder (default: the source's own sensor.yaml)",
+    )
     parser.add_argument('--prediction', choices=('ekf', 'ukf'), help='override the prediction')
     parser.add_argument(
         '--update', choices=('ekf', 'ukf', 'hybrid'), help='override the visual update'
@@ -51,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, prediction=args.prediction)
     if args.update:
         opts = dataclasses.replace(opts, update=args.update)
-    ds = open_dataset(args.source)
+    ds = open_dataset(args.source, calibration=args.calibration)
     log.info('running %s (prediction %s, update %s)', args.source, opts.prediction, opts.update)
     result = run_dataset(ds, opts, progress=not args.no_progress)
     write_tum(args.out, result.trajectory)
