@@ -405,15 +405,18 @@ class Estimator:
         max_len = min(
             opts.visual.max_track_length, max(opts.visual.min_observations, frame // 2 + 1)
         )
-        cands: list[Track] = []
+        # (a long track left over by the per-frame cap stays and comes first next frame)
+        cand_ids: list[int] = []
         for tid in list(self._tracks):
             tr = self._tracks[tid]
             ended = tid not in present
             if ended or len(tr.frames) >= max_len:
                 if len(tr.frames) >= opts.visual.min_observations:
-                    cands.append(tr)
-                del self._tracks[tid]
-        cands.sort(key=lambda t: -len(t.frames))
+                    cand_ids.append(tid)
+                elif ended:
+                    del self._tracks[tid]
+        cand_ids.sort(key=lambda t: -len(self._tracks[t].frames))
+        cands = [self._tracks[t] for t in cand_ids]
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
         n_up = n_rej = 0
         vo = opts.visual
@@ -423,9 +426,11 @@ class Estimator:
             cands = cands[: vo.max_updates + vo.spare_candidates]
             x_prior = st.x.copy()
             lin = linearize_tracks(cands, st, self.rig, vo)
+        n_tried = 0
         for k, tr in enumerate(cands):
             if n_up >= vo.max_updates:
                 break
+            n_tried = k + 1
             meas = lin[k] if vo.batch_linearize else linearize_track(tr, st, self.rig, vo)
             if isinstance(meas, str):
                 continue
@@ -440,6 +445,9 @@ class Estimator:
                 n_up += 1
             else:
                 n_rej += 1
+        for k, tid in enumerate(cand_ids):
+            if k < n_tried or tid not in present:
+                del self._tracks[tid]
         # zero-velocity update
         zupt = False
         gyro_mean = self._gyro_acc / max(self._gyro_n, 1)

@@ -2,7 +2,8 @@
 
 The filter's own accuracy benchmark along real EuRoC flights: ``adf_vio.sim.make_sequence``
 follows a ground-truth trajectory, 1500 landmarks on the scene's surfaces are projected into
-both cameras (occlusion checked) with 0.5 px noise, at most 150 per frame, and fed to
+both cameras (occlusion checked) with 0.5 px noise, at most 150 per frame (a fixed priority
+per landmark, so that a landmark stays tracked while it is visible), and fed to
 :meth:`~adf_vio.vio.estimator.Estimator.feed_features` after undistortion with the project's
 camera model. Benchmark (the three shared windows, 60 s, both predictions)::
 
@@ -67,11 +68,13 @@ def run_projections(
     from adf_vio.vio.runner import posyaw_alignment
 
     seq = make_sequence(trajectory_file, start=start, duration=duration, seed=seed, render=False)
-    obs = seq.observations(seq.landmarks(1500, seed=seed), pixel_noise=pixel_noise)
+    n_landmarks = 1500
+    obs = seq.observations(seq.landmarks(n_landmarks, seed=seed), pixel_noise=pixel_noise)
     c0 = PinholeRadtan.from_calibration(seq.calibration.cam0)
     c1 = PinholeRadtan.from_calibration(seq.calibration.cam1)
     est = Estimator(options, seq.calibration, frontend=object())
-    rng = np.random.default_rng(seed)
+    # a fixed priority per landmark: the same landmarks stay selected while visible (tracks)
+    priority = np.random.default_rng(seed).permutation(n_landmarks)
     outs = []
     j = 0
     cpu0 = time.process_time()
@@ -82,7 +85,7 @@ def run_projections(
             j += 1
             sel = np.arange(o.ids.size)
             if sel.size > max_features:
-                sel = np.sort(rng.choice(sel, max_features, replace=False))
+                sel = np.sort(np.argsort(priority[o.ids])[:max_features])
             f = _Feats(
                 o.ids[sel].astype(np.int64), c0.undistort(o.left[sel]), c1.undistort(o.right[sel])
             )
