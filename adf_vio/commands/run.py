@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if gt is not None and len(result.trajectory) >= 3:
         from adf_vio.eval.align import Alignment
         from adf_vio.eval.metrics import ate, pose_nees
-        from adf_vio.vio.runner import posyaw_alignment
+        from adf_vio.vio.runner import first_pose_alignment
 
         res = ate(gt, result.trajectory)
         summary['ate_rmse_m'] = res.stats.rmse
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             tr = result.trajectory
             idx = np.searchsorted(tr.stamps_ns, res.stamps_ns)
             sub = Trajectory(tr.stamps_ns[idx], tr.positions[idx], tr.orientations_wxyz[idx])
-            R, t = posyaw_alignment(
+            R, t = first_pose_alignment(
                 sub.positions, res.ref.positions, sub.orientations_wxyz, res.ref.orientations_wxyz
             )
             n_p, n_o = pose_nees(
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
             summary['nees_position'] = n_p.mean
             summary['nees_orientation'] = n_o.mean
             print(
-                f'NEES (position + yaw alignment): position {n_p.mean:.2f}, '
+                f'NEES (first-pose yaw + position alignment): position {n_p.mean:.2f}, '
                 f'orientation {n_o.mean:.2f} (3 dof each, ideal 3)'
             )
         except Exception as exc:

@@ -271,3 +271,28 @@ def posyaw_alignment(
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return R, mr - R @ me
+
+
+def first_pose_alignment(
+    est: Array, ref: Array, est_q: Array, ref_q: Array
+) -> tuple[Array, Array]:
+    """Yaw and translation that put the first estimated pose on the first reference pose.
+
+    The filter's own gauge: it starts with the first pose known (position exactly, yaw
+    arbitrary), so its covariance describes the errors relative to that pose; this is the
+    alignment for the NEES.
+
+    Args:
+        est: Estimated positions, shape (N, 3). ref: Reference positions, shape (N, 3).
+        est_q: Estimated orientations (wxyz), shape (N, 4). ref_q: Reference ones, (N, 4).
+
+    Returns:
+        ``(R (3, 3), t (3,))`` with ``ref ~ R est + t`` (``R`` a rotation about z).
+    """
+    from adf_vio.geometry.quaternion import quat_to_rot
+
+    D = quat_to_rot(ref_q[0]) @ quat_to_rot(est_q[0]).T
+    yaw = float(np.arctan2(D[1, 0] - D[0, 1], D[0, 0] + D[1, 1]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return R, ref[0] - R @ est[0]

@@ -58,14 +58,14 @@ def run_projections(
     max_features: int = 150,
     pixel_noise: float = 0.5,
 ) -> SimRun:
-    """Simulate, run the estimator on the projections, evaluate (SE(3) ATE, 4-DoF NEES)."""
+    """Simulate, run the estimator on the projections, evaluate (ATE; NEES at the first pose)."""
     from adf_vio.eval.align import Alignment
     from adf_vio.eval.metrics import ate, pose_nees
     from adf_vio.geometry.camera import PinholeRadtan
     from adf_vio.io.types import Trajectory
     from adf_vio.sim import make_sequence
     from adf_vio.vio.estimator import Estimator
-    from adf_vio.vio.runner import posyaw_alignment
+    from adf_vio.vio.runner import first_pose_alignment
 
     seq = make_sequence(trajectory_file, start=start, duration=duration, seed=seed, render=False)
     n_landmarks = 1500
@@ -102,7 +102,7 @@ def run_projections(
     idx = np.searchsorted(tr.stamps_ns, r.stamps_ns)
     sub = Trajectory(tr.stamps_ns[idx], tr.positions[idx], tr.orientations_wxyz[idx])
     C = np.array([o.pose_covariance for o in outs])[idx]
-    R, t = posyaw_alignment(
+    R, t = first_pose_alignment(
         sub.positions, r.ref.positions, sub.orientations_wxyz, r.ref.orientations_wxyz
     )
     n_p, n_o = pose_nees(r.ref, sub, C, Alignment(R, t, 1.0, 'se3'))
