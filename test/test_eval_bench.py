@@ -132,6 +132,23 @@ def test_bad_configurations_backends_and_job_counts_are_errors() -> None:
         run_tasks([], n_jobs=0)
 
 
+@pytest.mark.parametrize(('backend', 'module'), [('dask', 'dask'), ('ray', 'ray')])
+def test_a_cluster_backend_without_its_package_names_the_install(
+    backend: str, module: str
+) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec(module) is not None:
+        pytest.skip(f'{module} is installed')
+    with pytest.raises(ConfigError, match=f"backend '{backend}' needs .*pip install"):
+        run_tasks([], backend=backend)
+
+
+def test_an_address_is_only_for_cluster_backends() -> None:
+    with pytest.raises(ConfigError, match='only for the dask and ray backends'):
+        run_tasks([], backend='loky', address='tcp://x:8786')
+
+
 def test_a_run_window_must_be_positive() -> None:
     with pytest.raises(ConfigError, match='must be positive, got 0 s'):
         FirstSeconds(object(), 0.0)
