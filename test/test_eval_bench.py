@@ -35,7 +35,9 @@ def _gt(n: int = 600) -> Trajectory:
 
 def _est(gt: Trajectory, noise: float, seed: int) -> Trajectory:
     rng = np.random.default_rng(seed)
-    pos = gt.positions + 3.0 + rng.normal(scale=noise, size=gt.positions.shape)
+    err = rng.normal(scale=noise, size=gt.positions.shape)
+    err[0] = 0.0  # the filter's gauge: the first pose is known
+    pos = gt.positions + 3.0 + err
     return Trajectory(gt.stamps_ns, pos, gt.orientations_wxyz)
 
 

@@ -170,7 +170,8 @@ class RunRecord:
         timings_ms: Mean time per frame of each estimator stage [ms].
         rpe_trans_m: RPE translation RMSE over 10 poses (0.5 s at 20 Hz) [m], or NaN.
         rpe_rot_deg: RPE rotation RMSE over 10 poses [deg], or NaN.
-        nees_position: Mean position NEES (3 for a consistent filter), or NaN.
+        nees_position: Mean position NEES (3 for a consistent filter) after aligning the first
+            pose (the filter's gauge), or NaN.
         seed: The task's seed.
         corruption: The task's corruption levels.
         times_s: Time from start of each associated pose, shape (M,) [s] (for plots).
@@ -337,9 +338,20 @@ def score_run(
         rel = rpe_synced(result.ref, result.est_aligned, 10)
         extra = {'rpe_trans_m': rel.translation.rmse, 'rpe_rot_deg': rel.rotation_deg.rmse}
     if position_covariances is not None and estimate is not None:
-        C = np.asarray(position_covariances)[result.association.est_indices]
-        R = result.alignment.rotation
-        dp = result.ref.positions - result.est_aligned.positions
+        # The NEES is taken in the filter's own gauge: aligned at the first pose (yaw and
+        # position), not by the Umeyama fit, which would absorb part of the error.
+        from adf_vio.vio.runner import first_pose_alignment
+
+        idx = result.association.est_indices
+        C = np.asarray(position_covariances)[idx]
+        p_est = estimate.positions[idx]
+        R, t = first_pose_alignment(
+            p_est,
+            result.ref.positions,
+            estimate.orientations_wxyz[idx],
+            result.ref.orientations_wxyz,
+        )
+        dp = result.ref.positions - (p_est @ R.T + t)
         with contextlib.suppress(AdfVioError):
             extra['nees_position'] = nees(dp, R @ C @ R.T).mean
     t0 = result.stamps_ns[0]
