@@ -32,16 +32,34 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the parser with every subcommand registered."""
+def _logging_options(*, default: object) -> argparse.ArgumentParser:
+    """The logging flags, shared by the top level and every subcommand.
+
+    The subcommands' copies default to ``SUPPRESS`` so that ``adf-vio -q run ...`` and
+    ``adf-vio run -q ...`` both work (a subparser default would override the top-level flag).
+    """
     common = argparse.ArgumentParser(add_help=False)
     group = common.add_argument_group('logging')
     verbosity = group.add_mutually_exclusive_group()
-    verbosity.add_argument('-v', '--verbose', action='store_true', help='log at INFO and DEBUG')
-    verbosity.add_argument('-q', '--quiet', action='store_true', help='log warnings and errors')
-    group.add_argument(
-        '--debug', action='store_true', help='log at DEBUG and show tracebacks on errors'
+    verbosity.add_argument(
+        '-v', '--verbose', action='store_true', default=default, help='log at DEBUG'
     )
+    verbosity.add_argument(
+        '-q', '--quiet', action='store_true', default=default, help='log warnings and errors'
+    )
+    group.add_argument(
+        '--debug',
+        action='store_true',
+        default=default,
+        help='log at DEBUG and show tracebacks on errors',
+    )
+    return common
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the parser with every subcommand registered."""
+    common = _logging_options(default=False)
+    sub_common = _logging_options(default=argparse.SUPPRESS)
     parser = argparse.ArgumentParser(
         prog='adf-vio',
         description='Stereo VIO with moment-matching (ADF / cubature) or EKF inference.',
@@ -51,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(f'adf_vio.commands.{module_name}')
-        cmd = sub.add_parser(name, help=module.HELP, description=module.HELP, parents=[common])
+        cmd = sub.add_parser(name, help=module.HELP, description=module.HELP, parents=[sub_common])
         module.add_arguments(cmd)
         cmd.set_defaults(_run=module.run)
     return parser

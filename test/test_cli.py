@@ -42,3 +42,12 @@ def test_known_errors_become_one_line_and_exit_code_one(
     err = caplog.text
     assert 'data/x.csv: row 3 has 2 columns' in err
     assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize(
+    'argv', [['-q', 'eval', '--gt', 'a', '--est', 'b'], ['eval', '-q', '--gt', 'a', '--est', 'b']]
+)
+def test_logging_flags_work_before_and_after_the_subcommand(argv: list[str]) -> None:
+    args = cli.build_parser().parse_args(argv)
+    assert args.quiet is True
+    assert args.debug is False
