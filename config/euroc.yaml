@@ -102,6 +102,10 @@ visual:
   triangulation_iterations: 3
   # Triangulated point rejected above this RMS reprojection [px]. Default: 4.0.
   max_reprojection_px: 4.0
+  # For this many frames after start-up the reprojection check is off (the chi-square gate
+  # stays): starting in motion, the trail poses are off by centimetres per frame until the
+  # velocity is known [-]. Default: 10.
+  startup_frames: 10
   # Use right-camera observations (stereo) [-]. Default: true.
   use_right: true
   # Linearise all of a frame's candidate tracks at once, at the frame's prior state (vectorised;

@@ -17,6 +17,7 @@ which tightens the initial velocity and sets the gyro bias to the mean rate).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -420,6 +421,10 @@ class Estimator:
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
         n_up = n_rej = 0
         vo = opts.visual
+        if frame <= vo.startup_frames:
+            # while starting (in motion, the velocity is still unknown) the trail poses can be
+            # off by centimetres per frame: no reprojection check, the chi-square gate remains
+            vo = dataclasses.replace(vo, max_reprojection_px=float('inf'))
         if vo.batch_linearize:
             # all candidates linearised at the frame's prior state in one batch; the later
             # updates correct the innovation to first order, r0 - H0 (x - x_prior)

@@ -118,6 +118,9 @@ class VisualOptions:
         min_parallax: Angle between the extreme observation rays at least [rad].
         triangulation_iterations: Gauss-Newton iterations of the triangulation [-].
         max_reprojection_px: Triangulated point rejected above this RMS reprojection [px].
+        startup_frames: For this many frames after start-up the reprojection check is off
+            (the chi-square gate stays): starting in motion, the trail poses are off by
+            centimetres per frame until the velocity is known [-].
         use_right: Use right-camera observations (stereo) [-].
         batch_linearize: Linearise all of a frame's candidate tracks at once, at the frame's
             prior state (vectorised; the sequential updates correct each innovation to first
@@ -139,6 +142,7 @@ class VisualOptions:
     min_parallax: float = 0.005
     triangulation_iterations: int = 3
     max_reprojection_px: float = 4.0
+    startup_frames: int = 10
     use_right: bool = True
     batch_linearize: bool = True
     spare_candidates: int = 10
