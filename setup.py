@@ -30,6 +30,7 @@ setup(
         'matplotlib',
         'tqdm',
         'joblib',
+        'threadpoolctl',
     ],
     zip_safe=True,
     entry_points={

@@ -186,11 +186,6 @@ def test_an_asl_folder_with_missing_images_and_bad_rows_runs_and_reports_them_at
     assert stats.is_file()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='bug: the front end DataError for images that do not match the calibration does not '
-    'name the source (adf_vio/vio/frontend.py ~line 320, not prefixed in commands/run.py)',
-)
 def test_a_bag_whose_images_do_not_match_the_calibration_is_an_error_naming_the_bag(
     tmp_path: Path,
 ) -> None:

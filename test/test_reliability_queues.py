@@ -89,12 +89,6 @@ def test_a_consumer_slower_than_the_camera_keeps_the_queues_bounded_and_counts_t
         assert r['frames_out'] == pytest.approx(60.0 / frame_cost_s, rel=0.2)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='bug: Sequencer.max_imu is only enforced in pop() (adf_vio/ros/pairing.py, '
-    'len(self._imu) > self.max_imu), so a stalled worker lets the IMU heap grow without '
-    'bound (and push_imu scans it linearly for duplicates)',
-)
 def test_a_stalled_consumer_does_not_let_the_imu_queue_grow_without_bound() -> None:
     r = slow_consumer(30.0, frame_cost_s=3600.0, max_imu=1000)
     assert r['max_pending_frames'] <= 10

@@ -146,12 +146,6 @@ def test_a_half_second_imu_gap_is_bridged_without_a_nan_or_a_reset(
     assert len(res.trajectory) == len(frames_of(micro.items)) - 2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='bug: the IMU gap check in Estimator.feed_imu (adf_vio/vio/estimator.py, '
-    'sample.stamp_ns - self._last.stamp_ns > 0.5 s) never fires while frames arrive, because '
-    '_advance() moves self._last.stamp_ns to every frame stamp',
-)
 def test_an_imu_gap_longer_than_half_a_second_resets_visibly_while_frames_arrive(
     micro: FaultyDataset,
 ) -> None:
@@ -226,12 +220,6 @@ def test_black_frames_reset_and_heavily_blurred_frames_do_not_break_the_filter(
         assert len(res.resets) <= 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='bug: one frame of a wrong size raises DataError from '
-    'FrontEnd.process (adf_vio/vio/frontend.py ~310-325) and aborts the offline run; '
-    'it should be skipped and counted (the ROS node does skip it)',
-)
 def test_one_frame_of_a_wrong_size_is_skipped_and_the_run_continues(
     micro: FaultyDataset,
 ) -> None:

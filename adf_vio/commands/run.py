@@ -104,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
         f'status: {result.status_counts}, resets: {len(result.resets)}'
         + ''.join(f'\n  reset at {s * 1e-9:.2f} s: {r}' for s, r in result.resets)
     )
+    if result.extra.get('skipped_frames'):
+        print(f'frames skipped as bad input: {result.extra["skipped_frames"]} (see the warnings)')
     print(f'peak RSS: {result.peak_rss_mb:.0f} MB')
     if args.stats:
         Path(args.stats).parent.mkdir(parents=True, exist_ok=True)

@@ -115,7 +115,8 @@ class Sequencer:
         image_delay_s: How far (in stamps) IMU may run ahead of the newest frame before it is
             released without a frame [s].
         max_frames: Pending frames kept; the oldest is dropped and counted beyond it.
-        max_imu: Pending IMU samples kept; the oldest is released beyond it.
+        max_imu: Pending IMU samples kept; beyond it the oldest is released by pop(), or
+            dropped and counted (imu_overflow) when a sample arrives and nobody pops.
         jump_back_s: A stamp this much older than the last released one is a time jump [s].
         confirm_s: A release on wall time happens only after the condition held this long with
             nothing pushed meanwhile [s]: after the process was descheduled (a loaded
@@ -134,6 +135,7 @@ class Sequencer:
     counts: Counter[str] = field(default_factory=Counter)
     clock: Callable[[], float] = time.monotonic
     _imu: list[tuple[int, int, float, ImuSample]] = field(default_factory=list)
+    _imu_stamps: set[int] = field(default_factory=set)
     _frames: list[tuple[int, float, StereoFrame]] = field(default_factory=list)
     _seq: int = 0
     _last_out_ns: int | None = None
@@ -198,11 +200,16 @@ class Sequencer:
         if self._last_frame_ns is not None and s <= self._last_frame_ns:
             self.counts['imu_late'] += 1
             return
-        if any(item[0] == s for item in self._imu):
+        if s in self._imu_stamps:
             self.counts['imu_duplicate'] += 1
             return
         self._seq += 1
         heapq.heappush(self._imu, (s, self._seq, self.clock(), sample))
+        self._imu_stamps.add(s)
+        # A stalled consumer must not grow the queue: the oldest samples go, counted.
+        while len(self._imu) > self.max_imu:
+            self._release_imu()
+            self.counts['imu_overflow'] += 1
         if self._newest_imu_ns is None or s > self._newest_imu_ns:
             self._newest_imu_ns = s
 
@@ -258,6 +265,7 @@ class Sequencer:
 
     def _release_imu(self) -> ImuSample:
         s, _, _, sample = heapq.heappop(self._imu)
+        self._imu_stamps.discard(s)
         self._last_imu_ns = s
         self._last_out_ns = s if self._last_out_ns is None else max(self._last_out_ns, s)
         # A frame older than this sample can no longer be processed in order.
@@ -285,6 +293,7 @@ class Sequencer:
     def clear(self) -> None:
         """Forget pending items and the stream position (after a reset or a time jump)."""
         self._imu.clear()
+        self._imu_stamps.clear()
         self._frames.clear()
         self._last_out_ns = self._last_imu_ns = self._last_frame_ns = self._newest_imu_ns = None
 

@@ -191,6 +191,7 @@ class Estimator:
         self.state: FilterState | None = None
         self._init = _Init()
         self._last: _Imu | None = None
+        self._last_imu_ns: int | None = None  # the last accepted sample (not moved by frames)
         self._tracks: dict[int, Track] = {}
         self._prev_px: tuple[npt.NDArray[np.int64], Array] = (
             np.zeros(0, np.int64),
@@ -328,8 +329,10 @@ class Estimator:
                 'IMU sample at %d ns is not after the previous one: skipped', sample.stamp_ns
             )
             return None
-        if self._last is not None and sample.stamp_ns - self._last.stamp_ns > 500_000_000:
-            self.reset(f'IMU gap of {(sample.stamp_ns - self._last.stamp_ns) * 1e-9:.2f} s')
+        last_ns = self._last_imu_ns
+        if last_ns is not None and sample.stamp_ns - last_ns > 500_000_000:
+            self.reset(f'IMU gap of {(sample.stamp_ns - last_ns) * 1e-9:.2f} s')
+        self._last_imu_ns = sample.stamp_ns
         if self.state is None:
             self._init.gyro.append(gyro)
             self._init.accel.append(accel)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
 from adf_vio.vio.options import Options, format_options
@@ -27,6 +28,9 @@ from adf_vio.vio.options import Options, format_options
 log = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
+
+#: Rejected frames at the start of a stream after which the source is taken to be wrong.
+MAX_LEADING_BAD_FRAMES = 10
 
 
 @dataclass
@@ -132,22 +136,32 @@ def run_stream(
     *,
     total: int | None = None,
     progress: bool = True,
+    source: str = 'stream',
 ) -> RunResult:
     """Feed a time-ordered stream into the estimator and collect the frame outputs.
+
+    A frame the estimator rejects as bad input (a :class:`~adf_vio.errors.DataError`, e.g.
+    an image size that does not match the calibration) is skipped, counted in
+    ``extra['skipped_frames']`` and logged; when the first ``MAX_LEADING_BAD_FRAMES`` frames
+    are all rejected the source itself is wrong and the error is raised, naming it.
 
     Args:
         estimator: The estimator (fresh or running).
         items: ImuSample / StereoFrame in stamp order.
         total: Number of items, for the progress bar.
         progress: Show a tqdm bar on stderr (only when stderr is a terminal).
+        source: Name of the source (a path) for error messages.
 
     Returns:
         The :class:`RunResult`.
+
+    Raises:
+        DataError: Every one of the first ``MAX_LEADING_BAD_FRAMES`` frames was rejected.
     """
     from tqdm import tqdm
 
     col = _Collector()
-    n_imu = n_frames = 0
+    n_imu = n_frames = n_bad = 0
     first = last = None
     t0 = time.perf_counter()
     c0 = time.process_time()
@@ -162,7 +176,15 @@ def run_stream(
                 estimator.feed_imu(it)
             else:
                 n_frames += 1
-                out = estimator.feed_stereo(it)
+                try:
+                    out = estimator.feed_stereo(it)
+                except DataError as exc:
+                    n_bad += 1
+                    if n_bad == n_frames and n_bad >= MAX_LEADING_BAD_FRAMES:
+                        msg = f'{source}: the first {n_bad} frames were rejected: {exc}'
+                        raise DataError(msg) from None
+                    log.warning('%s: frame skipped: %s', source, exc)
+                    continue
                 if out is not None:
                     col.add(out)
             bar.update(1)
@@ -196,6 +218,7 @@ def run_stream(
         imu_samples=n_imu,
         peak_rss_mb=peak_rss_mb(),
         cpu_s=cpu,
+        extra={'skipped_frames': n_bad},
     )
 
 
@@ -222,7 +245,8 @@ def run_dataset(
     est = Estimator(options, calib) if estimator is None else estimator
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
-    return run_stream(est, dataset.stream(), total=total, progress=progress)
+    source = str(getattr(dataset, 'path', getattr(dataset, 'name', 'dataset')))
+    return run_stream(est, dataset.stream(), total=total, progress=progress, source=source)
 
 
 def groundtruth_of(dataset: Any) -> Trajectory | None:
