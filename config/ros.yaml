@@ -37,6 +37,7 @@ vio_node:
     update: ekf
     hybrid_frames: 40
     imu_integration: midpoint
+    blas_threads: 1
     gravity: 9.81
     noise:
       gyro_noise_density: -1.0
@@ -74,6 +75,7 @@ vio_node:
       min_parallax: 0.005
       triangulation_iterations: 3
       max_reprojection_px: 4.0
+      startup_frames: 10
       use_right: true
       batch_linearize: true
       spare_candidates: 10
