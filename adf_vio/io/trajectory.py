@@ -12,6 +12,7 @@ Malformed rows and non-increasing stamps are skipped, counted in a
 from __future__ import annotations
 
 import decimal
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,51 @@ def _check_values(vals: list[float]) -> str | None:
     return None
 
 
+def _read_rows(
+    path: Path, defects: DefectReport, parse: Callable[[str], tuple[int, list[float]]]
+) -> list[tuple[int, list[float]]]:
+    """The valid rows of a trajectory text file; malformed ones are skipped and counted.
+
+    Args:
+        path: The file (blank and ``#`` lines are skipped).
+        defects: Report to count skipped rows in.
+        parse: One stripped line -> ``(stamp_ns, [p xyz, q (4), ...])``; raises ValueError.
+
+    Returns:
+        ``(stamp_ns, values)`` per valid row, in file order.
+    """
+    rows: list[tuple[int, list[float]]] = []
+    for lineno, line in enumerate(_read_lines(path), start=1):
+        text = line.strip()
+        if not text or text.startswith('#'):
+            continue
+        try:
+            stamp, vals = parse(text)
+        except ValueError as err:
+            defects.add('malformed_row', f'{path}:{lineno}: malformed row skipped ({err})')
+            continue
+        problem = _check_values(vals)
+        if problem:
+            defects.add('malformed_row', f'{path}:{lineno}: {problem}; row skipped')
+            continue
+        rows.append((stamp, vals))
+    return rows
+
+
+def _parse_euroc_row(text: str) -> tuple[int, list[float]]:
+    fields = [f.strip() for f in text.split(',')]
+    if len(fields) < 8:
+        raise ValueError(f'{len(fields)} columns, expected at least 8')
+    return int(fields[0]), [float(f) for f in fields[1:11]]
+
+
+def _parse_tum_row(text: str) -> tuple[int, list[float]]:
+    fields = text.replace(',', ' ').split()
+    if len(fields) != 8:
+        raise ValueError(f'{len(fields)} columns, expected 8')
+    return seconds_to_ns(fields[0]), [float(f) for f in fields[1:8]]
+
+
 def read_euroc_state_csv(path: str | Path, defects: DefectReport | None = None) -> Trajectory:
     """Read a EuRoC state CSV (``state_groundtruth_estimate0/data.csv`` layout).
 
@@ -119,27 +165,8 @@ def read_euroc_state_csv(path: str | Path, defects: DefectReport | None = None) 
     """
     path = Path(path)
     defects = defects if defects is not None else DefectReport(str(path))
-    rows: list[tuple[int, list[float]]] = []
-    with_velocity = True
-    for lineno, line in enumerate(_read_lines(path), start=1):
-        text = line.strip()
-        if not text or text.startswith('#'):
-            continue
-        fields = [f.strip() for f in text.split(',')]
-        try:
-            if len(fields) < 8:
-                raise ValueError(f'{len(fields)} columns, expected at least 8')
-            stamp = int(fields[0])
-            vals = [float(f) for f in fields[1:11]]
-        except ValueError as err:
-            defects.add('malformed_row', f'{path}:{lineno}: malformed row skipped ({err})')
-            continue
-        problem = _check_values(vals)
-        if problem:
-            defects.add('malformed_row', f'{path}:{lineno}: {problem}; row skipped')
-            continue
-        with_velocity = with_velocity and len(vals) >= 10
-        rows.append((stamp, vals))
+    rows = _read_rows(path, defects, _parse_euroc_row)
+    with_velocity = all(len(vals) >= 10 for _, vals in rows)
     return _build(path, rows, quat_xyzw=False, with_velocity=with_velocity, defects=defects)
 
 
@@ -158,25 +185,7 @@ def read_tum(path: str | Path, defects: DefectReport | None = None) -> Trajector
     """
     path = Path(path)
     defects = defects if defects is not None else DefectReport(str(path))
-    rows: list[tuple[int, list[float]]] = []
-    for lineno, line in enumerate(_read_lines(path), start=1):
-        text = line.strip()
-        if not text or text.startswith('#'):
-            continue
-        fields = text.replace(',', ' ').split()
-        try:
-            if len(fields) != 8:
-                raise ValueError(f'{len(fields)} columns, expected 8')
-            stamp = seconds_to_ns(fields[0])
-            vals = [float(f) for f in fields[1:8]]
-        except ValueError as err:
-            defects.add('malformed_row', f'{path}:{lineno}: malformed row skipped ({err})')
-            continue
-        problem = _check_values(vals)
-        if problem:
-            defects.add('malformed_row', f'{path}:{lineno}: {problem}; row skipped')
-            continue
-        rows.append((stamp, vals))
+    rows = _read_rows(path, defects, _parse_tum_row)
     return _build(path, rows, quat_xyzw=True, with_velocity=False, defects=defects)
 
 
