@@ -79,8 +79,13 @@ trail:
 
 # Visual update.
 visual:
-  # Feature position noise std [px]. Default: 1.0.
-  pixel_sigma: 1.0
+  # Feature position noise std [px]. The front end's errors are not independent per
+  # observation: against ground-truth poses a KLT track's residuals have a lag-1 correlation of
+  # 0.88 (EuRoC-like bags MH_01, V1_02), smallest mid-track and largest at its ends (a drift), so
+  # 1.0 px (their RMS, 0.7-1.0 px per axis) made the filter over-confident (V1_02 position NEES
+  # 12.8); 1.5 px with 4 frames per track gives 3.2 / 6.4 / 1.6 on MH_01 / V1_02 / V2_01 at the
+  # same ATE. Default: 1.5.
+  pixel_sigma: 1.5
   # Chi-square innovation gate probability [-] (HybVIO: 0.95). Default: 0.95.
   chi2_prob: 0.95
   # Successful track updates per frame at most [-] (HybVIO EuRoC: 20). Default: 20.
@@ -90,8 +95,9 @@ visual:
   # A track this long is used (and restarted) even if still tracked. Default: 12.
   max_track_length: 12
   # Frames of a track used in its update at most, evenly spaced with the first and the last (0:
-  # all) [-]; bounds the update cost. Default: 6.
-  max_frames_per_track: 6
+  # all) [-]; bounds the update cost, and limits the over-counting of a track's correlated
+  # errors (see ``pixel_sigma``). Default: 4.
+  max_frames_per_track: 4
   # Triangulated depth in every observing camera at least [m]. Default: 0.2.
   min_depth: 0.2
   # ... at most [m]. Default: 60.0.

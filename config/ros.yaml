@@ -64,12 +64,12 @@ vio_node:
       size: 20
       recent: 14
     visual:
-      pixel_sigma: 1.0
+      pixel_sigma: 1.5
       chi2_prob: 0.95
       max_updates: 20
       min_observations: 3
       max_track_length: 12
-      max_frames_per_track: 6
+      max_frames_per_track: 4
       min_depth: 0.2
       max_depth: 60.0
       min_parallax: 0.005

@@ -56,7 +56,7 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
     out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out
     assert "parameter imu_topic = '/imu0'" in out
-    assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.0)' in out
+    assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in out
     assert "parameter update = 'ukf' (override; default 'ekf')" in out
     assert 'parameter trail.size = 20' in out
     bad = subprocess.run(

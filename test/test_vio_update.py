@@ -68,7 +68,7 @@ def _track(st: FilterState, rig: Rig, X: np.ndarray, noise: float = 0.0) -> Trac
 def test_null_space_measurement_removes_the_point_and_has_zero_residual_at_the_truth() -> None:
     rig = Rig.from_calibration(calibration())
     st, X = _state_with_trail(rig)
-    meas = linearize_track(_track(st, rig, X), st, rig, VisualOptions())
+    meas = linearize_track(_track(st, rig, X), st, rig, VisualOptions(max_frames_per_track=0))
     assert not isinstance(meas, str)
     assert np.allclose(meas.point, X, atol=1e-8)
     assert np.allclose(meas.r0, 0.0, atol=1e-10)
@@ -117,7 +117,9 @@ def test_gate_rejects_a_grossly_wrong_track_and_leaves_the_state_unchanged() -> 
     st, X = _state_with_trail(rig)
     tr = _track(st, rig, X)
     tr.left[2] = tr.left[2] + 0.05
-    meas = linearize_track(tr, st, rig, VisualOptions(max_reprojection_px=1e9))
+    meas = linearize_track(
+        tr, st, rig, VisualOptions(max_reprojection_px=1e9, max_frames_per_track=0)
+    )
     assert not isinstance(meas, str)
     x0 = st.x.copy()
     nis = ekf_update_linear(st, meas.r0, meas.H0, meas.cols, 1e-3, prob=0.95)

@@ -106,13 +106,19 @@ class VisualOptions:
     """Visual update.
 
     Attributes:
-        pixel_sigma: Feature position noise std [px].
+        pixel_sigma: Feature position noise std [px]. The front end's errors are not
+            independent per observation: against ground-truth poses a KLT track's residuals
+            have a lag-1 correlation of 0.88 (EuRoC-like bags MH_01, V1_02), smallest mid-track
+            and largest at its ends (a drift), so 1.0 px (their RMS, 0.7-1.0 px per axis)
+            made the filter over-confident (V1_02 position NEES 12.8); 1.5 px with 4 frames
+            per track gives 3.2 / 6.4 / 1.6 on MH_01 / V1_02 / V2_01 at the same ATE.
         chi2_prob: Chi-square innovation gate probability [-] (HybVIO: 0.95).
         max_updates: Successful track updates per frame at most [-] (HybVIO EuRoC: 20).
         min_observations: Frames a track needs before it is used [-].
         max_track_length: A track this long is used (and restarted) even if still tracked.
         max_frames_per_track: Frames of a track used in its update at most, evenly spaced
-            with the first and the last (0: all) [-]; bounds the update cost.
+            with the first and the last (0: all) [-]; bounds the update cost, and limits the
+            over-counting of a track's correlated errors (see ``pixel_sigma``).
         min_depth: Triangulated depth in every observing camera at least [m].
         max_depth: ... at most [m].
         min_parallax: Angle between the extreme observation rays at least [rad].
@@ -131,12 +137,12 @@ class VisualOptions:
             sigma point (PIVO's X(x)) instead of keeping the mean's triangulation [-].
     """
 
-    pixel_sigma: float = 1.0
+    pixel_sigma: float = 1.5
     chi2_prob: float = 0.95
     max_updates: int = 20
     min_observations: int = 3
     max_track_length: int = 12
-    max_frames_per_track: int = 6
+    max_frames_per_track: int = 4
     min_depth: float = 0.2
     max_depth: float = 60.0
     min_parallax: float = 0.005
