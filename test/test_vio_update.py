@@ -188,3 +188,14 @@ def test_batched_linearisation_equals_one_track_at_a_time() -> None:
         assert np.allclose(np.abs(mb.H0), np.abs(ms.H0), atol=1e-9)
         assert np.array_equal(mb.cols, ms.cols)
     assert sum(isinstance(m, str) for m in batch) == 2
+
+
+def test_a_singular_triangulation_system_gives_nan_for_that_track_only() -> None:
+    from adf_vio.vio.update import _solve_batch
+
+    A = np.stack([np.eye(3), np.zeros((3, 3)), 2.0 * np.eye(3)])
+    b = np.ones((3, 3))
+    x = _solve_batch(A, b)
+    np.testing.assert_allclose(x[0], 1.0)
+    assert np.all(np.isnan(x[1]))
+    np.testing.assert_allclose(x[2], 0.5)

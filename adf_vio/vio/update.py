@@ -207,6 +207,25 @@ def linearize_track(
     )
 
 
+def _solve_batch(A: Array, b: Array) -> Array:
+    """Solve ``A[i] x[i] = b[i]`` for a batch, shapes (B, 3, 3) and (B, 3) -> (B, 3).
+
+    A singular system (a degenerate track, e.g. all rays parallel, or a non-finite entry)
+    gives NaN for that track only, which the caller rejects; the others are unaffected.
+    """
+    try:
+        x: Array = np.asarray(np.linalg.solve(A, b[..., None])[..., 0], dtype=np.float64)
+        return x
+    except np.linalg.LinAlgError:
+        out = np.full(b.shape, np.nan)
+        for i in range(b.shape[0]):
+            try:
+                out[i] = np.linalg.solve(A[i], b[i])
+            except np.linalg.LinAlgError:
+                continue
+        return out
+
+
 def linearize_tracks(
     tracks: list[Track], state: FilterState, rig: Rig, opts: VisualOptions
 ) -> list[TrackMeasurement | str]:
@@ -253,7 +272,7 @@ def linearize_tracks(
     rhs = np.einsum('bki->bi', c * m[..., None]) - np.einsum(
         'bki,bk->bi', bm, np.einsum('bki,bki->bk', bw, c)
     )
-    X = np.linalg.solve(lhs, rhs[..., None])[..., 0]
+    X = _solve_batch(lhs, rhs)
     for _ in range(opts.triangulation_iterations):
         Xc = np.einsum('bkij,bkj->bki', Rt, X[:, None, :] - c)
         zi = m / np.where(np.abs(Xc[..., 2]) < 1e-9, 1e-9, Xc[..., 2])
@@ -262,7 +281,7 @@ def linearize_tracks(
         J = (Rt[..., :2, :] - u[..., :, None] * Rt[..., 2:3, :]) * zi[..., None, None]
         H = np.einsum('bkia,bkic->bac', J, J) + 1e-9 * np.eye(3)
         g = np.einsum('bkia,bki->ba', J, r)
-        X = X + np.linalg.solve(H, g[..., None])[..., 0]
+        X = X + _solve_batch(H, g)
     Xc = np.einsum('bkij,bkj->bki', Rt, X[:, None, :] - c)
     z = np.where(mask, Xc[..., 2], 1.0)
     zi = 1.0 / np.where(np.abs(z) < 1e-9, 1e-9, z)
