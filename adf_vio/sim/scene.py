@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -229,17 +230,20 @@ class Scene:
                     )
         return rects
 
+    def arrays(self) -> dict[str, Any]:
+        """The scene as named numpy arrays, the ``.npz`` layout :meth:`load` reads."""
+        return {
+            'room_lo': self.room_lo,
+            'room_hi': self.room_hi,
+            'box_centers': self.box_centers,
+            'box_half': self.box_half,
+            'box_yaw': self.box_yaw,
+            'seed': np.array(self.seed),
+        }
+
     def save(self, path: Path) -> None:
         """Write the scene to an ``.npz`` file (see :meth:`load`)."""
-        np.savez(
-            path,
-            room_lo=self.room_lo,
-            room_hi=self.room_hi,
-            box_centers=self.box_centers,
-            box_half=self.box_half,
-            box_yaw=self.box_yaw,
-            seed=np.array(self.seed),
-        )
+        np.savez(path, **self.arrays())
 
     @classmethod
     def load(cls, path: Path) -> Scene:

@@ -249,15 +249,9 @@ class SimSequence:
         frame_stamps_ns (M,), T_WC0 and T_WC1 (M, 4, 4) camera-to-world poses;
         imu_stamps_ns (N,), gyro_bias and accel_bias (N, 3).
         """
-        s = self.scene
         np.savez_compressed(
             path,
-            room_lo=s.room_lo,
-            room_hi=s.room_hi,
-            box_centers=s.box_centers,
-            box_half=s.box_half,
-            box_yaw=s.box_yaw,
-            seed=np.array(s.seed),
+            **self.scene.arrays(),
             frame_stamps_ns=self.frame_stamps_ns,
             T_WC0=self.camera_poses(0),
             T_WC1=self.camera_poses(1),
