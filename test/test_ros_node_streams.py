@@ -84,9 +84,11 @@ class Peer:
             pub.publish(msg)
 
     def close(self) -> None:
-        self.executor.shutdown()
+        # Bounded waits: an unbounded executor.shutdown() once hung the suite at 100 % CPU.
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(timeout=5.0)
         self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture

@@ -64,9 +64,11 @@ class Listener:
         self.thread.start()
 
     def close(self) -> None:
-        self.executor.shutdown()
+        # Bounded waits: an unbounded executor.shutdown() once hung the suite at 100 % CPU.
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(timeout=5.0)
         self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture
