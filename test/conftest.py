@@ -13,7 +13,11 @@ SHARED_DATA = REPO.parent / 'shared' / 'data'
 EUROC_MICRO = SHARED_DATA / 'euroc' / 'V1_01_easy_micro'
 GROUNDTRUTH = SHARED_DATA / 'euroc' / 'groundtruth'
 
-_domains = itertools.count(10 + (os.getpid() % 50) * 3)
+# ADF_VIO_TEST_DOMAIN_BASE gives concurrent pytest runs on one machine (several checkouts)
+# disjoint domain ranges; by default the range follows the process id.
+_domains = itertools.count(
+    int(os.environ.get('ADF_VIO_TEST_DOMAIN_BASE', 10 + (os.getpid() % 50) * 3))
+)
 
 
 @pytest.fixture

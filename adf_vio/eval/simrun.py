@@ -7,7 +7,7 @@ per landmark, so that a landmark stays tracked while it is visible), and fed to
 :meth:`~adf_vio.vio.estimator.Estimator.feed_features` after undistortion with the project's
 camera model. Benchmark (the three shared windows, 60 s, both predictions)::
 
-    python -m adf_vio.vio.simrun --duration 60
+    python -m adf_vio.eval.simrun --duration 60
 """
 
 from __future__ import annotations
