@@ -113,3 +113,59 @@ def test_the_eval_command_prints_what_the_evo_ape_command_computes(
         theirs = json.loads(zf.read('stats.json'))
     for key in STATS:
         assert ours[key] == pytest.approx(theirs[key], abs=TOL), key
+
+
+def with_repeated_stamps(traj: Trajectory, n: int, seed: int) -> Trajectory:
+    """``traj`` with ``n`` poses written twice, the second copy 1 cm away (a re-published
+    update, as some VIO outputs do)."""
+    idx = np.sort(np.random.default_rng(seed).choice(len(traj), n, replace=False))
+    rows = np.sort(np.concatenate([np.arange(len(traj)), idx]))
+    positions = traj.positions[rows].copy()
+    positions[np.flatnonzero(np.diff(rows) == 0) + 1] += 0.01
+    return Trajectory(traj.stamps_ns[rows], positions, traj.orientations_wxyz[rows])
+
+
+def test_an_estimate_with_repeated_stamps_is_scored_as_evo_ape_scores_it(
+    groundtruth_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    gt_path = groundtruth_dir / 'V1_02_medium.csv'
+    est_path = tmp_path / 'est.txt'
+    est = with_repeated_stamps(perturbed(load_trajectory(gt_path), seed=5), n=9, seed=3)
+    write_tum(est_path, est)
+    assert int(np.sum(np.diff(est.stamps_ns) == 0)) == 9
+    zip_path = tmp_path / 'evo.zip'
+    evo_bin = Path(sys.executable).with_name('evo_ape')
+    subprocess.run(
+        [
+            str(evo_bin),
+            'euroc',
+            str(gt_path),
+            str(est_path),
+            '-a',
+            '--save_results',
+            str(zip_path),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    with zipfile.ZipFile(zip_path) as zf:
+        theirs = json.loads(zf.read('stats.json'))
+        with zf.open('error_array.npy') as f:
+            evo_pairs = np.load(f).size
+    ours_json, dropped_json = tmp_path / 'ours.json', tmp_path / 'dropped.json'
+    base = ['eval', '--gt', str(gt_path), '--est', str(est_path), '--json']
+    assert main([*base, str(ours_json)]) == 0
+    printed = capsys.readouterr().out
+    assert main([*base, str(dropped_json), '--drop-repeated']) == 0
+    ours = json.loads(ours_json.read_text())
+    dropped = json.loads(dropped_json.read_text())
+    # evo keeps both rows of a repeated stamp: so does adf-vio eval, and it says so.
+    assert evo_pairs == ours['ate_m']['count'] == len(est)
+    assert ours['repeated_stamps'] == {'gt': 0, 'est': 9}
+    assert f'pairs      {evo_pairs} of {len(est)}' in printed
+    assert 'repeated   9 est poses repeat the previous stamp (kept, as evo_ape does)' in printed
+    for key in STATS:
+        assert ours['ate_m'][key] == pytest.approx(theirs[key], abs=TOL), key
+    # --drop-repeated: the old behaviour, 9 pairs fewer and a different RMSE.
+    assert dropped['ate_m']['count'] == evo_pairs - 9
+    assert abs(dropped['ate_m']['rmse'] - theirs['rmse']) > TOL

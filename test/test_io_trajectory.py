@@ -108,6 +108,29 @@ def test_malformed_tum_rows_are_skipped_counted_and_named(tmp_path: Path) -> Non
     assert f'{path}:3:' in defects.examples['malformed_row'][0]
 
 
+def test_repeated_stamps_are_kept_in_file_order_when_asked_and_out_of_order_still_skipped(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / 'repeats.txt'
+    path.write_text(
+        '1.0 0 0 0 0 0 0 1\n'
+        '2.0 1 0 0 0 0 0 1\n'
+        '2.0 2 0 0 0 0 0 1\n'  # the same stamp written twice (an update re-published)
+        '2.0 3 0 0 0 0 0 1\n'
+        '1.5 9 0 0 0 0 0 1\n'  # out of order: skipped in both modes
+        '3.0 4 0 0 0 0 0 1\n'
+    )
+    defects = DefectReport(str(path))
+    traj = read_trajectory(path, defects, keep_repeated=True)
+    assert traj.stamps_ns.tolist() == [k * 1_000_000_000 for k in (1, 2, 2, 2, 3)]
+    assert traj.positions[:, 0].tolist() == [0, 1, 2, 3, 4]
+    assert defects.counts == {'out_of_order_stamp': 1}
+    defects = DefectReport(str(path))
+    traj = read_trajectory(path, defects)  # the default of the io readers: strictly increasing
+    assert traj.positions[:, 0].tolist() == [0, 1, 4]
+    assert defects.counts == {'duplicate_stamp': 2, 'out_of_order_stamp': 1}
+
+
 def test_malformed_euroc_csv_rows_are_skipped_and_counted(tmp_path: Path) -> None:
     path = tmp_path / 'data.csv'
     path.write_text(

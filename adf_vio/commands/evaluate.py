@@ -2,7 +2,9 @@
 
 Reads TUM files, EuRoC state CSVs, ASL folders and pose topics of ROS 1 / ROS 2 bags; pairs
 poses by the nearest stamp within ``--max-diff-ms`` (evo's default method and tolerance);
-aligns by Umeyama SE(3) by default (``evo_ape -a``). The numbers equal ``evo_ape``'s.
+aligns by Umeyama SE(3) by default (``evo_ape -a``). The numbers equal ``evo_ape``'s, also
+on files that write a stamp twice: such repeated poses are kept and scored, as evo does, and
+their number is printed (``--drop-repeated`` skips them instead).
 """
 
 from __future__ import annotations
@@ -38,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--delta', type=int, default=1, help='RPE over this many associated poses (default 1)'
     )
+    parser.add_argument(
+        '--drop-repeated',
+        action='store_true',
+        help='skip poses that repeat the previous stamp (default: keep them, as evo_ape does)',
+    )
     parser.add_argument('--json', metavar='FILE', help='also write the results as JSON')
     parser.add_argument('--plot', metavar='PNG', help='plot the top view and the ATE over time')
 
@@ -49,15 +56,17 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from adf_vio.errors import ConfigError
-    from adf_vio.eval.load import load_trajectory
+    from adf_vio.eval.load import load_trajectory, repeated_stamps
     from adf_vio.eval.metrics import ate, rpe_synced
 
     log = logging.getLogger(__name__)
     if args.max_diff_ms < 0:
         msg = f'--max-diff-ms must be >= 0, got {args.max_diff_ms}'
         raise ConfigError(msg)
-    gt = load_trajectory(args.gt, args.gt_topic)
-    est = load_trajectory(args.est, args.est_topic)
+    keep = not args.drop_repeated
+    gt = load_trajectory(args.gt, args.gt_topic, keep_repeated=keep)
+    est = load_trajectory(args.est, args.est_topic, keep_repeated=keep)
+    repeats = {'gt': repeated_stamps(gt), 'est': repeated_stamps(est)}
     log.info(
         'ground truth %s: %d poses; estimate %s: %d poses', args.gt, len(gt), args.est, len(est)
     )
@@ -66,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
     a = result.alignment
     n_max = min(len(gt), len(est))
     print(f'pairs      {result.stats.count} of {n_max} (max diff {args.max_diff_ms:g} ms)')
+    for name, n in repeats.items():
+        if n:
+            print(f'repeated   {n} {name} poses repeat the previous stamp (kept, as evo_ape does)')
     print(f'alignment  {args.align}' + (f' (scale {a.scale:.6f})' if args.align == 'sim3' else ''))
     print('ATE [m]')
     for name in ('rmse', 'mean', 'median', 'std', 'min', 'max'):
@@ -81,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
             'est': str(args.est),
             'align': args.align,
             'alignment_sim3': a.matrix.tolist(),
+            'repeated_stamps': repeats,
             'ate_m': result.stats.as_dict(),
             'rpe_delta_frames': args.delta,
             'rpe_translation_m': rel.translation.as_dict(),

@@ -5,6 +5,10 @@ Files and ASL folders go through :func:`adf_vio.io.trajectory.read_trajectory`. 
 read with rosbags' ``AnyReader``; the topic holds ``nav_msgs/msg/Odometry``,
 ``geometry_msgs/msg/PoseStamped`` or ``geometry_msgs/msg/PoseWithCovarianceStamped``
 messages, stamped by their header. A bag with exactly one such topic needs no topic name.
+
+Poses that repeat the previous stamp are kept by default, as ``evo_ape`` keeps them (each is
+associated and scored); :func:`repeated_stamps` counts them. ``keep_repeated=False`` skips
+and counts them instead.
 """
 
 from __future__ import annotations
@@ -38,8 +42,16 @@ def is_bag(path: Path) -> bool:
     return path.is_dir() and (path / 'metadata.yaml').is_file()
 
 
+def repeated_stamps(trajectory: Trajectory) -> int:
+    """The number of poses whose stamp equals the previous pose's."""
+    return int(np.count_nonzero(np.diff(trajectory.stamps_ns) == 0))
+
+
 def read_bag_trajectory(
-    path: str | Path, topic: str | None = None, defects: DefectReport | None = None
+    path: str | Path,
+    topic: str | None = None,
+    defects: DefectReport | None = None,
+    keep_repeated: bool = True,
 ) -> Trajectory:
     """Read the poses of one topic of a ROS 1 or ROS 2 bag.
 
@@ -47,9 +59,11 @@ def read_bag_trajectory(
         path: The bag (``.bag`` file, ROS 2 folder, or its ``.db3`` / ``.mcap`` file).
         topic: The topic; None picks the bag's only pose topic (see :data:`POSE_MSGTYPES`).
         defects: Report to count skipped messages in (a new one when None).
+        keep_repeated: Keep messages repeating the previous header stamp (evo does) instead
+            of skipping and counting them.
 
     Returns:
-        The trajectory, in header stamp order (no velocities).
+        The trajectory, in header stamp order (bag order among equal stamps; no velocities).
 
     Raises:
         DataError: The bag cannot be read, the topic is missing or has another type, or it
@@ -100,19 +114,23 @@ def read_bag_trajectory(
     except Exception as err:  # rosbags' reader errors share no base
         msg = f'{p}: cannot read the bag ({type(err).__name__}: {err})'
         raise DataError(msg) from None
-    return _to_trajectory(p, topic, rows, defects)
+    return _to_trajectory(p, topic, rows, defects, keep_repeated)
 
 
 def _to_trajectory(
-    path: Path, topic: str, rows: list[tuple[int, list[float]]], defects: DefectReport
+    path: Path,
+    topic: str,
+    rows: list[tuple[int, list[float]]],
+    defects: DefectReport,
+    keep_repeated: bool,
 ) -> Trajectory:
-    rows.sort(key=lambda r: r[0])
+    rows.sort(key=lambda r: r[0])  # stable: equal stamps stay in bag order
     kept: list[tuple[int, list[float]]] = []
     for stamp, vals in rows:
         arr = np.asarray(vals)
         if not np.all(np.isfinite(arr)) or np.linalg.norm(arr[3:]) < 1e-6:
             defects.add('bad_pose', f'{topic}: non-finite pose or zero quaternion skipped')
-        elif kept and stamp == kept[-1][0]:
+        elif kept and stamp == kept[-1][0] and not keep_repeated:
             defects.add('duplicate_stamp', f'{topic}: second message at {stamp} ns skipped')
         else:
             kept.append((stamp, vals))
@@ -130,12 +148,16 @@ def _to_trajectory(
     )
 
 
-def load_trajectory(path: str | Path, topic: str | None = None) -> Trajectory:
+def load_trajectory(
+    path: str | Path, topic: str | None = None, keep_repeated: bool = True
+) -> Trajectory:
     """Load a trajectory from a TUM file, a EuRoC CSV, an ASL folder or a bag topic.
 
     Args:
         path: The file, folder or bag.
         topic: For bags, the pose topic (None: the only one); must be None for files.
+        keep_repeated: Keep poses repeating the previous stamp, as evo does (default); False
+            skips and counts them.
 
     Returns:
         The trajectory.
@@ -150,8 +172,8 @@ def load_trajectory(path: str | Path, topic: str | None = None) -> Trajectory:
         msg = f'{p}: no such file or folder'
         raise DataError(msg)
     if is_bag(p):
-        return read_bag_trajectory(p, topic)
+        return read_bag_trajectory(p, topic, keep_repeated=keep_repeated)
     if topic is not None:
         msg = f'{p}: a topic ({topic}) was given but this is not a bag'
         raise DataError(msg)
-    return read_trajectory(p)
+    return read_trajectory(p, keep_repeated=keep_repeated)

@@ -5,8 +5,10 @@
 - TUM (evo): ``t[s] x y z qx qy qz qw``, space separated, ``#`` comments; quaternion xyzw
   on disk, wxyz in :class:`~adf_vio.io.types.Trajectory`.
 
-Malformed rows and non-increasing stamps are skipped, counted in a
+Malformed rows and decreasing stamps are skipped, counted in a
 :class:`~adf_vio.io.defects.DefectReport` and logged; a file with no valid row is an error.
+A row repeating the previous row's stamp is skipped and counted too, unless the caller keeps
+repeats (``keep_repeated=True``, as evo does: ``adf-vio eval`` reads estimates that way).
 """
 
 from __future__ import annotations
@@ -74,10 +76,13 @@ def _build(
     quat_xyzw: bool,
     with_velocity: bool,
     defects: DefectReport,
+    *,
+    keep_repeated: bool,
 ) -> Trajectory:
     kept: list[tuple[int, list[float]]] = []
     for stamp, vals in rows:
-        if kept and stamp <= kept[-1][0]:
+        repeated = bool(kept) and stamp == kept[-1][0]
+        if kept and stamp <= kept[-1][0] and not (repeated and keep_repeated):
             kind = 'duplicate_stamp' if stamp == kept[-1][0] else 'out_of_order_stamp'
             defects.add(kind, f'{path}: stamp {stamp} not after {kept[-1][0]}; row skipped')
             continue
@@ -150,12 +155,16 @@ def _parse_tum_row(text: str) -> tuple[int, list[float]]:
     return seconds_to_ns(fields[0]), [float(f) for f in fields[1:8]]
 
 
-def read_euroc_state_csv(path: str | Path, defects: DefectReport | None = None) -> Trajectory:
+def read_euroc_state_csv(
+    path: str | Path, defects: DefectReport | None = None, keep_repeated: bool = False
+) -> Trajectory:
     """Read a EuRoC state CSV (``state_groundtruth_estimate0/data.csv`` layout).
 
     Args:
         path: The CSV: ``t[ns], p xyz, q wxyz[, v xyz[, b_w xyz, b_a xyz]]``.
         defects: Report to count skipped rows in (a new one when None).
+        keep_repeated: Keep rows repeating the previous stamp (evo does) instead of skipping
+            and counting them.
 
     Returns:
         The trajectory (velocities when every row has them).
@@ -167,15 +176,19 @@ def read_euroc_state_csv(path: str | Path, defects: DefectReport | None = None) 
     defects = defects if defects is not None else DefectReport(str(path))
     rows = _read_rows(path, defects, _parse_euroc_row)
     with_velocity = all(len(vals) >= 10 for _, vals in rows)
-    return _build(path, rows, quat_xyzw=False, with_velocity=with_velocity, defects=defects)
+    return _build(path, rows, False, with_velocity, defects, keep_repeated=keep_repeated)
 
 
-def read_tum(path: str | Path, defects: DefectReport | None = None) -> Trajectory:
+def read_tum(
+    path: str | Path, defects: DefectReport | None = None, keep_repeated: bool = False
+) -> Trajectory:
     """Read a TUM trajectory file (``t[s] x y z qx qy qz qw``, as written by evo).
 
     Args:
         path: The text file; ``#`` lines are comments, commas are accepted as separators.
         defects: Report to count skipped rows in (a new one when None).
+        keep_repeated: Keep rows repeating the previous stamp (evo does) instead of skipping
+            and counting them.
 
     Returns:
         The trajectory (no velocities).
@@ -186,16 +199,20 @@ def read_tum(path: str | Path, defects: DefectReport | None = None) -> Trajector
     path = Path(path)
     defects = defects if defects is not None else DefectReport(str(path))
     rows = _read_rows(path, defects, _parse_tum_row)
-    return _build(path, rows, quat_xyzw=True, with_velocity=False, defects=defects)
+    return _build(path, rows, True, False, defects, keep_repeated=keep_repeated)
 
 
-def read_trajectory(path: str | Path, defects: DefectReport | None = None) -> Trajectory:
+def read_trajectory(
+    path: str | Path, defects: DefectReport | None = None, keep_repeated: bool = False
+) -> Trajectory:
     """Read a TUM file or a EuRoC state CSV, chosen by content (commas and ns stamps).
 
     Args:
         path: ``.txt``/``.tum`` TUM file or EuRoC ``.csv``; an ASL folder (``mav0`` or its
             parent) reads ``state_groundtruth_estimate0/data.csv``.
         defects: Report to count skipped rows in (a new one when None).
+        keep_repeated: Keep rows repeating the previous stamp (evo does) instead of skipping
+            and counting them.
 
     Returns:
         The trajectory.
@@ -208,7 +225,7 @@ def read_trajectory(path: str | Path, defects: DefectReport | None = None) -> Tr
         for cand in (p / 'mav0', p):
             csv = cand / 'state_groundtruth_estimate0' / 'data.csv'
             if csv.is_file():
-                return read_euroc_state_csv(csv, defects)
+                return read_euroc_state_csv(csv, defects, keep_repeated)
         msg = f'{p}: folder has no state_groundtruth_estimate0/data.csv'
         raise DataError(msg)
     for line in _read_lines(p):
@@ -216,9 +233,9 @@ def read_trajectory(path: str | Path, defects: DefectReport | None = None) -> Tr
         if text and not text.startswith('#'):
             first = text.split(',')[0].strip()
             if ',' in text and first.isdigit() and len(first) > 12:
-                return read_euroc_state_csv(p, defects)
+                return read_euroc_state_csv(p, defects, keep_repeated)
             break
-    return read_tum(p, defects)
+    return read_tum(p, defects, keep_repeated)
 
 
 def write_tum(path: str | Path, trajectory: Trajectory) -> None:

@@ -109,7 +109,8 @@ class Trajectory:
     """A time-stamped trajectory of body poses in the world frame.
 
     Attributes:
-        stamps_ns: shape (N,), int64 [ns], strictly increasing.
+        stamps_ns: shape (N,), int64 [ns], strictly increasing (non-decreasing where a
+            reader was asked to keep repeated stamps, as evo keeps them).
         positions: p_BinW, shape (N, 3) [m].
         orientations_wxyz: q_BtoW, shape (N, 4), unit quaternions w, x, y, z.
         velocities: v_BinW, shape (N, 3) [m/s], or None when unknown.
