@@ -1,6 +1,6 @@
 """Benchmark of the visual front end: ``python -m adf_vio.eval.frontend_bench SOURCE``.
 
-SOURCE is anything :func:`adf_vio.io.dataset.open_dataset` reads (an ASL folder, a ROS 1/2
+SOURCE is anything :func:`adf_vio.io.source.open_dataset` reads (an ASL folder, a ROS 1/2
 bag), or ``sim:SECONDS`` for the procedural synthetic flight (rendered before timing). The
 images are decoded before the timed loop; the front end's own ``time_ms`` (wall clock) and
 the process CPU time per frame are reported, with the track counts.
@@ -27,7 +27,7 @@ def _load(source: str, max_frames: int) -> tuple[Calibration, list[StereoFrame]]
         seq = make_sequence(None, duration=float(source[4:]), seed=3)
         n = min(max_frames, seq.frame_stamps_ns.shape[0])
         return seq.calibration, [seq.render_frame(j) for j in range(n)]
-    from adf_vio.io.dataset import open_dataset
+    from adf_vio.io.source import open_dataset
 
     dataset = open_dataset(source)
     frames = []

@@ -37,9 +37,9 @@ from adf_vio.io.dataset import (
     Counts,
     Dataset,
     StereoPairer,
-    open_dataset,
 )
 from adf_vio.io.defects import DefectReport
+from adf_vio.io.source import open_dataset
 from adf_vio.io.trajectory import (
     read_euroc_state_csv,
     read_trajectory,

@@ -1,10 +1,12 @@
 """The merged, time-ordered stream of IMU samples and stereo frames, from any source.
 
-:func:`open_dataset` accepts an EuRoC ASL folder (the folder holding ``mav0/``, or ``mav0``
-itself), a ROS 2 bag folder (sqlite3 or mcap storage) or a ROS 1 ``.bag`` file and returns a
-:class:`Dataset`. Its :meth:`Dataset.stream` yields :class:`~adf_vio.io.types.ImuSample` and
-:class:`~adf_vio.io.types.StereoFrame` in stamp order (at equal stamps the IMU sample comes
-first, so the IMU data up to a frame is always available when the frame arrives).
+:func:`adf_vio.io.source.open_dataset` accepts an EuRoC ASL folder (the folder holding
+``mav0/``, or ``mav0`` itself), a ROS 2 bag folder (sqlite3 or mcap storage) or a ROS 1
+``.bag`` file and returns a :class:`Dataset` (defined here; the ASL and bag readers
+implement it, so this module imports neither). Its :meth:`Dataset.stream` yields
+:class:`~adf_vio.io.types.ImuSample` and :class:`~adf_vio.io.types.StereoFrame` in stamp
+order (at equal stamps the IMU sample comes first, so the IMU data up to a frame is always
+available when the frame arrives).
 
 Partial defects (missing images, malformed rows, unpaired frames, duplicate or out-of-order
 stamps, undecodable messages) are skipped, counted in :attr:`Dataset.defects` and logged as
@@ -126,7 +128,7 @@ class Dataset(ABC):
     """A stereo-inertial sequence: calibration, ground truth and the merged stream.
 
     Attributes:
-        path: The dataset path as given to :func:`open_dataset`.
+        path: The dataset path as given to :func:`~adf_vio.io.source.open_dataset`.
         name: A short name (the folder or bag name without ``mav0``).
         calibration: Stereo + IMU calibration.
         defects: Defects found so far (at open, plus those of the latest :meth:`stream`).
@@ -237,92 +239,3 @@ def resolve_calibration(
         default_calibration_path(),
     )
     return default_calibration()
-
-
-def _describe_folder(path: Path) -> str:
-    names = sorted(p.name + ('/' if p.is_dir() else '') for p in path.iterdir())
-    return ', '.join(names[:8]) + (', ...' if len(names) > 8 else '')
-
-
-def open_dataset(
-    path: str | Path,
-    *,
-    imu_topic: str = DEFAULT_IMU_TOPIC,
-    left_topic: str = DEFAULT_LEFT_TOPIC,
-    right_topic: str = DEFAULT_RIGHT_TOPIC,
-    groundtruth_topic: str = DEFAULT_GROUNDTRUTH_TOPIC,
-    calibration: Calibration | str | Path | None = None,
-    pair_tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS,
-) -> Dataset:
-    """Open an ASL folder, a ROS 2 bag folder (sqlite3 or mcap) or a ROS 1 ``.bag``.
-
-    Args:
-        path: The dataset: a folder holding ``mav0/`` (or ``mav0`` itself), a ROS 2 bag
-            folder (with ``metadata.yaml``), or a ROS 1 ``.bag`` file.
-        imu_topic: Bags: the sensor_msgs/Imu topic.
-        left_topic: Bags: the cam0 sensor_msgs/Image topic.
-        right_topic: Bags: the cam1 sensor_msgs/Image topic.
-        groundtruth_topic: Bags: the optional nav_msgs/Odometry ground-truth topic.
-        calibration: A :class:`Calibration` or a calibration YAML / sensor.yaml folder. When
-            None: ASL reads its own sensor.yaml files; a bag looks for ``calibration.yaml``
-            or sensor.yaml folders in the bag folder and next to it, else uses the packaged
-            EuRoC calibration (with a warning).
-        pair_tolerance_ns: Largest left/right stamp difference of a stereo pair [ns].
-
-    Returns:
-        The opened :class:`Dataset` (its index read and checked, no image decoded yet).
-
-    Raises:
-        DataError: The path is missing, empty or not a dataset, a bag is corrupt or lacks the
-            topics, or a required file is missing or invalid.
-    """
-    from adf_vio.io.asl import AslDataset, find_mav0
-    from adf_vio.io.bag import BagDataset
-
-    p = Path(path)
-    if not p.exists():
-        msg = f'{p}: no such file or folder'
-        raise DataError(msg)
-    if pair_tolerance_ns < 0:
-        msg = f'{p}: pair_tolerance_ns must be >= 0, got {pair_tolerance_ns}'
-        raise DataError(msg)
-    topics = {'imu_topic': imu_topic, 'left_topic': left_topic, 'right_topic': right_topic}
-    if p.is_file():
-        if p.suffix in ('.db3', '.mcap') and (p.parent / 'metadata.yaml').is_file():
-            p = p.parent
-        elif p.suffix == '.bag':
-            return BagDataset(
-                p,
-                **topics,
-                groundtruth_topic=groundtruth_topic,
-                calibration=calibration,
-                pair_tolerance_ns=pair_tolerance_ns,
-            )
-        else:
-            msg = (
-                f'{p}: not a dataset (expected an ASL folder, a ROS 2 bag folder or a ROS 1 '
-                '.bag file)'
-            )
-            raise DataError(msg)
-    if not any(p.iterdir()):
-        msg = f'{p}: empty folder (expected an ASL folder with mav0/ or a ROS 2 bag)'
-        raise DataError(msg)
-    mav0 = find_mav0(p)
-    if mav0 is not None:
-        return AslDataset(mav0, calibration=calibration, pair_tolerance_ns=pair_tolerance_ns)
-    if (p / 'metadata.yaml').is_file():
-        return BagDataset(
-            p,
-            **topics,
-            groundtruth_topic=groundtruth_topic,
-            calibration=calibration,
-            pair_tolerance_ns=pair_tolerance_ns,
-        )
-    if any(x.suffix in ('.db3', '.mcap') for x in p.iterdir()):
-        msg = f'{p}: ROS 2 bag folder without metadata.yaml (truncated or incomplete recording)'
-        raise DataError(msg)
-    msg = (
-        f'{p}: not an ASL folder (no mav0/) nor a ROS 2 bag (no metadata.yaml); '
-        f'it holds: {_describe_folder(p)}'
-    )
-    raise DataError(msg)

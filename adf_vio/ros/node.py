@@ -317,9 +317,11 @@ class VioNode(Node):
 
         from adf_vio.errors import DataError
         from adf_vio.io.calibration import load_calibration_yaml
-        from adf_vio.ros.params import nested
 
-        data = nested({k.removeprefix('calib.'): v for k, v in values.items()})
+        data: dict[str, dict[str, Any]] = {}  # 'calib.cam0.width' -> data['cam0']['width']
+        for name, value in values.items():
+            section, key = name.removeprefix('calib.').split('.')
+            data.setdefault(section, {})[key] = value
         for section in data.values():
             for key, value in section.items():
                 if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
