@@ -5,6 +5,7 @@ The test process publishes IMU and images itself; the node runs as ``adf-vio nod
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import signal
@@ -167,7 +168,9 @@ def test_bad_encodings_sizes_and_missing_publishers_are_logged_clearly(
     assert text.count('/cam0/image_raw: image size 10x10') == 1
     assert '"bad_encoding": 10' in text
     assert '"bad_size": 10' in text
-    assert 'tf2_msgs is not importable (it has no PyPI wheel): not publishing /tf' in text
+    # Without tf2_msgs (not built by scripts/build-ros-interfaces) one warning says so.
+    warned = 'tf2_msgs is not importable (it has no PyPI wheel): not publishing /tf' in text
+    assert warned == (importlib.util.find_spec('tf2_msgs') is None)
     assert 'Traceback' not in text
 
 

@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})', text)
     node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
+    statuses = [s for s in statuses if 'event' not in s]  # frames only
     process = [float(s['process_ms']) for s in statuses]
     cpu = [float(s['process_cpu_ms']) for s in statuses]
     waits = [

@@ -117,6 +117,21 @@ def _coerce(value: Any, default: Any) -> Any:
     return value
 
 
+def same_value(value: Any, default: Any) -> bool:
+    """Whether a parameter value equals its default; sequences compare by their items.
+
+    rclpy gives list (and array) parameters as lists, the defaults are tuples:
+    ``[0.6, 1.2, 6.0]`` equals ``(0.6, 1.2, 6.0)``.
+    """
+    if isinstance(value, (str, bytes)) or isinstance(default, (str, bytes)):
+        return bool(value == default)
+    if hasattr(value, '__len__') and hasattr(default, '__len__'):
+        return len(value) == len(default) and all(
+            same_value(a, b) for a, b in zip(value, default, strict=True)
+        )
+    return bool(value == default)
+
+
 def _topic_type(msg_type: Any) -> str:
     mod = msg_type.__module__.split('.')[0]
     return f'{mod}/msg/{msg_type.__name__}'
@@ -185,6 +200,7 @@ class VioNode(Node):
         self._reset_requested: str | None = None
         self._warned: set[str] = set()
         self._last_rx: dict[str, float] = {}
+        self._stopped: set[str] = set()  # streams reported stopped (quiet until they return)
         self._started = time.monotonic()
         self._arrival: dict[int, float] = {}
         self._last_gyro: np.ndarray | None = None
@@ -256,7 +272,7 @@ class VioNode(Node):
             self.declare_parameter(key, default, _DYNAMIC)
             value = _coerce(self.get_parameter(key).value, default)
             values[key] = value
-            if value != default:
+            if not same_value(value, default):
                 log.info(f'parameter {key} = {value!r} (override; default {default!r})')
             else:
                 log.info(f'parameter {key} = {value!r}')
@@ -413,7 +429,7 @@ class VioNode(Node):
             self.drops[f'dds_lost_{key}'] += n
 
     def _on_imu(self, msg: Imu) -> None:
-        self._last_rx['imu'] = time.monotonic()
+        self._received('imu', time.monotonic())
         self.counts['imu_in'] += 1
         try:
             sample = convert.imu_to_sample(msg)
@@ -428,7 +444,7 @@ class VioNode(Node):
 
     def _on_image(self, key: str, msg: Image) -> None:
         now = time.monotonic()
-        self._last_rx[key] = now
+        self._received(key, now)
         self.counts[f'{key}_in'] += 1
         topic = self.topics[key][0]
         try:
@@ -642,8 +658,42 @@ class VioNode(Node):
             'drops': drops,
             'dropped_total': int(sum(drops.values())),
             'pending': {'imu': pending_imu, 'frames': pending_frames},
+            'streams': self._streams(),
         }
         self.status_pub.publish(String(data=json.dumps(status)))
+
+    def _streams(self) -> dict[str, str]:
+        """Topic -> ``waiting`` (nothing yet), ``receiving`` or ``stopped``."""
+        return {
+            topic: 'stopped'
+            if key in self._stopped
+            else ('receiving' if key in self._last_rx else 'waiting')
+            for key, (topic, _) in self.topics.items()
+        }
+
+    def _publish_streams_event(self, event: str, keys: list[str]) -> None:
+        """A vio/status message for a stream that stopped or came back (``stamp_ns`` null)."""
+        with self.lock:
+            counts, drops = dict(self.counts), dict(self.drops)
+        status = {
+            'stamp_ns': None,
+            'event': event,
+            'topics': [self.topics[k][0] for k in keys],
+            'streams': self._streams(),
+            'counts': counts,
+            'drops': drops,
+            'dropped_total': int(sum(drops.values())),
+        }
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+    def _received(self, key: str, now: float) -> None:
+        """Note a message on a stream; a stream reported stopped is announced back once."""
+        if key in self._stopped:
+            gap = now - self._last_rx.get(key, now)
+            self._stopped.discard(key)
+            self.get_logger().info(f'{self.topics[key][0]}: messages again after {gap:.1f} s')
+            self._publish_streams_event('streams_resumed', [key])
+        self._last_rx[key] = now
 
     # -------------------------------------------------------------------- diagnostics
     def _warn_once(self, key: str, text: str, error: bool = False) -> None:
@@ -675,11 +725,21 @@ class VioNode(Node):
                     f'nothing received on {topic} ({_topic_type(msg_type)}, subscribed {qos}) '
                     f'after {now - self._started:.0f} s; {publishers_description(self, topic)}'
                 )
-        for key, t in self._last_rx.items():
-            if now - t > wait:
-                topic = self.topics[key][0]
-                extra = ' (propagating on IMU only)' if key != 'imu' else ''
-                log.warning(f'no message on {topic} for {now - t:.1f} s{extra}')
+        stopped = [
+            k for k, t in self._last_rx.items() if now - t > wait and k not in self._stopped
+        ]
+        if stopped:
+            # Said once; quiet until the stream returns (vio/status keeps the state).
+            self._stopped.update(stopped)
+            gap = min(now - self._last_rx[k] for k in stopped)
+            topics = ', '.join(self.topics[k][0] for k in stopped)
+            imu_only = 'imu' not in self._stopped and any(k != 'imu' for k in stopped)
+            extra = ' (propagating on IMU only)' if imu_only else ''
+            log.warning(
+                f'no message on {topics} for {gap:.1f} s{extra}: stream(s) stopped; '
+                'quiet until they return (vio/status "streams" has the state)'
+            )
+            self._publish_streams_event('streams_stopped', stopped)
         with self.lock:
             drops = {k: v for k, v in self.drops.items() if v}
         if drops and drops != getattr(self, '_last_drops', None):

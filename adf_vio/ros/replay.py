@@ -158,7 +158,10 @@ class Replayer:
 
     def _on_status(self, msg: Any) -> None:
         try:
-            self.acks.add(int(json.loads(msg.data)['stamp_ns']))
+            status = json.loads(msg.data)
+            if 'event' in status:  # a stream stopped or came back: not a frame
+                return
+            self.acks.add(int(status['stamp_ns']))
         except (ValueError, KeyError, TypeError):
             self.counts['bad_status'] += 1
 
