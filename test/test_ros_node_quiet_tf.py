@@ -62,7 +62,8 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
         peer.wait_matched()
         stamp = _send(peer, T0, 60)
         assert _wait(lambda: any('event' not in s for s in peer.status))
-        assert node.wait_for('stream(s) stopped')
+        assert _wait(lambda: any(set(s['streams'].values()) == {'stopped'} for s in peer.status))
+        quiet_from = len(node.text())
         time.sleep(2.5)  # five diagnosis periods of silence
         stopped_text = node.text()
         stamp = _send(peer, stamp, 30)
@@ -72,10 +73,12 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
         code = node.stop()
     text = node.text()
     assert code == 0, text
-    # Said once for all three streams, then nothing until they came back.
-    assert stopped_text.count('stream(s) stopped') == 1, stopped_text
-    assert 'no message on /imu0, /cam0/image_raw, /cam1/image_raw for' in stopped_text
-    assert stopped_text.count('no message on') == 1
+    # Said once per stream (one line for those that stopped together), then nothing until
+    # they came back.
+    lines = [x for x in stopped_text.splitlines() if 'stream(s) stopped' in x]
+    for topic in ('/imu0', '/cam0/image_raw', '/cam1/image_raw'):
+        assert sum(topic + ',' in x or topic + ' for' in x for x in lines) == 1, lines
+    assert 'no message on' not in stopped_text[quiet_from:]
     assert 'messages again' not in stopped_text
     for topic in ('/imu0', '/cam0/image_raw', '/cam1/image_raw'):
         assert f'{topic}: messages again after' in text
