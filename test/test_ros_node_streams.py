@@ -185,12 +185,15 @@ def test_a_best_effort_camera_is_accepted_and_a_missing_stream_named(
             assert node.wait_for('/cam0/image_raw: a best-effort publisher appeared')
             assert node.wait_for('re-subscribing best effort')
             assert node.wait_for('/imu0: a best-effort publisher appeared')
-            for k in range(40):  # IMU only: the camera stays silent after one frame
+            for k in range(500):  # IMU only: the camera stays silent after one frame
                 peer.send_imu(T0 + k * 5 * MS)
                 if k == 0:
                     peer.send_stereo(T0, _texture(0))
                 time.sleep(0.005)
-            assert node.wait_for('no message on /cam0/image_raw for')
+                if 'propagating on IMU only' in node.text():
+                    break
+            # Both cameras stopped together: one line, while the IMU still comes.
+            assert node.wait_for('no message on /cam0/image_raw, /cam1/image_raw for')
             assert node.wait_for('(propagating on IMU only)')
         finally:
             peer.close()
