@@ -11,6 +11,12 @@ Writes into ``--out DIR``:
 - ``DIR/truth.npz``: the true scene (room, boxes), camera poses per frame and IMU biases.
 
 ``<name>`` is the trajectory file's stem, or ``procedural`` for the built-in flight.
+
+With ``--imu IMU_CSV`` (a recorded IMU of the trajectory's flight, e.g. EuRoC's
+``imu0/data.csv``) the sequence is semi-real: the recorded samples are written as they are,
+the stereo frames are rendered along the trajectory at every 10th IMU stamp, in the IMU frame
+(the rotation and time offset between the trajectory's body and the IMU are estimated from the
+gyro first, and printed).
 """
 
 from __future__ import annotations
@@ -27,6 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--trajectory',
         help='ground-truth trajectory to follow (TUM .txt or EuRoC state .csv); '
         'default: a built-in procedural drone flight',
+    )
+    parser.add_argument(
+        '--imu',
+        metavar='IMU_CSV',
+        help="a recorded IMU of the trajectory's flight (EuRoC imu0/data.csv or an ASL folder): "
+        'semi-real sequence with these samples as they are (needs --trajectory)',
     )
     parser.add_argument(
         '--start', type=float, default=0.0, help="window start after the trajectory's start [s]"
@@ -76,6 +88,11 @@ def run(args: argparse.Namespace) -> int:
     if args.exposure >= 1.0:
         msg = f'--exposure must be below 1 (got {args.exposure:g})'
         raise ConfigError(msg)
+    if args.imu is not None and args.trajectory is None:
+        msg = '--imu needs --trajectory (the ground truth of the same flight)'
+        raise ConfigError(msg)
+    if args.imu is not None and args.no_imu_noise:
+        log.warning('--no-imu-noise is ignored with --imu: the recorded samples are kept as is')
     if args.trajectory is None and args.start != 0.0:
         log.warning('--start %g is ignored: the procedural flight starts at 0', args.start)
     calibration = load_calibration(args.calibration) if args.calibration else None
@@ -88,7 +105,10 @@ def run(args: argparse.Namespace) -> int:
         calibration=calibration,
         imu_noise=not args.no_imu_noise,
         photometric=Photometric(noise=args.noise, exposure=args.exposure, blur=args.blur),
+        imu=args.imu,
     )
+    if seq.alignment is not None:
+        print(seq.alignment.summary(), flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     bag_path: Path | None = None

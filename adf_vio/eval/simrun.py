@@ -8,6 +8,15 @@ per landmark, so that a landmark stays tracked while it is visible), and fed to
 camera model. Benchmark (the three shared windows, 60 s, both predictions)::
 
     python -m adf_vio.eval.simrun --duration 60
+
+**Semi-real mode** (the real EuRoC IMU, no rendering): with ``imu=`` (an ``imu0/data.csv``, an
+ASL folder or a :class:`~adf_vio.sim.realimu.RecordedImu`) the recorded samples drive the
+filter as they are and the landmarks are projected along the flight's ground truth in the IMU
+frame (:func:`adf_vio.sim.make_sequence` with ``imu=``), in a few seconds of CPU per minute of
+data. ``pixel_correlation`` gives the projections a KLT-like temporally correlated error.
+The semi-real windows of V1_01_easy::
+
+    python -m adf_vio.eval.simrun --semi-real --duration 60
 """
 
 from __future__ import annotations
@@ -27,6 +36,21 @@ Array = npt.NDArray[np.float64]
 
 #: The shared windows: trajectory file and start [s].
 WINDOWS = (('MH_01_easy.txt', 20.0), ('V1_02_medium.csv', 10.0), ('V2_01_easy.csv', 10.0))
+#: The semi-real windows of V1_01_easy (real IMU): start after the ground truth's first pose
+#: [s]; the first starts at rest before take-off, the second in flight.
+SEMI_REAL_STARTS = (0.0, 60.0)
+
+
+def shared_euroc_dir() -> Path:
+    """``../shared/data/euroc`` next to the repository (dev and CI machines)."""
+    return Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'euroc'
+
+
+def semi_real_files(euroc_dir: str | Path | None = None) -> tuple[Path, Path]:
+    """``(imu0/data.csv, groundtruth.txt)`` of the shared ``V1_01_easy_imu`` recording."""
+    root = Path(euroc_dir) if euroc_dir is not None else shared_euroc_dir()
+    base = root / 'V1_01_easy_imu'
+    return base / 'imu0' / 'data.csv', base / 'groundtruth.txt'
 
 
 @dataclass(frozen=True)
@@ -38,7 +62,18 @@ class _Feats:
 
 @dataclass
 class SimRun:
-    """Result of :func:`run_projections`."""
+    """Result of :func:`run_projections`.
+
+    Attributes:
+        outputs: The estimator's per-frame :class:`~adf_vio.vio.estimator.Output`.
+        estimator: The :class:`~adf_vio.vio.estimator.Estimator` after the run (``reset_count``).
+        ate_rmse: RMS ATE after SE(3) alignment [m].
+        nees_position: Mean position NEES (3 dof) in the filter's gauge (first pose aligned).
+        nees_orientation: Mean orientation NEES (3 dof), same gauge.
+        filter_cpu_s: CPU time of the estimator alone [s].
+        sequence: The simulated sequence (``sequence.alignment`` for a semi-real one).
+        estimate: The estimated trajectory (one pose per output).
+    """
 
     outputs: list[Any]
     estimator: Any
@@ -46,6 +81,8 @@ class SimRun:
     nees_position: float
     nees_orientation: float
     filter_cpu_s: float
+    sequence: Any = None
+    estimate: Any = None
 
 
 def run_projections(
@@ -57,8 +94,33 @@ def run_projections(
     seed: int = 1,
     max_features: int = 150,
     pixel_noise: float = 0.5,
+    pixel_correlation: float = 0.0,
+    imu: Any = None,
+    sequence: Any = None,
 ) -> SimRun:
-    """Simulate, run the estimator on the projections, evaluate (ATE; NEES at the first pose)."""
+    """Simulate, run the estimator on the projections, evaluate (ATE; NEES at the first pose).
+
+    Args:
+        trajectory_file: Ground truth to follow (TUM or EuRoC state CSV), or a Trajectory.
+        start: Window start after its first pose [s].
+        duration: Window length [s].
+        options: Estimator options.
+        seed: Seed of the simulator (IMU noise, scene), landmarks and pixel noise.
+        max_features: Landmarks fed per frame at most (a fixed priority per landmark).
+        pixel_noise: Pixel error std [px].
+        pixel_correlation: Lag-1 frame-to-frame correlation of each landmark's pixel error
+            (0: independent; a KLT front end: about 0.88).
+        imu: A recorded IMU (``imu0/data.csv``, ASL folder or
+            :class:`~adf_vio.sim.realimu.RecordedImu`) of the trajectory's flight: the
+            semi-real mode (the recorded samples as they are, projections along the
+            ground truth in the IMU frame). None: the synthetic IMU.
+        sequence: An already made :class:`~adf_vio.sim.SimSequence` (with ``render=False``)
+            to reuse instead of simulating (``trajectory_file``, ``start``, ``duration`` and
+            ``imu`` are then ignored).
+
+    Returns:
+        The :class:`SimRun`.
+    """
     from adf_vio.eval.align import Alignment
     from adf_vio.eval.metrics import ate, pose_nees
     from adf_vio.geometry.camera import PinholeRadtan
@@ -67,9 +129,17 @@ def run_projections(
     from adf_vio.vio.estimator import Estimator
     from adf_vio.vio.runner import first_pose_alignment
 
-    seq = make_sequence(trajectory_file, start=start, duration=duration, seed=seed, render=False)
+    seq = sequence
+    if seq is None:
+        seq = make_sequence(
+            trajectory_file, start=start, duration=duration, seed=seed, render=False, imu=imu
+        )
     n_landmarks = 1500
-    obs = seq.observations(seq.landmarks(n_landmarks, seed=seed), pixel_noise=pixel_noise)
+    obs = seq.observations(
+        seq.landmarks(n_landmarks, seed=seed),
+        pixel_noise=pixel_noise,
+        correlation=pixel_correlation,
+    )
     c0 = PinholeRadtan.from_calibration(seq.calibration.cam0)
     c1 = PinholeRadtan.from_calibration(seq.calibration.cam1)
     est = Estimator(options, seq.calibration, frontend=object())
@@ -106,35 +176,77 @@ def run_projections(
         sub.positions, r.ref.positions, sub.orientations_wxyz, r.ref.orientations_wxyz
     )
     n_p, n_o = pose_nees(r.ref, sub, C, Alignment(R, t, 1.0, 'se3'))
-    return SimRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean, cpu)
+    return SimRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean, cpu, seq, tr)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Benchmark: the three windows, ekf and ukf prediction; prints one line per run."""
+    """Benchmark: the windows, ekf and ukf prediction; prints one line per run."""
     import os
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=60.0)
     parser.add_argument('--groundtruth-dir', default=None)
     parser.add_argument('--update', default='ekf')
-    args = parser.parse_args(argv)
-    gt_dir = (
-        Path(args.groundtruth_dir)
-        if args.groundtruth_dir
-        else Path(__file__).resolve().parents[2].parent
-        / 'shared'
-        / 'data'
-        / 'euroc'
-        / 'groundtruth'
+    parser.add_argument('--predictions', nargs='+', default=['ekf', 'ukf'])
+    parser.add_argument(
+        '--semi-real',
+        action='store_true',
+        help='the V1_01_easy windows with the real IMU (../shared/data/euroc/V1_01_easy_imu)',
     )
+    parser.add_argument('--pixel-noise', type=float, default=0.5, help='[px]')
+    parser.add_argument(
+        '--pixel-correlation', type=float, default=0.0, help='lag-1 correlation of the errors'
+    )
+    parser.add_argument(
+        '--set',
+        nargs='*',
+        default=[],
+        metavar='KEY=VALUE',
+        help='options overrides, dotted keys (noise.noise_scale=4)',
+    )
+    args = parser.parse_args(argv)
+    import yaml
+
+    from adf_vio.vio.options import options_from_flat
+
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition('=')
+        overrides[key] = yaml.safe_load(value)
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
-    for name, start in WINDOWS:
-        for pred in ('ekf', 'ukf'):
-            r = run_projections(
-                gt_dir / name, start, args.duration, Options(prediction=pred, update=args.update)
+    runs: list[tuple[Path, float, Path | None]] = []
+    if args.semi_real:
+        imu_csv, gt_file = semi_real_files()
+        runs = [(gt_file, s, imu_csv) for s in SEMI_REAL_STARTS]
+    else:
+        gt_dir = (
+            Path(args.groundtruth_dir)
+            if args.groundtruth_dir
+            else shared_euroc_dir() / 'groundtruth'
+        )
+        runs = [(gt_dir / name, start, None) for name, start in WINDOWS]
+    for gt_file, start, imu in runs:
+        seq = None
+        for pred in args.predictions:
+            opts = options_from_flat(
+                {**overrides, 'prediction': pred, 'update': args.update}, Options()
             )
+            r = run_projections(
+                gt_file,
+                start,
+                args.duration,
+                opts,
+                imu=imu,
+                sequence=seq,
+                pixel_noise=args.pixel_noise,
+                pixel_correlation=args.pixel_correlation,
+            )
+            seq = r.sequence
+            if seq.alignment is not None and pred == args.predictions[0]:
+                print(seq.alignment.summary())
             print(
-                f'{name} from {start:g} s, {args.duration:g} s, prediction {pred}, update '
+                f'{gt_file.stem}{" (real IMU)" if imu else ""} from {start:g} s, '
+                f'{args.duration:g} s, prediction {pred}, update '
                 f'{args.update}: RMS ATE {r.ate_rmse:.4f} m, NEES position '
                 f'{r.nees_position:.2f} orientation {r.nees_orientation:.2f}, resets '
                 f'{r.estimator.reset_count}, filter CPU {r.filter_cpu_s:.1f} s',

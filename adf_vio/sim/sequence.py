@@ -16,6 +16,7 @@ import logging
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +27,7 @@ from adf_vio.io.types import Trajectory as TrajectoryT
 from adf_vio.sim.camera import T_WC, project_camera, world_to_camera
 from adf_vio.sim.imu import ImuData, synthesize_imu
 from adf_vio.sim.motion import SplineMotion, procedural_room_bounds
+from adf_vio.sim.realimu import REAL_KNOT_SPACING, ImuAlignment, RecordedImu
 from adf_vio.sim.render import Photometric, StereoRenderer, finish
 from adf_vio.sim.scene import Scene
 
@@ -74,6 +76,9 @@ class SimSequence:
         seed: The seed.
         render: Whether :meth:`stream` yields stereo frames.
         name: A short name (used for the bag folder).
+        truth: The ground truth to report instead of the motion's samples (a semi-real
+            sequence: the given trajectory in the IMU frame), or None.
+        alignment: A semi-real sequence's IMU against the given ground truth, or None.
     """
 
     motion: SplineMotion
@@ -87,6 +92,8 @@ class SimSequence:
     seed: int = 0
     render: bool = True
     name: str = 'sim'
+    truth: TrajectoryT | None = None
+    alignment: ImuAlignment | None = None
     _renderer: StereoRenderer | None = field(default=None, repr=False)
 
     @property
@@ -101,8 +108,16 @@ class SimSequence:
             self._renderer = StereoRenderer(self.scene, self.calibration)
         return self._renderer
 
+    @property
+    def semi_real(self) -> bool:
+        """True when the IMU is a recorded one (``make_sequence(imu=...)``)."""
+        return self.alignment is not None
+
     def groundtruth(self) -> TrajectoryT:
-        """Body poses and velocities at the IMU stamps (EuRoC's 200 Hz ground truth)."""
+        """Body poses and velocities at the IMU stamps (EuRoC's 200 Hz ground truth); for a
+        semi-real sequence the given trajectory over the window, in the IMU frame."""
+        if self.truth is not None:
+            return self.truth
         return dataclasses.replace(
             self.motion.trajectory(self.imu.t), stamps_ns=self.imu_stamps_ns
         )
@@ -218,6 +233,7 @@ class SimSequence:
         *,
         pixel_noise: float = 0.0,
         rng: np.random.Generator | None = None,
+        correlation: float = 0.0,
     ) -> list[FrameObservations]:
         """Stereo observations of known landmarks in every frame, without rendering.
 
@@ -225,18 +241,34 @@ class SimSequence:
             points_W: Landmarks, shape (L, 3) [m] (e.g. from :meth:`landmarks`).
             pixel_noise: Standard deviation of Gaussian noise added to the pixels [px].
             rng: Generator for the noise (default: seeded from the sequence seed).
+            correlation: Lag-1 correlation of each landmark's pixel error from frame to frame
+                (a stationary AR(1) per landmark, camera and axis, std ``pixel_noise``) [-];
+                0: independent errors. A KLT front end's errors have about 0.88.
 
         Returns:
             One entry per frame.
         """
+        if not 0.0 <= correlation < 1.0:
+            msg = f'observations: correlation must be in [0, 1), got {correlation:g}'
+            raise ValueError(msg)
         rng = np.random.default_rng([self.seed, 11]) if rng is None else rng
+        n = np.asarray(points_W).shape[0]
+        err = np.zeros((2, n, 2))
+        if pixel_noise > 0.0 and correlation > 0.0:
+            err = rng.normal(0.0, pixel_noise, size=(2, n, 2))
+        innov = pixel_noise * np.sqrt(1.0 - correlation**2)
         out = []
         for j in range(self.frame_stamps_ns.shape[0]):
             uvl, vl = self.project(points_W, j, 0)
             uvr, vr = self.project(points_W, j, 1)
             ids = np.flatnonzero(vl & vr)
             left, right = uvl[ids], uvr[ids]
-            if pixel_noise > 0.0:
+            if pixel_noise > 0.0 and correlation > 0.0:
+                if j > 0:
+                    err = correlation * err + rng.normal(0.0, innov, size=err.shape)
+                left = left + err[0, ids]
+                right = right + err[1, ids]
+            elif pixel_noise > 0.0:
                 left = left + rng.normal(0.0, pixel_noise, size=left.shape)
                 right = right + rng.normal(0.0, pixel_noise, size=right.shape)
             out.append(FrameObservations(j, int(self.frame_stamps_ns[j]), ids, left, right))
@@ -247,10 +279,19 @@ class SimSequence:
 
         Arrays: room_lo, room_hi, box_centers, box_half, box_yaw, seed (the :class:`Scene`);
         frame_stamps_ns (M,), T_WC0 and T_WC1 (M, 4, 4) camera-to-world poses;
-        imu_stamps_ns (N,), gyro_bias and accel_bias (N, 3).
+        imu_stamps_ns (N,), gyro_bias and accel_bias (N, 3) (semi-real: the estimated
+        constants); semi-real also imu_rotation_IB (3, 3) and imu_time_offset_s, the IMU
+        against the given ground truth.
         """
+        extra: dict[str, Any] = {}
+        if self.alignment is not None:
+            extra = {
+                'imu_rotation_IB': self.alignment.rotation_IB,
+                'imu_time_offset_s': np.array(self.alignment.time_offset_s),
+            }
         np.savez_compressed(
             path,
+            **extra,
             **self.scene.arrays(),
             frame_stamps_ns=self.frame_stamps_ns,
             T_WC0=self.camera_poses(0),
@@ -273,8 +314,20 @@ def make_sequence(
     photometric: Photometric | None = None,
     render: bool = True,
     name: str | None = None,
+    imu: RecordedImu | str | Path | None = None,
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
+
+    With ``imu`` (a recorded IMU of the trajectory's flight, e.g. EuRoC's ``imu0/data.csv``)
+    the sequence is semi-real: the recorded samples are kept as they are (stamps and values)
+    over the window, the frames are at every 10th of their stamps (as on EuRoC), the motion is
+    the trajectory fitted with 25 ms knots (:data:`~adf_vio.sim.realimu.REAL_KNOT_SPACING`)
+    after expressing it in the IMU frame and on the IMU clock
+    (:func:`~adf_vio.sim.realimu.estimate_alignment`, reported in ``alignment`` and logged),
+    and the ground truth is the given trajectory over the window in the IMU frame
+    (:func:`~adf_vio.sim.realimu.to_imu_frame`; velocities from the spline when the file has
+    none). The true biases are unknown then: ``imu``
+    holds the alignment's constant gyro bias and the window's mean accelerometer residual.
 
     Args:
         trajectory: A ground-truth trajectory (or a TUM / EuRoC state CSV file) to follow; None:
@@ -289,13 +342,17 @@ def make_sequence(
         photometric: Image noise, exposure changes, motion blur (default none).
         render: Whether :meth:`SimSequence.stream` includes rendered stereo frames.
         name: Short name; default the trajectory file's stem or ``procedural``.
+        imu: A recorded IMU (:class:`~adf_vio.sim.realimu.RecordedImu`, an ``imu0/data.csv``
+            or an ASL folder) to use instead of the synthetic one; needs ``trajectory``.
 
     Returns:
         The sequence.
 
     Raises:
-        DataError: the trajectory file is unreadable or the window lies outside it.
-        ConfigError: the calibration's IMU is not the body frame.
+        DataError: the trajectory file is unreadable or the window lies outside it (or, with
+            ``imu``, outside the recording).
+        ConfigError: the calibration's IMU is not the body frame, or ``imu`` without a
+            trajectory.
     """
     if calibration is None:
         from adf_vio.io.calibration import default_calibration
@@ -307,40 +364,56 @@ def make_sequence(
     if not np.allclose(calibration.imu.T_BS, np.eye(4)):
         msg = 'simulate: the IMU must be the body frame (imu0 T_BS = identity, as on EuRoC)'
         raise ConfigError(msg)
+    if imu is not None and trajectory is None:
+        msg = 'simulate: a recorded IMU (--imu) needs the trajectory of its flight (--trajectory)'
+        raise ConfigError(msg)
     room: tuple[FloatArray, FloatArray] | None = None
+    source = 'trajectory'
+    if isinstance(trajectory, (str, Path)):
+        from adf_vio.io.trajectory import read_trajectory
+
+        source = str(trajectory)
+        name = name or Path(trajectory).stem
+        trajectory = read_trajectory(trajectory)
+    imu_cal = calibration.imu
+    cam_dt_ns = round(1e9 / calibration.cam0.rate_hz)
+    truth: TrajectoryT | None = None
+    alignment: ImuAlignment | None = None
     if trajectory is None:
         motion = SplineMotion.procedural(duration, seed, t0_ns=PROCEDURAL_T0_NS)
         room = procedural_room_bounds()
         name = name or 'procedural'
-    else:
-        source = 'trajectory'
-        if isinstance(trajectory, (str, Path)):
-            from adf_vio.io.trajectory import read_trajectory
-
-            source = str(trajectory)
-            name = name or Path(trajectory).stem
-            trajectory = read_trajectory(trajectory)
+    elif imu is None:
         motion = SplineMotion.from_trajectory(trajectory, start, duration, source=source)
         name = name or 'sim'
-    imu_cal = calibration.imu
-    dt_ns = round(1e9 / imu_cal.rate_hz)
-    cam_dt_ns = round(1e9 / calibration.cam0.rate_hz)
-    n_imu = round(duration * 1e9 / dt_ns)
-    imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
-    n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
-    frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
-    rng = np.random.default_rng(seed)
-    bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
-    ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
-    imu = synthesize_imu(
-        motion,
-        np.asarray(imu_stamps * 1e-9, dtype=np.float64),
-        imu_cal,
-        rng,
-        noise=imu_noise,
-        gyro_bias0=bg0,
-        accel_bias0=ba0,
-    )
+    else:
+        motion, imu_data, imu_stamps_abs, truth, alignment = _semi_real(
+            trajectory, imu, start, duration, source
+        )
+        name = name or 'sim'
+    if alignment is None:
+        dt_ns = round(1e9 / imu_cal.rate_hz)
+        n_imu = round(duration * 1e9 / dt_ns)
+        imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
+        n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
+        frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
+        rng = np.random.default_rng(seed)
+        bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
+        ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
+        imu_data = synthesize_imu(
+            motion,
+            np.asarray(imu_stamps * 1e-9, dtype=np.float64),
+            imu_cal,
+            rng,
+            noise=imu_noise,
+            gyro_bias0=bg0,
+            accel_bias0=ba0,
+        )
+        imu_stamps_abs = motion.t0_ns + imu_stamps
+    else:
+        step = round(imu_cal.rate_hz / calibration.cam0.rate_hz)
+        frame_offsets = imu_stamps_abs[::step] - motion.t0_ns
+        n_imu, n_frames = imu_stamps_abs.shape[0], frame_offsets.shape[0]
     t_path = np.arange(-0.1, duration + 0.1, 0.01)
     body = motion.pose_matrix(t_path)
     path_pts = [body[:, :3, 3]]
@@ -348,11 +421,12 @@ def make_sequence(
         path_pts.append(T_WC(body, cam)[:, :3, 3])
     scene = Scene.around_path(np.concatenate(path_pts), seed, room=room)
     logger.info(
-        'simulated %s: %.1f s, %d IMU samples, %d stereo frames, %d boxes in a %.1f x %.1f x '
+        'simulated %s: %.1f s, %d IMU samples%s, %d stereo frames, %d boxes in a %.1f x %.1f x '
         '%.1f m room',
         name,
         duration,
         n_imu,
+        ' (recorded)' if alignment is not None else '',
         n_frames,
         scene.n_boxes,
         *(scene.room_hi - scene.room_lo),
@@ -361,12 +435,81 @@ def make_sequence(
         motion=motion,
         scene=scene,
         calibration=calibration,
-        imu=imu,
-        imu_stamps_ns=motion.t0_ns + imu_stamps,
+        imu=imu_data,
+        imu_stamps_ns=imu_stamps_abs,
         frame_times=np.asarray(frame_offsets * 1e-9, dtype=np.float64),
         frame_stamps_ns=motion.t0_ns + frame_offsets,
         photometric=photometric or Photometric(),
         seed=seed,
         render=render,
         name=name,
+        truth=truth,
+        alignment=alignment,
     )
+
+
+def _semi_real(
+    trajectory: TrajectoryT,
+    imu: RecordedImu | str | Path,
+    start: float,
+    duration: float,
+    source: str,
+) -> tuple[SplineMotion, ImuData, NDArray[np.int64], TrajectoryT, ImuAlignment]:
+    """The motion, IMU data, stamps, ground truth and alignment of a semi-real window."""
+    from adf_vio.sim.realimu import estimate_alignment, to_imu_frame
+
+    rec = imu if isinstance(imu, RecordedImu) else RecordedImu.load(imu)
+    total = (int(trajectory.stamps_ns[-1]) - int(trajectory.stamps_ns[0])) * 1e-9
+    if start < 0.0 or start + duration > total + 1e-6:
+        msg = (
+            f'{source}: window start={start:g} s duration={duration:g} s is outside the '
+            f'trajectory (0 to {total:.3f} s)'
+        )
+        raise DataError(msg)
+    alignment = estimate_alignment(rec, trajectory, source=source)
+    logger.info('%s: %s', rec.source, alignment.summary())
+    gt = to_imu_frame(trajectory, alignment)
+    t_lo = int(gt.stamps_ns[0]) + round(start * 1e9)
+    window = rec.between(t_lo, t_lo + round(duration * 1e9))
+    if len(window) < 20:
+        msg = (
+            f'{rec.source}: the window {start:g} s + {duration:g} s after the first pose of '
+            f'{source} holds {len(window)} IMU samples; the recording and the trajectory do '
+            'not overlap there'
+        )
+        raise DataError(msg)
+    t0_ns = int(window.stamps_ns[0])
+    last_ns = int(window.stamps_ns[-1])
+    span = (last_ns - t0_ns) * 1e-9
+    if t0_ns < gt.stamps_ns[0] or last_ns > gt.stamps_ns[-1]:
+        msg = (
+            f'{source}: the ground truth does not cover the window {start:g} s + {duration:g} s '
+            f'of {rec.source}'
+        )
+        raise DataError(msg)
+    # the motion's t = 0 is the window's first IMU stamp (exact in ns)
+    motion = SplineMotion.from_trajectory(
+        gt,
+        (t0_ns - int(gt.stamps_ns[0])) * 1e-9,
+        min(span + 1e-6, (int(gt.stamps_ns[-1]) - t0_ns) * 1e-9),
+        knot_spacing=REAL_KNOT_SPACING,
+        source=source,
+    )
+    motion = dataclasses.replace(motion, t0_ns=t0_ns)
+    t = np.asarray((window.stamps_ns - t0_ns) * 1e-9, dtype=np.float64)
+    n = t.shape[0]
+    accel_bias = np.mean(window.accel - motion.specific_force(t), axis=0)
+    data = ImuData(
+        t,
+        window.gyro,
+        window.accel,
+        np.tile(alignment.gyro_bias, (n, 1)),
+        np.tile(accel_bias, (n, 1)),
+    )
+    keep = (gt.stamps_ns >= t0_ns) & (gt.stamps_ns <= last_ns)
+    stamps = gt.stamps_ns[keep]
+    # TUM files have no velocities: the spline's
+    t_gt = np.asarray((stamps - t0_ns) * 1e-9, dtype=np.float64)
+    vel = motion.velocity(t_gt) if gt.velocities is None else gt.velocities[keep]
+    truth = TrajectoryT(stamps, gt.positions[keep], gt.orientations_wxyz[keep], vel)
+    return motion, data, window.stamps_ns, truth, alignment
