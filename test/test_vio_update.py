@@ -12,8 +12,10 @@ from adf_vio.vio.state import D_IMU, FilterState
 from adf_vio.vio.triangulation import triangulate
 from adf_vio.vio.update import (
     Rig,
+    SequentialEkf,
     Track,
     ekf_update_linear,
+    gate_threshold,
     linearize_track,
     normalize_all_quaternions,
 )
@@ -199,3 +201,27 @@ def test_a_singular_triangulation_system_gives_nan_for_that_track_only() -> None
     np.testing.assert_allclose(x[0], 1.0)
     assert np.all(np.isnan(x[1]))
     np.testing.assert_allclose(x[2], 0.5)
+
+
+def test_sequential_updates_with_one_covariance_write_equal_one_update_at_a_time() -> None:
+    rig = Rig.from_calibration(calibration())
+    st, X = _state_with_trail(rig, 6)
+    tracks = [_track(st, rig, X + RNG.standard_normal(3), noise=1e-3) for _ in range(5)]
+    tracks[2].left[3] = tracks[2].left[3] + 0.05  # an outlier the gate rejects
+    opts = VisualOptions(max_reprojection_px=1e9)
+    meas = [linearize_track(tr, st, rig, opts) for tr in tracks]
+    ref = FilterState(st.n_slots, st.n_slots)
+    ref.x, ref.P = st.x.copy(), st.P.copy()
+    seq = SequentialEkf(st)
+    rejected = 0
+    for m in meas:
+        assert not isinstance(m, str)
+        nis_ref = ekf_update_linear(ref, m.r0, m.H0, m.cols, 1e-3, prob=0.95)
+        nis = seq.update(m.r0, m.H0, m.cols, 1e-3, prob=0.95)
+        assert abs(nis - nis_ref) < 1e-9 * max(1.0, nis_ref)
+        rejected += nis > gate_threshold(m.r0.size, 0.95)
+    seq.finish()
+    assert rejected == 1
+    assert np.allclose(st.x, ref.x, atol=1e-12)
+    assert np.allclose(st.P, ref.P, atol=1e-14)
+    assert np.array_equal(st.P, st.P.T)

@@ -35,6 +35,7 @@ from adf_vio.vio.predict import ekf_predict, ukf_predict
 from adf_vio.vio.state import BA_, BW_, D_IMU, P_, Q_, TA_, V_, FilterState
 from adf_vio.vio.update import (
     Rig,
+    SequentialEkf,
     Track,
     ekf_update_linear,
     gate_threshold,
@@ -434,6 +435,8 @@ class Estimator:
             cands = cands[: vo.max_updates + vo.spare_candidates]
             x_prior = st.x.copy()
             lin = linearize_tracks(cands, st, self.rig, vo)
+        # the batched EKF updates write the covariance once, after the last one
+        seq = SequentialEkf(st) if vo.batch_linearize and not use_ukf else None
         n_tried = 0
         for k, tr in enumerate(cands):
             if n_up >= vo.max_updates:
@@ -444,11 +447,13 @@ class Estimator:
                 continue
             if use_ukf:
                 nis = ukf_update(st, meas, self.rig, vo, self.sigma)
+            elif seq is not None:
+                r0 = meas.r0 - meas.H0 @ (st.x[meas.cols] - x_prior[meas.cols])
+                nis = seq.update(r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob)
             else:
-                r0 = meas.r0
-                if vo.batch_linearize:
-                    r0 = r0 - meas.H0 @ (st.x[meas.cols] - x_prior[meas.cols])
-                nis = ekf_update_linear(st, r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob)
+                nis = ekf_update_linear(
+                    st, meas.r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob
+                )
             if np.isfinite(nis) and nis <= gate_threshold(meas.r0.shape[0], vo.chi2_prob):
                 n_up += 1
             else:
@@ -462,8 +467,14 @@ class Estimator:
         if opts.zupt.enabled and still and gyro_mean < opts.zupt.gyro_threshold:
             H = np.eye(3)
             cols = np.arange(3, 6, dtype=np.intp)
-            ekf_update_linear(st, -st.x[V_], H, cols, opts.zupt.velocity_sigma, prob=None)
+            sig = opts.zupt.velocity_sigma
+            if seq is not None:
+                seq.update(-st.x[V_], H, cols, sig, prob=None)
+            else:
+                ekf_update_linear(st, -st.x[V_], H, cols, sig, prob=None)
             zupt = True
+        if seq is not None:
+            seq.finish()
         self._gyro_acc = 0.0
         self._gyro_n = 0
         t_end = time.perf_counter()

@@ -123,12 +123,20 @@ class FilterState:
         """Copy the current pose (p, q) into a trail slot, mean and covariance; return it."""
         self.flush()
         j = self.choose_slot(frame)
-        idx = self.slot_index(j)
-        self.x[idx] = self.x[POSE_IDX]
-        rows = self.P[POSE_IDX, :]
-        self.P[idx, :] = rows
-        self.P[:, idx] = rows.T
-        self.P[np.ix_(idx, idx)] = self.P[np.ix_(POSE_IDX, POSE_IDX)]
+        s = D_IMU + D_SLOT * j
+        P = self.P
+        # (slices, not index arrays: the same copies without the fancy-indexing cost)
+        self.x[s : s + 3] = self.x[P_]
+        self.x[s + 3 : s + 7] = self.x[Q_]
+        pose = np.empty((D_SLOT, self.n))
+        pose[:3] = P[P_]
+        pose[3:] = P[Q_]
+        block = np.empty((D_SLOT, D_SLOT))
+        block[:, :3] = pose[:, P_]
+        block[:, 3:] = pose[:, Q_]
+        P[s : s + D_SLOT] = pose
+        P[:, s : s + D_SLOT] = pose.T
+        P[s : s + D_SLOT, s : s + D_SLOT] = block
         self.slot_frame[j] = frame
         self.slot_stamp[j] = stamp_ns
         self._lookup = None

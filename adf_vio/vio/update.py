@@ -34,11 +34,15 @@ Each track is one update, gated by the chi-square test on its NIS (``chi2_prob``
 from __future__ import annotations
 
 import functools
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.errors import NumericalError
 from adf_vio.gaussian import chi2_threshold, cho_solve, cholesky_psd, ukf_update_block
@@ -226,6 +230,59 @@ def _solve_batch(A: Array, b: Array) -> Array:
         return out
 
 
+def _observation_tables(
+    tracks: list[Track], state: FilterState, use_right: bool, max_frames: int
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.intp], Array]:
+    """:func:`observation_table` of many tracks at once (the same observations, vectorised).
+
+    Returns:
+        ``(track, slot, cam, y)`` of every used observation, shapes (N,), (N,), (N,), (N, 2),
+        ordered by track, then camera (all left, then all right), then frame; tracks that
+        :func:`observation_table` rejects (None) have no rows.
+    """
+    lens = np.array([len(tr.frames) for tr in tracks], dtype=np.intp)
+    T = len(tracks)
+    trk = np.repeat(np.arange(T, dtype=np.intp), lens)
+    frames = np.fromiter(
+        itertools.chain.from_iterable(tr.frames for tr in tracks), np.int64, int(lens.sum())
+    )
+    sf = state.slot_frame
+    order = np.argsort(sf)
+    sorted_f = sf[order]
+    pos = np.minimum(np.searchsorted(sorted_f, frames), sf.size - 1)
+    js = np.where(sorted_f[pos] == frames, order[pos], -1)
+    keep = js >= 0
+    n_keep = np.bincount(trk[keep], minlength=T)
+    if max_frames and np.any(n_keep > max_frames):
+        # evenly spaced frames, always the first and the last (as np.linspace + np.round)
+        first_kept = np.cumsum(n_keep) - n_keep
+        rank = np.cumsum(keep) - 1 - first_kept[trk]
+        n = n_keep[trk]
+        if max_frames == 1:
+            chosen = rank == 0
+        else:
+            t = np.arange(max_frames - 1, dtype=np.float64)
+            picks = np.round(t[None, :] * ((n[:, None] - 1) / (max_frames - 1)))
+            chosen = np.any(rank[:, None] == picks, axis=1) | (rank == n - 1)
+        keep &= (n <= max_frames) | chosen
+        n_keep = np.bincount(trk[keep], minlength=T)
+    right = np.array(list(itertools.chain.from_iterable(tr.right for tr in tracks)))
+    left = np.array(list(itertools.chain.from_iterable(tr.left for tr in tracks)))
+    right = right.reshape(-1, 2)
+    stereo = keep & np.isfinite(right).all(axis=1) if use_right else np.zeros_like(keep)
+    n_obs = n_keep + np.bincount(trk[stereo], minlength=T)
+    valid = (n_keep > 0) & (n_obs >= 3)
+    keep &= valid[trk]
+    stereo &= valid[trk]
+    il, ir = np.flatnonzero(keep), np.flatnonzero(stereo)
+    idx = np.concatenate([il, ir])
+    cam = np.concatenate([np.zeros(il.size, np.intp), np.ones(ir.size, np.intp)])
+    srt = np.lexsort((cam, trk[idx]))
+    idx, cam = idx[srt], cam[srt]
+    y = np.where(cam[:, None] == 1, right[idx], left.reshape(-1, 2)[idx])
+    return trk[idx], js[idx].astype(np.intp), cam, y
+
+
 def linearize_tracks(
     tracks: list[Track], state: FilterState, rig: Rig, opts: VisualOptions
 ) -> list[TrackMeasurement | str]:
@@ -233,26 +290,28 @@ def linearize_tracks(
 
     The observations are padded to the longest track with a mask; the triangulation (midpoint
     start, Gauss-Newton), the checks and the Jacobians are computed for all tracks in a few
-    vectorised calls; only the null-space QR and the assembly stay per track.
+    vectorised calls, and the null-space QR and the assembly for each group of tracks with the
+    same numbers of observations and slots.
     """
     out: list[TrackMeasurement | str] = ['few'] * len(tracks)
-    tables = []
-    for i, tr in enumerate(tracks):
-        tb = observation_table(tr, state, opts.use_right, opts.max_frames_per_track)
-        if tb is not None:
-            tables.append((i, *tb))
-    if not tables:
+    if not tracks:
         return out
-    B = len(tables)
-    Kn = np.array([t[1].size for t in tables])
+    otrk, oslot, ocam, oy = _observation_tables(
+        tracks, state, opts.use_right, opts.max_frames_per_track
+    )
+    if otrk.size == 0:
+        return out
+    used, first, Kn = np.unique(otrk, return_index=True, return_counts=True)
+    B = used.size
     Km = int(Kn.max())
-    mask = np.arange(Km)[None, :] < Kn[:, None]
+    bi = np.repeat(np.arange(B), Kn)
+    ki = np.arange(otrk.size) - first[bi]
+    mask = np.zeros((B, Km), dtype=bool)
+    mask[bi, ki] = True
     slot = np.zeros((B, Km), np.intp)
     cam = np.zeros((B, Km), np.intp)
     y = np.zeros((B, Km, 2))
-    for b, (_, sl, cm, yy) in enumerate(tables):
-        k = sl.size
-        slot[b, :k], cam[b, :k], y[b, :k] = sl, cm, yy
+    slot[bi, ki], cam[bi, ki], y[bi, ki] = oslot, ocam, oy
     x = state.x
     base = D_IMU + D_SLOT * slot
     p = x[base[..., None] + np.arange(3)]
@@ -302,32 +361,50 @@ def linearize_tracks(
     dq = d_rotate_inv_dq(q, X[:, None, :] - p)
     proj_t = np.eye(4) - q[..., :, None] * q[..., None, :]
     Hq = JpRc @ (dq @ proj_t)
-    for b, (i, sl, cm, yy) in enumerate(tables):
-        if np.unique(sl).size < min(2, opts.min_observations) and not np.any(cm == 1):
-            continue
-        Xb = X[b]
-        if not np.all(np.isfinite(Xb)) or zmin[b] < opts.min_depth or zmax[b] > opts.max_depth:
-            out[i] = 'depth'
-            continue
-        if parallax[b] < opts.min_parallax:
-            out[i] = 'parallax'
-            continue
-        if rms[b] * rig.focal > opts.max_reprojection_px:
-            out[i] = 'reprojection'
-            continue
-        K = sl.size
-        slots, local = np.unique(sl, return_inverse=True)
-        Hx4 = np.zeros((K, 2, slots.size, D_SLOT))
-        rows = np.arange(K)
-        Hx4[rows, :, local, 0:3] = -Hf[b, :K]
-        Hx4[rows, :, local, 3:7] = Hq[b, :K]
-        Hx = Hx4.reshape(2 * K, D_SLOT * slots.size)
-        Qf, _ = np.linalg.qr(Hf[b, :K].reshape(2 * K, 3), mode='complete')
-        A = Qf[:, 3:]
-        cols = (D_IMU + D_SLOT * slots[:, None] + np.arange(D_SLOT)).reshape(-1)
-        out[i] = TrackMeasurement(
-            slots, sl, cm, yy, Xb, A, A.T @ res[b, :K].reshape(-1), A.T @ Hx, cols.astype(np.intp)
-        )
+    # the checks, in linearize_track's order
+    Jn = (mask & (cam == 0)).sum(axis=1)  # distinct slots = left observations
+    few = (Jn < min(2, opts.min_observations)) & ~np.any(mask & (cam == 1), axis=1)
+    depth = ~np.all(np.isfinite(X), axis=1) | (zmin < opts.min_depth) | (zmax > opts.max_depth)
+    low_parallax = parallax < opts.min_parallax
+    reproj = rms * rig.focal > opts.max_reprojection_px
+    reason = np.select(
+        [few, depth, low_parallax, reproj], ['few', 'depth', 'parallax', 'reprojection'], ''
+    )
+    for b in np.flatnonzero(reason != ''):
+        out[int(used[b])] = str(reason[b])
+    good = np.flatnonzero(reason == '')
+    # null space and assembly per group of equal (observations K, slots J)
+    for K, Jg in {(int(Kn[b]), int(Jn[b])) for b in good}:
+        g = good[(Kn[good] == K) & (Jn[good] == Jg)]
+        G = g.size
+        sl = slot[g, :K]
+        slots = np.sort(sl[:, :Jg], axis=1)  # the left observations' slots are distinct
+        local = np.argmax(sl[:, :, None] == slots[:, None, :], axis=2)  # (G, K)
+        Hx5 = np.zeros((G, K, 2, Jg, D_SLOT))
+        gi = np.repeat(np.arange(G), K)
+        kk = np.tile(np.arange(K), G)
+        lj = local.reshape(-1)
+        Hx5[gi, kk, :, lj, 0:3] = -Hf[g, :K].reshape(G * K, 2, 3)
+        Hx5[gi, kk, :, lj, 3:7] = Hq[g, :K].reshape(G * K, 2, 4)
+        Hx = Hx5.reshape(G, 2 * K, D_SLOT * Jg)
+        Qf, _ = np.linalg.qr(Hf[g, :K].reshape(G, 2 * K, 3), mode='complete')
+        A = Qf[:, :, 3:]
+        At = np.swapaxes(A, 1, 2)
+        r0 = np.einsum('gji,gj->gi', A, res[g, :K].reshape(G, 2 * K))
+        H0 = At @ Hx
+        cols = (D_IMU + D_SLOT * slots[:, :, None] + np.arange(D_SLOT)).reshape(G, -1)
+        for j, b in enumerate(g):
+            out[int(used[b])] = TrackMeasurement(
+                slots[j],
+                sl[j],
+                cam[b, :K],
+                y[b, :K],
+                X[b],
+                A[j],
+                r0[j],
+                H0[j],
+                cols[j].astype(np.intp),
+            )
     return out
 
 
@@ -344,9 +421,10 @@ def normalize_all_quaternions(state: FilterState) -> None:
     tangent space), so the norm changes at second order only and the covariance is kept.
     """
     x = state.x
-    x[6:10] /= np.linalg.norm(x[6:10])
+    q = x[6:10]
+    q /= math.sqrt(float(q @ q))
     qs = x[D_IMU:].reshape(state.n_slots, D_SLOT)[:, 3:]
-    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    qs /= np.sqrt(np.einsum('ij,ij->i', qs, qs))[:, None]
 
 
 def ekf_update_linear(
@@ -396,6 +474,81 @@ def ekf_update_linear(
     state.P = 0.5 * (state.P + state.P.T)
     normalize_all_quaternions(state)
     return nis
+
+
+class SequentialEkf:
+    """A run of EKF updates (:func:`ekf_update_linear`) with one full covariance write.
+
+    The updates of a frame change ``P`` by ``P_k = P_{k-1} - W_k^T W_k`` with
+    ``W_k = L_k^-1 H_k P_{k-1}[cols_k, :]`` (``L_k L_k^T = S_k``). Keeping the prior ``P_0``
+    and the stacked rows ``W = [W_1; ...; W_k]``, every later update needs only
+    ``P_k[:, cols] = P_0[:, cols] - W^T W[:, cols]``, and :meth:`finish` writes
+    ``P_0 - W^T W`` (symmetrised) once. The same algebra as one :func:`ekf_update_linear` per
+    measurement, without rewriting the (n, n) covariance per track.
+
+    Args:
+        state: The belief; its mean changes at each accepted update, its covariance at
+            :meth:`finish` (read nothing of ``state.P`` in between).
+    """
+
+    def __init__(self, state: FilterState) -> None:
+        state.flush()
+        self.state = state
+        self._P0 = state.P
+        self._W = np.empty((64, state.n))
+        self._m = 0
+
+    def cov_times(self, cols: npt.NDArray[np.intp], H: Array) -> Array:
+        """The current ``P[:, cols] H^T``, shape (n, k)."""
+        PHt: Array = self._P0[:, cols] @ H.T
+        if self._m:
+            W = self._W[: self._m]
+            PHt -= W.T @ (W[:, cols] @ H.T)
+        return PHt
+
+    def update(
+        self,
+        r: Array,
+        H: Array,
+        cols: npt.NDArray[np.intp],
+        sigma: float,
+        *,
+        prob: float | None,
+    ) -> float:
+        """One update, as :func:`ekf_update_linear` (same arguments and return value)."""
+        PHt = self.cov_times(cols, H)
+        S = H @ PHt[cols]
+        S.flat[:: S.shape[0] + 1] += sigma * sigma
+        L, info = _potrf(S, lower=1, clean=1)
+        if info != 0:
+            try:
+                L = cholesky_psd(S, 'innovation covariance')
+            except NumericalError:
+                return float('inf')
+        v = cho_solve(L, r)
+        nis = float(r @ v)
+        if prob is not None and nis > gate_threshold(r.shape[0], prob):
+            return nis
+        self.state.x += PHt @ v
+        Wk, _ = _trtrs(L, PHt.T, lower=1)
+        k = Wk.shape[0]
+        if self._m + k > self._W.shape[0]:
+            grown = np.empty((2 * (self._m + k), self.state.n))
+            grown[: self._m] = self._W[: self._m]
+            self._W = grown
+        self._W[self._m : self._m + k] = Wk
+        self._m += k
+        normalize_all_quaternions(self.state)
+        return nis
+
+    def finish(self) -> None:
+        """Write the covariance ``P_0 - W^T W`` (symmetrised) into the state."""
+        if self._m:
+            W = self._W[: self._m]
+            P = self._P0 - W.T @ W
+            self.state.P = 0.5 * (P + P.T)
+        self._m = 0
+        self._P0 = self.state.P
 
 
 def ekf_update(state: FilterState, meas: TrackMeasurement, sigma: float, prob: float) -> float:
