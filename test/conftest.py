@@ -42,3 +42,24 @@ def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
     domain = next(_domains) % 200 + 1
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     return domain
+
+
+@pytest.fixture(scope='session')
+def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 1 s synthetic stereo-inertial ROS 2 bag (procedural flight, seed 3), mono8 images.
+
+    Session-scoped: rendering it takes tens of seconds on a loaded machine.
+    """
+    from adf_vio.io.bag import BagWriter
+    from adf_vio.io.types import StereoFrame
+    from adf_vio.sim.sequence import make_sequence
+
+    seq = make_sequence(duration=1.0, seed=3)
+    bag = tmp_path_factory.mktemp('sim') / 'seq_bag'
+    with BagWriter(bag, calibration=seq.calibration) as w:
+        for item in seq.stream():
+            if isinstance(item, StereoFrame):
+                w.write_stereo(item)
+            else:
+                w.write_imu(item)
+    return bag

@@ -17,27 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adf_vio.io.bag import BagWriter
-from adf_vio.io.types import StereoFrame
-
 pytestmark = pytest.mark.ros
 PY = [sys.executable, '-m', 'adf_vio.cli']
-
-
-@pytest.fixture(scope='module')
-def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 1 s synthetic stereo-inertial ROS 2 bag (procedural flight, seed 3)."""
-    from adf_vio.sim.sequence import make_sequence
-
-    seq = make_sequence(duration=1.0, seed=3)
-    bag = tmp_path_factory.mktemp('sim') / 'seq_bag'
-    with BagWriter(bag, calibration=seq.calibration) as w:
-        for item in seq.stream():
-            if isinstance(item, StereoFrame):
-                w.write_stereo(item)
-            else:
-                w.write_imu(item)
-    return bag
 
 
 def _wait_for_text(path: Path, text: str, timeout_s: float) -> bool:

@@ -27,6 +27,11 @@ from numpy.typing import NDArray
 from adf_vio.errors import DataError
 from adf_vio.io.asl import to_mono8
 from adf_vio.io.calibration import save_calibration_yaml
+from adf_vio.io.compressed import (
+    COMPRESSED_IMAGE_TYPE,
+    COMPRESSED_SUFFIX,
+    compressed_msg_to_mono8,
+)
 from adf_vio.io.dataset import (
     DEFAULT_GROUNDTRUTH_TOPIC,
     DEFAULT_IMU_TOPIC,
@@ -191,14 +196,20 @@ class BagDataset(Dataset):
             info = reader.topics
             have = {t: i.msgtype for t, i in info.items()}
             listing = ', '.join(f'{t} ({m})' for t, m in sorted(have.items())) or 'none'
+            for key in ('left', 'right'):
+                self.topics[key] = self._image_topic(path, self.topics[key], have)
+            imu_topic, left_topic, right_topic = (self.topics[k] for k in ('imu', 'left', 'right'))
             want = {imu_topic: IMU_TYPE, left_topic: IMAGE_TYPE, right_topic: IMAGE_TYPE}
             missing = [t for t in want if t not in have]
             if missing:
                 msg = f'{path}: topic(s) {", ".join(missing)} not found; the bag has: {listing}'
                 raise DataError(msg)
             for topic, msgtype in want.items():
-                if have[topic] != msgtype:
+                ok = (msgtype,) if msgtype == IMU_TYPE else (IMAGE_TYPE, COMPRESSED_IMAGE_TYPE)
+                if have[topic] not in ok:
                     msg = f'{path}: topic {topic} has type {have[topic]}, expected {msgtype}'
+                    if msgtype == IMAGE_TYPE:
+                        msg += f' or {COMPRESSED_IMAGE_TYPE}'
                     raise DataError(msg)
             self._msgcounts = {t: int(info[t].msgcount) for t in want}
             self._counts = Counts(
@@ -224,6 +235,15 @@ class BagDataset(Dataset):
         super().__init__(path, path.stem if path.is_file() else path.name, cal)
         self._gt = self._gt_from_msgs(gt_msgs, path)
         self._opened()
+
+    @staticmethod
+    def _image_topic(path: Path, topic: str, have: dict[str, str]) -> str:
+        """``topic``, or ``topic/compressed`` when the bag has only the compressed one."""
+        compressed = topic + COMPRESSED_SUFFIX
+        if topic not in have and have.get(compressed) == COMPRESSED_IMAGE_TYPE:
+            _log.info('%s: no %s; reading %s (%s)', path, topic, compressed, have[compressed])
+            return compressed
+        return topic
 
     @staticmethod
     def _read_groundtruth(reader: Any, conns: list[Any], path: Path) -> list[Any]:
@@ -319,7 +339,10 @@ class BagDataset(Dataset):
                 heapq.heappush(heap, (stamp, 0, next(counter), sample))
             else:
                 try:
-                    image = image_msg_to_mono8(m)
+                    if conn.msgtype == COMPRESSED_IMAGE_TYPE:
+                        image = compressed_msg_to_mono8(m)
+                    else:
+                        image = image_msg_to_mono8(m)
                 except ValueError as err:
                     self.defects.add('bad_image', f'{src}:{topic}: {err} at {stamp}; skipped')
                     continue

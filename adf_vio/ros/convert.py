@@ -3,6 +3,8 @@
 Images: ``mono8`` is used as is; ``mono16`` is scaled to 8 bits (``>> 8``); ``rgb8`` and
 ``bgr8`` are converted to grey with OpenCV's BT.601 weights. Any other encoding raises
 :class:`EncodingError`. The row stride (``step``) and ``is_bigendian`` are honoured.
+``sensor_msgs/CompressedImage`` (PNG, JPEG) is decoded with OpenCV
+(:mod:`adf_vio.io.compressed`).
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from numpy.typing import NDArray
-from sensor_msgs.msg import Image, Imu
+from sensor_msgs.msg import CompressedImage, Image, Imu
 
 from adf_vio.errors import DataError
+from adf_vio.io.compressed import decode_compressed, encode_compressed
 from adf_vio.io.types import ImuSample
 
 #: Encodings the node accepts.
@@ -83,6 +86,30 @@ def image_to_mono8(msg: Image) -> NDArray[np.uint8]:
     code = cv2.COLOR_RGB2GRAY if enc == 'rgb8' else cv2.COLOR_BGR2GRAY
     colour = np.ascontiguousarray(rows).reshape(h, w, 3)
     return np.asarray(cv2.cvtColor(colour, code), dtype=np.uint8)
+
+
+def compressed_to_mono8(msg: CompressedImage) -> NDArray[np.uint8]:
+    """Decode a ``sensor_msgs/CompressedImage`` (png or jpeg) to a grey uint8 array.
+
+    Raises:
+        EncodingError: Unsupported format or undecodable data.
+    """
+    try:
+        return decode_compressed(msg.data, str(msg.format))
+    except ValueError as exc:
+        raise EncodingError(str(exc)) from None
+
+
+def mono8_to_compressed(
+    img: NDArray[np.uint8], stamp_ns: int, frame_id: str = '', codec: str = 'png'
+) -> CompressedImage:
+    """A mono8 image as a ``sensor_msgs/CompressedImage`` (``png`` or ``jpeg``, quality 95)."""
+    msg = CompressedImage()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.format = f'mono8; {codec} compressed mono8'
+    msg.data = encode_compressed(img, codec)
+    return msg
 
 
 def mono8_to_image(

@@ -7,7 +7,9 @@ the estimator and publishes, so a slow estimator shows up as counted drops of th
 queue, never as unbounded memory or silent DDS loss.
 
 Topics (relative names, remap with ``--ros-args -r``):
-    in:  ``imu_topic`` (sensor_msgs/Imu), ``left_topic`` / ``right_topic`` (sensor_msgs/Image)
+    in:  ``imu_topic`` (sensor_msgs/Imu), ``left_topic`` / ``right_topic`` (sensor_msgs/Image,
+         or sensor_msgs/CompressedImage for ``.../compressed`` names and when only
+         ``<topic>/compressed`` has publishers)
     out: ``vio/odometry`` (nav_msgs/Odometry, per stereo frame), ``vio/path`` (nav_msgs/Path),
          ``vio/status`` (std_msgs/String, JSON, per frame), ``vio/odometry_imu`` (optional,
          IMU rate), ``vio/debug_image`` (optional), ``/tf`` and ``/tf_static`` (when tf2_msgs
@@ -32,7 +34,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Image, Imu
+from sensor_msgs.msg import CompressedImage, Image, Imu
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -130,6 +132,11 @@ def same_value(value: Any, default: Any) -> bool:
             same_value(a, b) for a, b in zip(value, default, strict=True)
         )
     return bool(value == default)
+
+
+def image_type(topic: str) -> Any:
+    """sensor_msgs/CompressedImage for ``.../compressed`` topics, else sensor_msgs/Image."""
+    return CompressedImage if topic.endswith('/compressed') else Image
 
 
 def _topic_type(msg_type: Any) -> str:
@@ -230,8 +237,8 @@ class VioNode(Node):
             raise ConfigError(msg)
         self.topics = {
             'imu': (str(self.p['imu_topic']), Imu),
-            'left': (str(self.p['left_topic']), Image),
-            'right': (str(self.p['right_topic']), Image),
+            'left': (str(self.p['left_topic']), image_type(str(self.p['left_topic']))),
+            'right': (str(self.p['right_topic']), image_type(str(self.p['right_topic']))),
         }
         self.subs: dict[str, Any] = {}
         self.reliable: dict[str, bool] = {}
@@ -442,18 +449,22 @@ class VioNode(Node):
             self.sequencer.push_imu(sample)
             self.lock.notify()
 
-    def _on_image(self, key: str, msg: Image) -> None:
+    def _on_image(self, key: str, msg: Image | CompressedImage) -> None:
         now = time.monotonic()
         self._received(key, now)
         self.counts[f'{key}_in'] += 1
         topic = self.topics[key][0]
         try:
-            img = convert.image_to_mono8(msg)
+            if isinstance(msg, CompressedImage):
+                img = convert.compressed_to_mono8(msg)
+            else:
+                img = convert.image_to_mono8(msg)
         except convert.EncodingError as exc:
             with self.lock:
                 self.drops['bad_encoding'] += 1
+            kind = msg.format if isinstance(msg, CompressedImage) else msg.encoding
             self._warn_once(
-                f'enc:{key}:{msg.encoding}',
+                f'enc:{key}:{kind}',
                 f'{topic}: {exc}; frames dropped (counted)',
                 error=True,
             )
@@ -703,6 +714,7 @@ class VioNode(Node):
         (self.get_logger().error if error else self.get_logger().warning)(text)
 
     def _housekeeping(self) -> None:
+        self._find_compressed()
         for key in sorted(self._switch):
             self._switch.discard(key)
             topic = self.topics[key][0]
@@ -711,6 +723,29 @@ class VioNode(Node):
                 f'({publishers_description(self, topic)})'
             )
             self._subscribe(key, reliable=False)
+
+    def _find_compressed(self) -> None:
+        """Subscribe to ``<image topic>/compressed`` when only that one has publishers."""
+        for key in ('left', 'right'):
+            topic, msg_type = self.topics[key]
+            if key in self._last_rx or msg_type is not Image:
+                continue
+            alt = topic + '/compressed'
+            try:
+                full, full_alt = self.resolve_topic_name(topic), self.resolve_topic_name(alt)
+            except Exception:  # pragma: no cover - an invalid name fails at subscribe already
+                continue
+            if self.count_publishers(full) or not self.count_publishers(full_alt):
+                continue
+            types = {i.topic_type for i in self.get_publishers_info_by_topic(full_alt)}
+            if types != {'sensor_msgs/msg/CompressedImage'}:
+                continue
+            self.get_logger().info(
+                f'no publisher on {topic}, but {alt} (sensor_msgs/msg/CompressedImage) has '
+                f'{publishers_description(self, full_alt)}: subscribing to {alt} instead'
+            )
+            self.topics[key] = (alt, CompressedImage)
+            self._subscribe(key, reliable=self.reliable[key])
 
     def _diagnose(self) -> None:
         now = time.monotonic()

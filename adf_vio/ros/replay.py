@@ -19,6 +19,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import struct
@@ -36,6 +37,8 @@ _log = logging.getLogger('bag_replay')
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
+COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
+IMAGE_TYPES = (IMAGE_TYPE, COMPRESSED_TYPE)
 
 
 def header_stamp_ns(cdr: bytes) -> int:
@@ -144,6 +147,14 @@ class Replayer:
         if not self.pubs:
             msg = f'{options.bag}: none of the topics can be published'
             raise DataError(msg)
+        for side in ('left_topic', 'right_topic'):
+            topic = getattr(options, side)
+            alt = topic + '/compressed'
+            if topic not in self.types and self.types.get(alt) == COMPRESSED_TYPE:
+                _log.info(
+                    'no %s in the bag; the image topic is %s (%s)', topic, alt, COMPRESSED_TYPE
+                )
+                self.o = dataclasses.replace(self.o, **{side: alt})
         self.connections = [c for c in self.reader.connections if c.topic in self.pubs]
         self.clock_pub = node.create_publisher(Clock, '/clock', 10) if options.clock else None
         self._clock_cls = Clock
@@ -174,7 +185,7 @@ class Replayer:
         """Wait up to ``wait_s`` until every publisher is matched (and, in lockstep, the node)."""
         deadline = time.monotonic() + self.o.wait_s
 
-        sensors = [t for t, typ in self.types.items() if typ in (IMU_TYPE, IMAGE_TYPE)]
+        sensors = [t for t, typ in self.types.items() if typ in (IMU_TYPE, *IMAGE_TYPES)]
         needed = sensors or list(self.pubs)  # other topics (ground truth) are optional
 
         def unmatched() -> list[str]:
@@ -242,7 +253,7 @@ class Replayer:
             mtype = self.types[conn.topic]
             if mtype == IMU_TYPE:
                 newest_imu = header_stamp_ns(data)
-            elif mtype == IMAGE_TYPE and conn.topic in (self.o.left_topic, self.o.right_topic):
+            elif mtype in IMAGE_TYPES and conn.topic in (self.o.left_topic, self.o.right_topic):
                 stamp = header_stamp_ns(data)
                 mine, other = (left, right) if conn.topic == self.o.left_topic else (right, left)
                 match = next(
