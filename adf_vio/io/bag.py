@@ -3,7 +3,9 @@
 Reading (:class:`BagDataset`, usually through :func:`adf_vio.io.open_dataset`) uses
 ``rosbags.highlevel.AnyReader``, which reads ROS 1 ``.bag`` files and ROS 2 bag folders and
 deserialises with the message definitions stored in the bag (so bags converted from ROS 1 by
-``rosbags-convert`` read too). Writing (:class:`BagWriter`) produces sensor_msgs/Image
+``rosbags-convert`` read too). Images are sensor_msgs/Image or CompressedImage (PNG, JPEG;
+:mod:`adf_vio.io.compressed`); an image topic missing from the bag is looked up as
+``<topic>/compressed``. Writing (:class:`BagWriter`) produces sensor_msgs/Image
 (mono8), sensor_msgs/Imu and nav_msgs/Odometry ground truth with header stamps and frame ids;
 ROS 2 bags use the Jazzy types and CDR, ROS 1 bags the Noetic types and ROS 1 serialisation.
 
