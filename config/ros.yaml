@@ -33,6 +33,8 @@ vio_node:
     max_pending_imu: 4000
     wait_warning_s: 5.0
     time_jump_back_s: 0.5
+    camera_timeout_s: 1.0
+    imu_only_status_s: 0.2
     prediction: ukf
     update: ekf
     hybrid_frames: 40

@@ -42,15 +42,16 @@ W, H = 752, 480  # the packaged EuRoC calibration
 class Peer:
     """The test's own rclpy node: publishers to the node, subscriptions to its outputs."""
 
-    def __init__(self, reliable: bool = True) -> None:
+    def __init__(self, reliable: bool = True, publishers: bool = True) -> None:
         ensure_dds_profile()
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('test_peer', context=self.ctx)
-        qos = sensor_qos(reliable, 100)
-        self.imu = self.node.create_publisher(Imu, '/imu0', sensor_qos(reliable, 1000))
-        self.left = self.node.create_publisher(Image, '/cam0/image_raw', qos)
-        self.right = self.node.create_publisher(Image, '/cam1/image_raw', qos)
+        if publishers:  # else only a listener (the sensors come from a bag_replay)
+            qos = sensor_qos(reliable, 100)
+            self.imu = self.node.create_publisher(Imu, '/imu0', sensor_qos(reliable, 1000))
+            self.left = self.node.create_publisher(Image, '/cam0/image_raw', qos)
+            self.right = self.node.create_publisher(Image, '/cam1/image_raw', qos)
         self.odom: list[Odometry] = []
         self.imu_odom: list[Odometry] = []
         self.status: list[dict[str, Any]] = []

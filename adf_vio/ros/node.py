@@ -11,7 +11,9 @@ Topics (relative names, remap with ``--ros-args -r``):
          or sensor_msgs/CompressedImage for ``.../compressed`` names and when only
          ``<topic>/compressed`` has publishers)
     out: ``vio/odometry`` (nav_msgs/Odometry, per stereo frame), ``vio/path`` (nav_msgs/Path),
-         ``vio/status`` (std_msgs/String, JSON, per frame), ``vio/odometry_imu`` (optional,
+         ``vio/status`` (std_msgs/String, JSON, per frame; ``state: imu_only`` every
+         ``imu_only_status_s`` while no frame came for ``camera_timeout_s`` of stream time),
+         ``vio/odometry_imu`` (optional,
          IMU rate), ``vio/debug_image`` (optional), ``/tf`` and ``/tf_static`` (when tf2_msgs
          is importable)
     service: ``vio/reset`` (std_srvs/Trigger)
@@ -84,6 +86,10 @@ PARAMETERS: dict[str, object] = {
     'wait_warning_s': 5.0,
     # A stamp this much older than the stream position is a jump back (bag loop): reset.
     'time_jump_back_s': 0.5,
+    # Stream time without a stereo frame after which vio/status says 'imu_only' (the filter
+    # propagates on IMU alone), at most every imu_only_status_s of stream time.
+    'camera_timeout_s': 1.0,
+    'imu_only_status_s': 0.2,
 }
 
 
@@ -211,6 +217,8 @@ class VioNode(Node):
         self._started = time.monotonic()
         self._arrival: dict[int, float] = {}
         self._last_gyro: np.ndarray | None = None
+        self._last_frame_ns: int | None = None  # stream position of the last processed frame
+        self._imu_only_ns: int | None = None  # stamp of the last 'imu_only' status
 
         # Publishers.
         self.odom_pub = self.create_publisher(Odometry, 'vio/odometry', 100)
@@ -539,6 +547,7 @@ class VioNode(Node):
         if isinstance(item, tuple):
             self.get_logger().warning(f'resetting the estimator: {item[1]}')
             self._safe_reset(item[1])
+            self._last_frame_ns = self._imu_only_ns = None
             return
         if isinstance(item, ImuSample):
             self.counts['imu_processed'] += 1
@@ -548,8 +557,11 @@ class VioNode(Node):
                 odom = self._odometry(out)
                 if odom is not None:
                     self.imu_odom_pub.publish(odom)
+            self._imu_only_status(item.stamp_ns, out)
             return
         frame: StereoFrame = item
+        self._last_frame_ns = frame.stamp_ns
+        self._imu_only_ns = None
         t0 = time.perf_counter()
         self._cpu0 = time.thread_time()
         out = self.estimator.feed_stereo(frame)
@@ -563,6 +575,24 @@ class VioNode(Node):
             self._publish_debug(frame)
         arrival = self._arrival.pop(frame.stamp_ns, None)
         self._publish_status(frame.stamp_ns, out, odom is not None, t0, arrival)
+
+    def _imu_only_status(self, stamp_ns: int, out: Any) -> None:
+        """Say on vio/status that the filter propagates on IMU alone (no frame for a while)."""
+        if self._last_frame_ns is None or out is None:
+            return  # not started: the status waits for the first frames
+        silent_s = (stamp_ns - self._last_frame_ns) * 1e-9
+        if silent_s < float(self.p['camera_timeout_s']):
+            return
+        every_ns = int(float(self.p['imu_only_status_s']) * 1e9)
+        if self._imu_only_ns is not None and stamp_ns - self._imu_only_ns < every_ns:
+            return
+        if self._imu_only_ns is None:
+            self.get_logger().warning(
+                f'no stereo frame for {silent_s:.1f} s of stream time: propagating on IMU only'
+            )
+        self._imu_only_ns = stamp_ns
+        self.counts['imu_only_status'] += 1
+        self._publish_status(stamp_ns, None, False, None, None, state='imu_only')
 
     def _odometry(self, out: Any) -> Odometry | None:
         position = np.asarray(out.position, dtype=np.float64)
@@ -646,24 +676,35 @@ class VioNode(Node):
         self.debug_pub.publish(msg)
 
     def _publish_status(
-        self, stamp_ns: int, out: Any, published: bool, t0: float, arrival: float | None
+        self,
+        stamp_ns: int,
+        out: Any,
+        published: bool,
+        t0: float | None,
+        arrival: float | None,
+        *,
+        state: str | None = None,
     ) -> None:
         now = time.monotonic()
         with self.lock:
             drops = dict(self.drops)
             pending_imu, pending_frames = self.sequencer.pending
+        if state is None:
+            state = str(getattr(out, 'status', 'no output')) if out is not None else 'no output'
         status = {
             'stamp_ns': int(stamp_ns),
             'published': published,
-            'state': str(getattr(out, 'status', 'no output')) if out is not None else 'no output',
+            'state': state,
             'n_tracks': int(getattr(out, 'n_tracks', 0) or 0) if out is not None else 0,
             'timings_ms': {
                 k: round(float(v), 3) for k, v in (getattr(out, 'timings_ms', None) or {}).items()
             },
             'resets': int(getattr(self.estimator, 'reset_count', 0)),
             'reset_reason': str(getattr(self.estimator, 'reset_reason', '')),
-            'process_ms': round((time.perf_counter() - t0) * 1e3, 3),
-            'process_cpu_ms': round((time.thread_time() - self._cpu0) * 1e3, 3),
+            'process_ms': None if t0 is None else round((time.perf_counter() - t0) * 1e3, 3),
+            'process_cpu_ms': (
+                None if t0 is None else round((time.thread_time() - self._cpu0) * 1e3, 3)
+            ),
             'queue_ms': None if arrival is None else round((now - arrival) * 1e3, 3),
             'counts': dict(self.counts),
             'drops': drops,
@@ -671,6 +712,8 @@ class VioNode(Node):
             'pending': {'imu': pending_imu, 'frames': pending_frames},
             'streams': self._streams(),
         }
+        if state == 'imu_only' and self._last_frame_ns is not None:
+            status['camera_silent_s'] = round((stamp_ns - self._last_frame_ns) * 1e-9, 3)
         self.status_pub.publish(String(data=json.dumps(status)))
 
     def _streams(self) -> dict[str, str]:

@@ -13,7 +13,7 @@ timeout. Nothing is dropped and the run is deterministic at any speed (``--rate 
 Usage::
 
     bag_replay BAG [--rate 1.0] [--start S] [--duration S] [--loop] [--lockstep]
-               [--topics T ...] [--remap FROM:=TO ...] [--ros-args ...]
+               [--best-effort] [--topics T ...] [--remap FROM:=TO ...] [--ros-args ...]
 """
 
 from __future__ import annotations
@@ -65,6 +65,7 @@ class ReplayOptions:
     duration_s: float | None = None
     loop: bool = False
     lockstep: bool = False
+    reliable: bool = True
     topics: list[str] = field(default_factory=list)
     remap: dict[str, str] = field(default_factory=dict)
     left_topic: str = '/cam0/image_raw'
@@ -140,7 +141,8 @@ class Replayer:
                 continue
             out = options.remap.get(topic, topic)
             depth = 1000 if available[topic] == IMU_TYPE else 100
-            self.pubs[topic] = node.create_publisher(cls, out, sensor_qos(True, depth))
+            qos = sensor_qos(options.reliable, depth)
+            self.pubs[topic] = node.create_publisher(cls, out, qos)
             self.types[topic] = available[topic]
             if out != topic:
                 _log.info('publishing %s as %s', topic, out)
@@ -325,6 +327,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         '--lockstep', action='store_true', help="wait for the node's status for each frame"
     )
+    p.add_argument(
+        '--best-effort',
+        action='store_true',
+        help='publish best effort, as camera drivers do (default reliable)',
+    )
     p.add_argument('--topics', nargs='+', default=[], help='topics to publish (default all)')
     p.add_argument(
         '--remap', nargs='+', default=[], metavar='FROM:=TO', help='publish FROM under TO'
@@ -371,6 +378,7 @@ def parse_options(args: argparse.Namespace) -> ReplayOptions:
         duration_s=args.duration,
         loop=args.loop,
         lockstep=args.lockstep,
+        reliable=not args.best_effort,
         topics=list(args.topics),
         remap=remap,
         left_topic=args.left,
