@@ -19,6 +19,7 @@ vio_node:
     cam0_yaml: ''
     cam1_yaml: ''
     imu_yaml: ''
+    camera_info: compare
     options_file: ''
     publish_tf: true
     publish_imu_odometry: false

@@ -21,6 +21,7 @@ Topics (relative names, remap with ``--ros-args -r``):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import threading
@@ -36,7 +37,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import CompressedImage, Image, Imu
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -67,6 +68,10 @@ PARAMETERS: dict[str, object] = {
     'cam0_yaml': '',
     'cam1_yaml': '',
     'imu_yaml': '',
+    # sensor_msgs/CameraInfo beside each image topic (/cam0/image_raw -> /cam0/camera_info):
+    # compare (log once if it differs from the calibration), use (size, intrinsics and
+    # distortion from it, T_BS and IMU from the calibration; frames wait for it) or ignore.
+    'camera_info': 'compare',
     # Estimator options file (config/euroc.yaml layout); the ROS parameters override it.
     'options_file': '',
     'publish_tf': True,
@@ -191,7 +196,9 @@ class VioNode(Node):
         for name in PARAMETERS:
             log.info(f'parameter {name} = {self.p[name]!r}')
         self.options = self._declare_options()
+        self._unset_cameras: set[str] = set()  # camera_info use: calib.* without intrinsics
         self.calibration = self._load_calibration()
+        self._given = {'left': self.calibration.cam0, 'right': self.calibration.cam1}
         self.estimator = self._make_estimator()
 
         self.counts: Counter[str] = Counter()
@@ -253,6 +260,7 @@ class VioNode(Node):
         self._switch: set[str] = set()
         for key in self.topics:
             self._subscribe(key, reliable=mode != 'best_effort')
+        self._setup_camera_info()
 
         self.create_service(Trigger, 'vio/reset', self._on_reset)
         self.create_timer(0.2, self._housekeeping)
@@ -294,6 +302,10 @@ class VioNode(Node):
         return options_from_flat(values, base)
 
     def _load_calibration(self) -> Calibration:
+        if self.p['camera_info'] not in ('compare', 'use', 'ignore'):
+            got = self.p['camera_info']
+            msg = f'parameter camera_info must be compare, use or ignore, got {got!r}'
+            raise ConfigError(msg)
         from adf_vio.io.calibration import (
             default_calibration,
             default_calibration_path,
@@ -315,9 +327,11 @@ class VioNode(Node):
             if path or any(files):
                 msg = 'give the calibration either as calib.* parameters or as files, not both'
                 raise ConfigError(msg)
+            self._calibration_source = 'the calib.* parameters'
             return self._inline_calibration(inline)
         if path:
             log.info(f'calibration from {path}')
+            self._calibration_source = path
             return load_calibration(path)
         if any(files):
             if not all(files):
@@ -332,11 +346,13 @@ class VioNode(Node):
                 msg = f'{files}: expected two camera sensor.yaml files and one IMU sensor.yaml'
                 raise ConfigError(msg)
             log.info(f'calibration from {", ".join(files)}')
+            self._calibration_source = ', '.join(files)
             return Calibration(cam0=cam0, cam1=cam1, imu=imu)
         log.warning(
             f'no calibration parameter given: using the packaged EuRoC calibration '
             f'{default_calibration_path()}'
         )
+        self._calibration_source = 'the packaged EuRoC calibration'
         return default_calibration()
 
     def _inline_calibration(self, values: dict[str, Any]) -> Calibration:
@@ -362,6 +378,8 @@ class VioNode(Node):
                         if key == 'T_BS' and len(seq) == 16
                         else seq
                     )
+        if self.p['camera_info'] == 'use':
+            self._fill_from_default(data)
         with tempfile.TemporaryDirectory() as tmp:
             f = FilePath(tmp) / 'calibration.yaml'
             f.write_text(yaml.safe_dump(data))
@@ -373,6 +391,92 @@ class VioNode(Node):
                 raise ConfigError(msg) from None
         self.get_logger().info(f'calibration from the ROS parameters {", ".join(sorted(values))}')
         return calib
+
+    def _fill_from_default(self, data: dict[str, dict[str, Any]]) -> None:
+        """camera_info: use: calib.* keys not given come from the packaged calibration."""
+        from adf_vio.io.calibration import calibration_to_dict, default_calibration
+
+        from_info = ('width', 'height', 'intrinsics', 'distortion')
+        missing = []
+        for section, values in calibration_to_dict(default_calibration()).items():
+            for key, value in values.items():
+                if key not in data.setdefault(section, {}):
+                    data[section][key] = value
+                    if key not in from_info:
+                        missing.append(f'calib.{section}.{key}')
+                    elif section != 'imu':  # nothing to compare CameraInfo with
+                        self._unset_cameras.add('left' if section == 'cam0' else 'right')
+        if missing:
+            self.get_logger().warning(
+                f'not given: {", ".join(missing)}; taken from the packaged EuRoC calibration '
+                "(the cameras' size, intrinsics and distortion come from CameraInfo)"
+            )
+
+    def _setup_camera_info(self) -> None:
+        from adf_vio.ros.camera_info import info_topic
+
+        self._info: dict[str, Any] = {}  # key -> CameraCalibration from CameraInfo
+        self._info_topics: dict[str, str] = {}
+        self._recalibrate = False
+        mode = str(self.p['camera_info'])
+        self._info_ready = mode != 'use'
+        if mode == 'ignore':
+            return
+        for key in ('left', 'right'):
+            topic = info_topic(str(self.p[f'{key}_topic']))
+            self._info_topics[key] = topic
+            # Best effort matches reliable and best-effort publishers; CameraInfo repeats.
+            self.create_subscription(
+                CameraInfo,
+                topic,
+                lambda m, k=key: self._on_camera_info(k, m),
+                sensor_qos(False, 5),
+            )
+            self.get_logger().info(
+                f'subscribed to {topic} (sensor_msgs/msg/CameraInfo, camera_info: {mode})'
+            )
+
+    def _on_camera_info(self, key: str, msg: CameraInfo) -> None:
+        from adf_vio.errors import DataError
+        from adf_vio.ros.camera_info import camera_from_info, describe, differences
+
+        use = self.p['camera_info'] == 'use'
+        topic = self._info_topics[key]
+        try:
+            cam = camera_from_info(msg, self._given[key])
+        except DataError as exc:
+            then = 'frames wait for a usable one' if use else 'not compared'
+            self._warn_once(f'info:{key}', f'{topic}: {exc}; {then}', error=use)
+            return
+        if key in self._info:
+            if differences(cam, self._info[key]):
+                self._warn_once(
+                    f'info_changed:{key}', f'{topic}: CameraInfo changed; keeping the first one'
+                )
+            return
+        self._info[key] = cam
+        diff = differences(cam, self._given[key])
+        default = self._calibration_source == 'the packaged EuRoC calibration'
+        if diff and not (use and (default or key in self._unset_cameras)):
+            then = 'using CameraInfo (camera_info: use)' if use else 'using the calibration'
+            self._warn_once(
+                f'info_mismatch:{key}',
+                f'{topic}: CameraInfo differs from {self._calibration_source}: '
+                f'{"; ".join(diff)}; {then}',
+            )
+        if use and not self._info_ready and len(self._info) == 2:
+            calib = dataclasses.replace(
+                self.calibration, cam0=self._info['left'], cam1=self._info['right']
+            )
+            with self.lock:
+                self.calibration = calib
+                self._recalibrate = True
+                self._info_ready = True
+                self.lock.notify()
+            self.get_logger().info(
+                f'cameras from CameraInfo: cam0 {describe(calib.cam0)}, cam1 '
+                f'{describe(calib.cam1)}; T_BS and IMU from {self._calibration_source}'
+            )
 
     def _make_estimator(self) -> Any:
         from adf_vio.vio.estimator import Estimator
@@ -477,6 +581,15 @@ class VioNode(Node):
                 error=True,
             )
             return
+        if not self._info_ready:
+            with self.lock:
+                self.drops['no_camera_info'] += 1
+            self._warn_once(
+                'no_camera_info',
+                f'{topic}: waiting for CameraInfo on {" and ".join(self._info_topics.values())} '
+                '(camera_info: use); frames dropped until then (counted)',
+            )
+            return
         cam = self.calibration.cam0 if key == 'left' else self.calibration.cam1
         if img.shape != (cam.height, cam.width):
             with self.lock:
@@ -516,6 +629,9 @@ class VioNode(Node):
                     # The queued items stay: they are in order and feed the new start-up.
                     reason, self._reset_requested = self._reset_requested, None
                     item: Any = ('reset', reason)
+                elif self._recalibrate:
+                    self._recalibrate = False
+                    item = ('recalibrate', 'cameras from CameraInfo')
                 elif self.sequencer.jumped_back:
                     self.sequencer.jumped_back = False
                     item = ('reset', 'time jumped back (bag loop?)')
@@ -544,6 +660,9 @@ class VioNode(Node):
             self.estimator = self._make_estimator()
 
     def _process(self, item: Any) -> None:
+        if isinstance(item, tuple) and item[0] == 'recalibrate':
+            self.estimator = self._make_estimator()
+            return
         if isinstance(item, tuple):
             self.get_logger().warning(f'resetting the estimator: {item[1]}')
             self._safe_reset(item[1])
