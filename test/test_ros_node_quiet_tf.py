@@ -83,9 +83,10 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
     for topic in ('/imu0', '/cam0/image_raw', '/cam1/image_raw'):
         assert f'{topic}: messages again after' in text
     events = [s for s in peer.status if 'event' in s]
-    stop = next(s for s in events if s['event'] == 'streams_stopped')
-    assert stop['stamp_ns'] is None
-    assert set(stop['streams'].values()) == {'stopped'}
+    stops = [s for s in events if s['event'] == 'streams_stopped']
+    assert 1 <= len(stops) <= 3  # the streams may stop in different diagnosis periods
+    assert all(s['stamp_ns'] is None for s in stops)
+    assert set(stops[-1]['streams'].values()) == {'stopped'}
     frames = [s for s in peer.status if 'event' not in s]
     assert frames[0]['streams']['/imu0'] == 'receiving'
     assert frames[-1]['streams'] == dict.fromkeys(
