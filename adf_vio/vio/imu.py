@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import d_quat_exp, quat_exp
+from adf_vio.geometry.quaternion import SMALL_ANGLE, d_quat_exp, quat_exp
 
 Array = npt.NDArray[np.float64]
 
@@ -72,6 +72,10 @@ class ImuStep(NamedTuple):
 def propagate(X: Array, E: Array, u: ImuStep) -> Array:
     """The mechanization, vectorised over rows.
 
+    The rotation and the quaternion product are written as products with constant maps
+    (``R(q) |q|^2`` is linear in ``q q^T``, ``q * e = L(q) e`` with ``L`` linear in ``q``):
+    a few large numpy operations instead of many per-component ones.
+
     Args:
         X: IMU blocks, shape (N, 19).
         E: Noise increments, shape (N, 12).
@@ -81,27 +85,27 @@ def propagate(X: Array, E: Array, u: ImuStep) -> Array:
         Propagated IMU blocks, shape (N, 19).
     """
     gyro, accel, dt, g = u
+    N = X.shape[0]
     out = X.copy()
-    w, ux, uy, uz = X[:, 6], X[:, 7], X[:, 8], X[:, 9]
+    q = X[:, 6:10]
     # velocity increment (T_a a - b_a) dt + e_v in the body, rotated by R(q / |q|)
     d = (X[:, 10:13] * accel - X[:, 13:16]) * dt + E[:, 0:3]
-    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
-    n2 = w * w + ux * ux + uy * uy + uz * uz
-    cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx  # u x d
-    ud = ux * dx + uy * dy + uz * dz
-    s0 = w * w - (ux * ux + uy * uy + uz * uz)
-    inv = 1.0 / n2
+    qq = (q[:, :, None] * q[:, None, :]).reshape(N, 16)
+    Rn = (qq @ _ROT_QQ).reshape(N, 3, 3)  # R(q) |q|^2
+    n2 = qq[:, 0] + qq[:, 5] + qq[:, 10] + qq[:, 15]
     out[:, 0:3] += X[:, 3:6] * dt
-    out[:, 3] += (s0 * dx + 2.0 * (ud * ux + w * cx)) * inv
-    out[:, 4] += (s0 * dy + 2.0 * (ud * uy + w * cy)) * inv
-    out[:, 5] += (s0 * dz + 2.0 * (ud * uz + w * cz)) * inv - g * dt
+    out[:, 3:6] += (Rn @ d[:, :, None])[:, :, 0] / n2[:, None]
+    out[:, 5] -= g * dt
     # q' = q * exp((omega - b_w) dt + e_th)
-    e = quat_exp((gyro - X[:, 16:19]) * dt + E[:, 3:6])
-    bw_, bx, by, bz = e[:, 0], e[:, 1], e[:, 2], e[:, 3]
-    out[:, 6] = w * bw_ - ux * bx - uy * by - uz * bz
-    out[:, 7] = w * bx + ux * bw_ + uy * bz - uz * by
-    out[:, 8] = w * by - ux * bz + uy * bw_ + uz * bx
-    out[:, 9] = w * bz + ux * by - uy * bx + uz * bw_
+    th = (gyro - X[:, 16:19]) * dt + E[:, 3:6]
+    a2 = np.einsum('ij,ij->i', th, th)
+    a = np.sqrt(a2)
+    small = a < SMALL_ANGLE
+    safe = np.where(small, 1.0, a)
+    e = np.empty((N, 4))
+    e[:, 0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
+    e[:, 1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe)[:, None] * th
+    out[:, 6:10] = ((q @ _LEFT_Q).reshape(N, 4, 4) @ e[:, :, None])[:, :, 0]
     out[:, 13:19] += E[:, 6:12]
     return out
 
@@ -215,3 +219,26 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     G[13:16, 6:9] = np.eye(3)
     G[16:19, 9:12] = np.eye(3)
     return F, G
+
+
+def _constant_maps() -> tuple[Array, Array]:
+    """``(M (16, 9), B (4, 16))`` with ``vec(R(q)) |q|^2 = vec(q q^T) M``, ``vec(L(q)) = q B``.
+
+    From the scalar helpers by polarisation of the quadratic form (exact: small integers).
+    """
+    eye = np.eye(4)
+
+    def rq(v: Array) -> Array:
+        return _rot1(v) * float(v @ v)
+
+    M = np.zeros((4, 4, 9))
+    for a in range(4):
+        M[a, a] = rq(eye[a]).reshape(-1)
+        for b in range(a + 1, 4):
+            h = 0.5 * (rq(eye[a] + eye[b]) - rq(eye[a]) - rq(eye[b])).reshape(-1)
+            M[a, b] = M[b, a] = h
+    B = np.stack([_left1(eye[a]).reshape(-1) for a in range(4)])
+    return M.reshape(16, 9), B
+
+
+_ROT_QQ, _LEFT_Q = _constant_maps()

@@ -39,11 +39,14 @@ covariance projected with the Jacobian of the normalisation, ``J = (I - q q^T) /
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.gaussian.linalg import cholesky_psd
-from adf_vio.geometry.quaternion import d_normalize
 from adf_vio.vio.imu import D_NOISE, ImuStep, jacobians, propagate, propagate_mean
 from adf_vio.vio.state import D_IMU, Q_, FilterState
 
@@ -55,12 +58,16 @@ Array = npt.NDArray[np.float64]
 #: points by ~1e-6 at sqrt(n) ~ 13, far below every modelled noise.
 UKF_JITTER = 1e-14
 
+_EYE4 = np.eye(4)
+
 
 def normalize_quaternion(state: FilterState) -> None:
     """Renormalise the mean q and project P_ii and the deferred map with ``d(q/|q|)/dq``."""
     q = state.x[Q_]
-    J = d_normalize(q)
-    state.x[Q_] = q / np.linalg.norm(q)
+    n = math.sqrt(float(q @ q))
+    qn = q / n
+    J = (_EYE4 - np.outer(qn, qn)) / n  # d(q / |q|) / dq
+    state.x[Q_] = qn
     P = state.P
     P[Q_, :D_IMU] = J @ P[Q_, :D_IMU]
     P[:D_IMU, Q_] = P[:D_IMU, Q_] @ J.T
@@ -105,7 +112,11 @@ def ukf_moments(
     d, s = D_IMU, D_NOISE
     n = d + d_trail + s
     r = np.sqrt(float(n))
-    L = cholesky_psd(P_ii + jitter * np.eye(d), 'IMU-block covariance')
+    Pj = P_ii.copy()
+    Pj.flat[:: d + 1] += jitter
+    L, info = _potrf(Pj, lower=1, clean=1)
+    if info != 0:  # not PD or not finite: the careful factorisation (or its error)
+        L = cholesky_psd(Pj, 'IMU-block covariance')
     lq = np.sqrt(np.diag(Qd))
     X = np.repeat(m_i[None, :], 2 * (d + s) + 1, axis=0)
     E = np.zeros((2 * (d + s) + 1, s))
@@ -124,8 +135,8 @@ def ukf_moments(
     P = w * dY[:-1].T @ dY[:-1] + w0 * np.outer(dY[-1], dY[-1])
     D = Y[:d] - Y[d : 2 * d]  # (d, 19): row j = f_{+j} - f_{-j}
     # A = D^T L^-1 / (2 r):  solve L^T A^T = D / (2 r)
-    A = (D.T / (2.0 * r)) @ np.linalg.inv(L)
-    return mu, 0.5 * (P + P.T), A
+    At, _ = _trtrs(L, D / (2.0 * r), lower=1, trans=1)
+    return mu, 0.5 * (P + P.T), At.T
 
 
 def ukf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
