@@ -22,6 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', required=True, help='output trajectory (TUM format)')
     parser.add_argument('--stats', help='write a JSON summary (ATE, timings, resets) here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument(
+        '--serial',
+        action='store_true',
+        help='read and track in the filter thread (default: a worker thread tracks ahead; '
+        'the same results)',
+    )
 
 
 def _single_threaded_blas() -> None:
@@ -57,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, update=args.update)
     ds = open_dataset(args.source, calibration=args.calibration)
     log.info('running %s (prediction %s, update %s)', args.source, opts.prediction, opts.update)
-    result = run_dataset(ds, opts, progress=not args.no_progress)
+    result = run_dataset(
+        ds, opts, progress=not args.no_progress, track_ahead=0 if args.serial else 64
+    )
     write_tum(args.out, result.trajectory)
     summary = result.summary()
     summary.update(

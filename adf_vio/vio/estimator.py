@@ -184,6 +184,10 @@ class Estimator:
         self.reset_reason = ''
         self._pending_status = ''
         self.frames_seen = 0
+        #: Set by :func:`adf_vio.vio.pipeline.tracked_stream` while its worker thread owns
+        #: the front end: a reset then sets ``frontend_reset_pending`` instead of resetting it.
+        self.frontend_reset_deferred = False
+        self.frontend_reset_pending = False
         log.debug('effective configuration:\n%s', format_options(options))
         self._clear()
 
@@ -223,7 +227,9 @@ class Estimator:
         self._pending_status = 'reset'
         log.warning('estimator reset #%d: %s', self.reset_count, reason)
         self._clear()
-        if self._frontend is not None and hasattr(self._frontend, 'reset'):
+        if self.frontend_reset_deferred:
+            self.frontend_reset_pending = True
+        elif self._frontend is not None and hasattr(self._frontend, 'reset'):
             self._frontend.reset()
 
     @property

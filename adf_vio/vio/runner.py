@@ -13,7 +13,7 @@ import resource
 import sys
 import time
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,6 +24,7 @@ from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
 from adf_vio.vio.options import Options, format_options
+from adf_vio.vio.pipeline import tracked_stream
 
 log = logging.getLogger(__name__)
 
@@ -130,6 +131,23 @@ def peak_rss_mb() -> float:
     return kb / 1024.0 if sys.platform != 'darwin' else kb / 1024.0 / 1024.0
 
 
+def _serial(
+    estimator: Estimator, items: Iterable[ImuSample | StereoFrame]
+) -> Iterator[tuple[ImuSample | StereoFrame, Output | DataError | None]]:
+    """The plain loop (as :func:`~adf_vio.vio.pipeline.tracked_stream`, one thread)."""
+    for it in items:
+        if isinstance(it, ImuSample):
+            estimator.feed_imu(it)
+            yield it, None
+            continue
+        try:
+            out = estimator.feed_stereo(it)
+        except DataError as exc:
+            yield it, exc
+            continue
+        yield it, out
+
+
 def run_stream(
     estimator: Estimator,
     items: Iterable[ImuSample | StereoFrame],
@@ -137,6 +155,7 @@ def run_stream(
     total: int | None = None,
     progress: bool = True,
     source: str = 'stream',
+    track_ahead: int = 64,
 ) -> RunResult:
     """Feed a time-ordered stream into the estimator and collect the frame outputs.
 
@@ -151,6 +170,9 @@ def run_stream(
         total: Number of items, for the progress bar.
         progress: Show a tqdm bar on stderr (only when stderr is a terminal).
         source: Name of the source (a path) for error messages.
+        track_ahead: Read and track up to this many items ahead in a worker thread while the
+            filter runs (:func:`adf_vio.vio.pipeline.tracked_stream`; the same results);
+            0: everything in the calling thread.
 
     Returns:
         The :class:`RunResult`.
@@ -166,29 +188,29 @@ def run_stream(
     t0 = time.perf_counter()
     c0 = time.process_time()
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
+    stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else None
     try:
-        for it in items:
+        for it, res in stream if stream is not None else _serial(estimator, items):
             stamp = it.stamp_ns
             first = stamp if first is None else first
             last = stamp
             if isinstance(it, ImuSample):
                 n_imu += 1
-                estimator.feed_imu(it)
             else:
                 n_frames += 1
-                try:
-                    out = estimator.feed_stereo(it)
-                except DataError as exc:
+                if isinstance(res, DataError):
                     n_bad += 1
                     if n_bad == n_frames and n_bad >= MAX_LEADING_BAD_FRAMES:
-                        msg = f'{source}: the first {n_bad} frames were rejected: {exc}'
+                        msg = f'{source}: the first {n_bad} frames were rejected: {res}'
                         raise DataError(msg) from None
-                    log.warning('%s: frame skipped: %s', source, exc)
+                    log.warning('%s: frame skipped: %s', source, res)
                     continue
-                if out is not None:
-                    col.add(out)
+                if res is not None:
+                    col.add(res)
             bar.update(1)
     finally:
+        if stream is not None:
+            stream.close()
         bar.close()
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
@@ -227,6 +249,7 @@ def run_dataset(
     options: Options,
     progress: bool = True,
     estimator: Estimator | None = None,
+    track_ahead: int = 64,
 ) -> RunResult:
     """Run the estimator over a dataset (``open_dataset``) or a simulated sequence.
 
@@ -236,6 +259,7 @@ def run_dataset(
         options: Estimator options (the effective configuration is logged at INFO).
         progress: Show a progress bar.
         estimator: Use this estimator instead of a new one.
+        track_ahead: As :func:`run_stream` (0: no worker thread).
 
     Returns:
         The :class:`RunResult`.
@@ -246,7 +270,14 @@ def run_dataset(
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
     source = str(getattr(dataset, 'path', getattr(dataset, 'name', 'dataset')))
-    return run_stream(est, dataset.stream(), total=total, progress=progress, source=source)
+    return run_stream(
+        est,
+        dataset.stream(),
+        total=total,
+        progress=progress,
+        source=source,
+        track_ahead=track_ahead,
+    )
 
 
 def groundtruth_of(dataset: Any) -> Trajectory | None:
