@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import logging
 import shutil
+from collections import deque
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 from typing import TextIO
@@ -40,6 +42,9 @@ _IMU_HEADER = (
     'a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]'
 )
 _CAM_HEADER = '#timestamp [ns],filename'
+
+#: Stereo frames whose PNGs are decoded ahead of the stream (in one worker thread).
+PREFETCH_FRAMES = 3
 
 
 def find_mav0(path: Path) -> Path | None:
@@ -256,21 +261,32 @@ class AslDataset(Dataset):
         """``state_groundtruth_estimate0/data.csv``, or None when absent."""
         return self._groundtruth
 
-    def _read_image(self, path: Path) -> NDArray[np.uint8] | None:
+    @staticmethod
+    def _decode(path: Path) -> NDArray[np.uint8] | str:
+        """The mono8 image, or what is wrong with the file (no side effects: any thread)."""
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if image is None:
-            self.defects.add('unreadable_image', f'{path}: cannot decode image; frame skipped')
-            return None
+            return f'{path}: cannot decode image; frame skipped'
         try:
             return to_mono8(image, str(path))
         except ValueError as err:
-            self.defects.add('unreadable_image', f'{err}; frame skipped')
-            return None
+            return f'{err}; frame skipped'
 
-    def _frame(self, stamp: int, left: Path, right: Path) -> StereoFrame | None:
-        img_l = self._read_image(left)
-        img_r = self._read_image(right)
-        if img_l is None or img_r is None:
+    def _decode_pair(self, left: Path, right: Path) -> tuple[NDArray[np.uint8] | str, ...]:
+        return self._decode(left), self._decode(right)
+
+    def _frame(
+        self,
+        stamp: int,
+        left: Path,
+        right: Path,
+        decoded: tuple[NDArray[np.uint8] | str, ...] | None = None,
+    ) -> StereoFrame | None:
+        img_l, img_r = self._decode_pair(left, right) if decoded is None else decoded
+        bad = [m for m in (img_l, img_r) if isinstance(m, str)]
+        for message in bad:
+            self.defects.add('unreadable_image', message)
+        if bad or isinstance(img_l, str) or isinstance(img_r, str):
             return None
         if img_l.shape != img_r.shape:
             self.defects.add(
@@ -283,13 +299,28 @@ class AslDataset(Dataset):
     def _items(self) -> Iterator[Item]:
         stamps, values = self._imu_stamps, self._imu_values
         i, n = 0, len(stamps)
-        for stamp, left, right in self._frames:
-            while i < n and stamps[i] <= stamp:
-                yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
-                i += 1
-            frame = self._frame(stamp, left, right)
-            if frame is not None:
-                yield frame
+        # the PNGs of the next frames are decoded in a thread (cv2.imread releases the GIL)
+        # while the caller works; the defects are still counted here, in order
+        pool = ThreadPoolExecutor(1, thread_name_prefix='adf_vio_png')
+        ahead: deque[Future[tuple[NDArray[np.uint8] | str, ...]]] = deque()
+        frames = iter(self._frames)
+        try:
+            for stamp, left, right in self._frames:
+                while len(ahead) < PREFETCH_FRAMES:
+                    nxt = next(frames, None)
+                    if nxt is None:
+                        break
+                    ahead.append(pool.submit(self._decode_pair, nxt[1], nxt[2]))
+                while i < n and stamps[i] <= stamp:
+                    yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
+                    i += 1
+                frame = self._frame(stamp, left, right, ahead.popleft().result())
+                if frame is not None:
+                    yield frame
+        finally:
+            for fut in ahead:
+                fut.cancel()
+            pool.shutdown(wait=True)
         while i < n:
             yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
             i += 1
