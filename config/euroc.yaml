@@ -17,6 +17,10 @@ imu_integration: 'midpoint'
 # matrices are small; multithreaded OpenBLAS made the test suite 15x slower on the 2-core machine
 # (7 min 52 s vs 30 s). Default: 1.
 blas_threads: 1
+# OpenCV threads of the process, set when an Estimator is built (0: leave as is). The front end's
+# calls are short; with its own worker thread (adf-vio run) one OpenCV thread each used less CPU
+# and less wall time on the 2-core machine. Default: 1.
+opencv_threads: 1
 # Gravity magnitude [m/s^2]. Default: 9.81.
 gravity: 9.81
 

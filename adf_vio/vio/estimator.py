@@ -164,6 +164,10 @@ class Estimator:
         self.calibration = calibration
         if options.blas_threads > 0:
             limit_blas_threads(options.blas_threads)
+        if options.opencv_threads > 0:
+            import cv2
+
+            cv2.setNumThreads(options.opencv_threads)
         self.rig = Rig.from_calibration(calibration)
         self._frontend = frontend
         imu = calibration.imu

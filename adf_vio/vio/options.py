@@ -201,6 +201,9 @@ class Options:
         blas_threads: BLAS threads of the process, set when an Estimator is built (0: leave
             as is). The filter's matrices are small; multithreaded OpenBLAS made the test
             suite 15x slower on the 2-core machine (7 min 52 s vs 30 s).
+        opencv_threads: OpenCV threads of the process, set when an Estimator is built (0: leave
+            as is). The front end's calls are short; with its own worker thread (adf-vio run)
+            one OpenCV thread each used less CPU and less wall time on the 2-core machine.
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
         frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
@@ -211,6 +214,7 @@ class Options:
     hybrid_frames: int = 40
     imu_integration: str = 'midpoint'
     blas_threads: int = 1
+    opencv_threads: int = 1
     gravity: float = 9.81
     noise: NoiseOptions = field(default_factory=NoiseOptions)
     init: InitOptions = field(default_factory=InitOptions)
