@@ -42,6 +42,7 @@ def test_colcon_build_gives_the_ros2_run_layout(colcon_install: Path) -> None:
     share = pkg / 'share' / 'adf_vio'
     assert (share / 'package.xml').exists()
     assert list((share / 'config').glob('*.yaml'))
+    assert (share / 'config' / 'adf_vio.rviz').exists()  # for vio.launch.py rviz:=true
     assert list((share / 'launch').glob('*.launch.py'))
 
 

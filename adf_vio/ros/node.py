@@ -423,7 +423,7 @@ class VioNode(Node):
         if mode == 'ignore':
             return
         for key in ('left', 'right'):
-            topic = info_topic(str(self.p[f'{key}_topic']))
+            topic = info_topic(self.resolve_topic_name(str(self.p[f'{key}_topic'])))
             self._info_topics[key] = topic
             # Best effort matches reliable and best-effort publishers; CameraInfo repeats.
             self.create_subscription(
@@ -892,19 +892,19 @@ class VioNode(Node):
             topic, msg_type = self.topics[key]
             if key in self._last_rx or msg_type is not Image:
                 continue
-            alt = topic + '/compressed'
-            try:
-                full, full_alt = self.resolve_topic_name(topic), self.resolve_topic_name(alt)
+            try:  # the name after remapping (-r /cam0/image_raw:=/left/image_raw)
+                full = self.resolve_topic_name(topic)
             except Exception:  # pragma: no cover - an invalid name fails at subscribe already
                 continue
-            if self.count_publishers(full) or not self.count_publishers(full_alt):
+            alt = full + '/compressed'
+            if self.count_publishers(full) or not self.count_publishers(alt):
                 continue
-            types = {i.topic_type for i in self.get_publishers_info_by_topic(full_alt)}
+            types = {i.topic_type for i in self.get_publishers_info_by_topic(alt)}
             if types != {'sensor_msgs/msg/CompressedImage'}:
                 continue
             self.get_logger().info(
-                f'no publisher on {topic}, but {alt} (sensor_msgs/msg/CompressedImage) has '
-                f'{publishers_description(self, full_alt)}: subscribing to {alt} instead'
+                f'no publisher on {full}, but {alt} (sensor_msgs/msg/CompressedImage) has '
+                f'{publishers_description(self, alt)}: subscribing to {alt} instead'
             )
             self.topics[key] = (alt, CompressedImage)
             self._subscribe(key, reliable=self.reliable[key])
