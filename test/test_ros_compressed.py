@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +25,7 @@ from test_ros_node_streams import MS, T0, NodeProcess, _texture
 
 from adf_vio.ros import convert
 from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
+from adf_vio.ros.spin import Spinner
 
 ensure_dds_profile()
 pytestmark = pytest.mark.ros
@@ -59,8 +59,7 @@ class Listener:
             ]
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def positions(self) -> list[tuple[int, np.ndarray]]:
         out = []
@@ -70,8 +69,8 @@ class Listener:
         return out
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=5.0)
-        self.thread.join(timeout=5.0)
+        # The spin thread ends before the executor, node and context go (see adf_vio.ros.spin).
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

@@ -6,7 +6,7 @@ real ROS 2 bags of a rendered synthetic flight, live DDS.
   IMU rate drops from 200 to 100 Hz;
 - the node started after a best-effort publisher: it re-subscribes best effort and tracks.
 
-The bags are small (376x240 images at 10 Hz, 2 s and 7 s) so that the tests stay short.
+The bags are small (376x240 images at 10 Hz, 2 s and 6.6 s) so that the tests stay short.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ JUMP_REASON = 'time jumped back (bag loop?)'
 
 @dataclasses.dataclass
 class Flight:
-    """A rendered 7 s synthetic flight: IMU, the frames outside the camera gap, ground truth."""
+    """A rendered 6.6 s synthetic flight: IMU, the frames outside the camera gap, ground truth."""
 
     calibration: Any
     imu: list[ImuSample]
@@ -78,7 +78,7 @@ def flight() -> Flight:
                                    intrinsics=k, rate_hz=10.0)  # fmt: skip
 
     calib = dataclasses.replace(full, cam0=half(full.cam0), cam1=half(full.cam1))
-    seq = make_sequence(duration=7.0, seed=3, calibration=calib)
+    seq = make_sequence(duration=6.6, seed=3, calibration=calib)
     t0 = int(seq.frame_stamps_ns[0])
     frames = {}
     for j, stamp in enumerate(seq.frame_stamps_ns):
@@ -99,7 +99,7 @@ def bag_a(flight: Flight, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope='module')
 def bag_b(flight: Flight, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """All 7 s, no frame in GAP_S, the IMU at 100 Hz (every other sample) from RATE_CHANGE_S."""
+    """All 6.6 s, no frame in GAP_S, the IMU at 100 Hz (every other sample) from RATE_CHANGE_S."""
     imu = [
         s
         for k, s in enumerate(flight.imu)
@@ -135,6 +135,15 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
     _finish(proc, 20.0)
 
 
+def _stamped(peer: Peer) -> list[dict[str, Any]]:
+    """The status messages of frames and of IMU-only propagation (not the stream events)."""
+    return [s for s in list(peer.status) if s.get('stamp_ns') is not None]
+
+
+def _newest(peer: Peer) -> int:
+    return max((s['stamp_ns'] for s in _stamped(peer)), default=0)
+
+
 def _odometry(peer: Peer) -> tuple[list[int], np.ndarray]:
     stamps, positions = [], []
     for msg in list(peer.odom):
@@ -165,29 +174,29 @@ def test_a_replay_killed_and_restarted_mid_bag_resets_once_then_tracks_again(
         first = _replay(bag_a, replay_log, '--wait', '30')
         tracking_late = lambda: any(  # noqa: E731
             s['state'] == 'tracking' and flight.seconds(s['stamp_ns']) >= 0.8
-            for s in list(listener.status)
+            for s in _stamped(listener)
         )
         assert _wait(tracking_late, timeout_s=60.0), node.text()
         first.kill()  # a crash mid-bag, no goodbye
         first.wait(timeout=10)
-        killed_at = max(s['stamp_ns'] for s in list(listener.status))
+        killed_at = max(s['stamp_ns'] for s in _stamped(listener))
         assert flight.seconds(killed_at) < 1.9, 'the first replay ran to the end'
         second = _replay(bag_a, replay_log, '--wait', '30')
         assert _finish(second) == 0, replay_log.read_text()
-        assert _wait(lambda: listener.status[-1]['stamp_ns'] >= flight.t0 + 1_800_000_000)
+        assert _wait(lambda: _newest(listener) >= flight.t0 + 1_800_000_000)
         time.sleep(0.5)
     finally:
         node.stop()
     text = node.text()
     assert 'Traceback' not in text
-    status = list(listener.status)
+    status = _stamped(listener)
     assert text.count(f'resetting the estimator: {JUMP_REASON}') == 1, text
     before = [s for s in status if s['resets'] == 0]
     after = [s for s in status if s['resets'] == 1]
     assert len(before) + len(after) == len(status)  # one reset, no other
     assert after[0]['reset_reason'] == JUMP_REASON
     assert 'tracking' in [s['state'] for s in before]
-    tail = [(s['state'], flight.seconds(s['stamp_ns']), s.get('camera_silent_s')) for s in after]
+    tail = [(s['state'], flight.seconds(s['stamp_ns']), s.get('since_frame_s')) for s in after]
     assert [s['state'] for s in after][-5:] == ['tracking'] * 5, tail[-8:]
     # The second pass starts from the bag's beginning and runs to its end.
     assert flight.seconds(after[0]['stamp_ns']) < 0.5
@@ -207,13 +216,13 @@ def test_a_camera_silent_for_3_s_propagates_on_imu_then_tracks_while_the_imu_hal
     try:
         assert node.wait_for('waiting for /imu0'), node.text()
         assert _finish(_replay(bag_b, replay_log, '--wait', '30')) == 0, replay_log.read_text()
-        assert _wait(lambda: listener.status[-1]['stamp_ns'] >= flight.t0 + 6_800_000_000)
+        assert _wait(lambda: _newest(listener) >= flight.t0 + 6_400_000_000)
         time.sleep(0.5)
     finally:
         node.stop()
     text = node.text()
     assert 'Traceback' not in text
-    status = list(listener.status)
+    status = _stamped(listener)
     states = [s['state'] for s in status]
     imu_only = [s for s in status if s['state'] == 'imu_only']
     # tracking, then IMU only through the gap (from camera_timeout_s = 1 s on), then tracking
@@ -226,9 +235,9 @@ def test_a_camera_silent_for_3_s_propagates_on_imu_then_tracks_while_the_imu_hal
     assert GAP_S[0] + 0.85 < flight.seconds(imu_only[0]['stamp_ns']) < GAP_S[0] + 1.3
     assert flight.seconds(imu_only[-1]['stamp_ns']) < GAP_S[1]
     assert len(imu_only) >= 8  # every 0.2 s of the last 2 s of the gap
-    assert 1.0 <= imu_only[0]['camera_silent_s'] < imu_only[-1]['camera_silent_s'] <= 3.1
+    assert 1.0 <= imu_only[0]['since_frame_s'] < imu_only[-1]['since_frame_s'] <= 3.1
     assert all(s['resets'] == 0 for s in status)
-    assert text.count('propagating on IMU only') == 1
+    assert text.count('of stream time: propagating on IMU only') == 1
     # Every IMU sample through, at both rates, and the trajectory stays accurate.
     n_imu = sum(1 for k, s in enumerate(flight.imu)
                 if flight.seconds(s.stamp_ns) < RATE_CHANGE_S or k % 2 == 0)  # fmt: skip
@@ -239,7 +248,7 @@ def test_a_camera_silent_for_3_s_propagates_on_imu_then_tracks_while_the_imu_hal
     assert not [k for k, v in drops.items() if k.startswith('imu') and v], drops
     stamps, positions = _odometry(listener)
     assert stamps == sorted(set(stamps))
-    assert any(flight.seconds(s) > GAP_S[1] + 1.5 for s in stamps)
+    assert any(flight.seconds(s) > GAP_S[1] + 1.2 for s in stamps)
     n = len(stamps)
     est = Trajectory(np.array(stamps), positions, np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)))
     assert ate(flight.groundtruth, est).stats.rmse < 0.15
@@ -256,7 +265,7 @@ def test_a_node_started_after_a_best_effort_publisher_switches_and_tracks(
         node = NodeProcess(tmp_path / 'node.log', calibration=bag_a / 'calibration.yaml')
         for topic in ('/imu0', '/cam0/image_raw', '/cam1/image_raw'):
             assert node.wait_for(f'{topic}: a best-effort publisher appeared', 40), node.text()
-        assert _wait(lambda: 'tracking' in [s['state'] for s in list(listener.status)], 60.0)
+        assert _wait(lambda: 'tracking' in [s['state'] for s in _stamped(listener)], 60.0)
     finally:
         _stop(replay)
         if node is not None:
@@ -265,3 +274,26 @@ def test_a_node_started_after_a_best_effort_publisher_switches_and_tracks(
     assert 'Traceback' not in text
     assert 're-subscribing best effort' in text
     _odometry(listener)  # all finite
+
+
+def test_the_soak_benchmark_on_a_looped_bag_keeps_memory_flat_and_resets_once_per_loop(
+    bag_a: Path, ros_domain: int, tmp_path: Path
+) -> None:
+    # A short soak (the 10 min one is a benchmark, see docs/RELIABILITY.md): 2 s bag, ~4 loops.
+    res = subprocess.run(
+        [
+            *(sys.executable, '-m', 'adf_vio.ros.soak', str(bag_a), '--minutes', '0.15'),
+            *('--sample-s', '1', '--warmup-s', '3', '--allow-drops', '--log-dir', str(tmp_path)),
+        ],
+        capture_output=True, text=True, timeout=180, check=False,
+    )  # fmt: skip
+    out = res.stdout + res.stderr
+    assert res.returncode == 0, out
+    assert 'PASS  memory flat' in out
+    assert 'PASS  odometry strictly increasing between loop restarts' in out
+    m = re.search(
+        r'(\d+) loop restarts, (\d+) resets "time jumped back \(bag loop\?\)", 0 other', out
+    )
+    assert m is not None, out
+    assert int(m.group(1)) == int(m.group(2)) >= 2, out
+    assert len(re.findall(r'node RSS +[\d.]+ MB', out)) >= 9

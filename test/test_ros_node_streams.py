@@ -11,7 +11,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,6 +28,7 @@ from std_srvs.srv import Trigger
 from adf_vio.io.types import ImuSample
 from adf_vio.ros import convert
 from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
+from adf_vio.ros.spin import Spinner
 
 # Before any rclpy.init in this process: a 16 MB SHM segment for images (see qos.py).
 ensure_dds_profile()
@@ -54,7 +54,8 @@ class Peer:
             self.right = self.node.create_publisher(Image, '/cam1/image_raw', qos)
         self.odom: list[Odometry] = []
         self.imu_odom: list[Odometry] = []
-        self.status: list[dict[str, Any]] = []
+        self.status: list[dict[str, Any]] = []  # per frame (and 'imu_only')
+        self.events: list[dict[str, Any]] = []  # streams stopped / resumed (no stamp)
         self.debug: list[Image] = []
         self.path: list[PathMsg] = []
         sub = self.node.create_subscription
@@ -62,12 +63,15 @@ class Peer:
         sub(Odometry, '/vio/odometry_imu', self.imu_odom.append, sensor_qos(True, 1000))
         sub(Image, '/vio/debug_image', self.debug.append, sensor_qos(True, 10))
         sub(PathMsg, '/vio/path', self.path.append, sensor_qos(True, 100))
-        sub(String, '/vio/status', lambda m: self.status.append(json.loads(m.data)), 1000)
+        sub(String, '/vio/status', self._on_status, 1000)
         self.reset = self.node.create_client(Trigger, '/vio/reset')
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
+
+    def _on_status(self, msg: String) -> None:
+        status = json.loads(msg.data)
+        (self.events if 'event' in status else self.status).append(status)
 
     def wait_matched(self, timeout_s: float = 15.0) -> None:
         deadline = time.monotonic() + timeout_s
@@ -86,9 +90,8 @@ class Peer:
             pub.publish(msg)
 
     def close(self) -> None:
-        # Bounded waits: an unbounded executor.shutdown() once hung the suite at 100 % CPU.
-        self.executor.shutdown(timeout_sec=5.0)
-        self.thread.join(timeout=5.0)
+        # The spin thread ends before the executor, node and context go (see adf_vio.ros.spin).
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

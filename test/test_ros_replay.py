@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,6 +18,7 @@ from adf_vio.io.bag import BagWriter
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
 from adf_vio.ros.replay import header_stamp_ns
+from adf_vio.ros.spin import Spinner
 
 # Before any rclpy.init in this process: a 16 MB SHM segment for images (see qos.py).
 ensure_dds_profile()
@@ -60,13 +60,11 @@ class Listener:
             )
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def close(self) -> None:
-        # Bounded waits: an unbounded executor.shutdown() once hung the suite at 100 % CPU.
-        self.executor.shutdown(timeout_sec=5.0)
-        self.thread.join(timeout=5.0)
+        # The spin thread ends before the executor, node and context go (see adf_vio.ros.spin).
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

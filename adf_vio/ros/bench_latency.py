@@ -19,7 +19,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -52,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from adf_vio.ros.convert import stamp_to_ns
     from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
     from adf_vio.ros.replay import Replayer, ReplayOptions
+    from adf_vio.ros.spin import Spinner
 
     ensure_dds_profile()
     calib = args.calibration
@@ -81,8 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(listener)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
+    spinner = Spinner(executor)
 
     replay_node = rclpy.create_node('bench_replay')
     options = ReplayOptions(bag=args.bag, rate=args.rate, wait_s=30.0)
@@ -105,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             node_proc.kill()
             log_file.close()
-        executor.shutdown()
+        spinner.stop()
         rclpy.try_shutdown()
 
     text = log_path.read_text(errors='replace')

@@ -832,7 +832,7 @@ class VioNode(Node):
             'streams': self._streams(),
         }
         if state == 'imu_only' and self._last_frame_ns is not None:
-            status['camera_silent_s'] = round((stamp_ns - self._last_frame_ns) * 1e-9, 3)
+            status['since_frame_s'] = round((stamp_ns - self._last_frame_ns) * 1e-9, 3)
         self.status_pub.publish(String(data=json.dumps(status)))
 
     def _streams(self) -> dict[str, str]:
