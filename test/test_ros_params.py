@@ -18,6 +18,21 @@ from adf_vio.vio.options import Options, options_to_flat
 CONFIG = REPO / 'config' / 'ros.yaml'
 
 
+def _interrupt_when_up(proc: subprocess.Popen[str], timeout_s: float = 60.0) -> str:
+    """Ctrl-C the node once it is up (its 'waiting for' line), not after a fixed sleep: a
+    loaded machine can take longer than that to start it. Returns its whole output."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    assert proc.stdout is not None
+    for line in proc.stdout:  # the node keeps logging, so this does not block for long
+        lines.append(line)
+        if 'waiting for' in line or time.monotonic() > deadline:
+            break
+    proc.send_signal(2)
+    rest, _ = proc.communicate(timeout=20)
+    return ''.join(lines) + rest
+
+
 def test_ros_yaml_has_every_estimator_option_and_node_parameter() -> None:
     data = yaml.safe_load(CONFIG.read_text())
     params = flatten(data['vio_node']['ros__parameters'])
@@ -51,9 +66,7 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
         stderr=subprocess.STDOUT,
         text=True,
     )
-    time.sleep(6.0)
-    proc.send_signal(2)
-    out, _ = proc.communicate(timeout=20)
+    out = _interrupt_when_up(proc)
     assert proc.returncode == 0, out
     assert "parameter imu_topic = '/imu0'" in out
     assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in out
@@ -111,9 +124,7 @@ def test_the_calibration_can_be_given_as_ros_parameters(ros_domain: int) -> None
     proc = subprocess.Popen(
         [*base, *_calib_args()], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
-    time.sleep(6.0)
-    proc.send_signal(2)
-    out, _ = proc.communicate(timeout=20)
+    out = _interrupt_when_up(proc)
     assert proc.returncode == 0, out
     assert 'calibration from the ROS parameters calib.cam0.T_BS, calib.cam0.distortion' in out
     bad = subprocess.run(

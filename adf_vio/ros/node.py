@@ -977,6 +977,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except AdfVioError as exc:
         rclpy.logging.get_logger('vio_node').error(str(exc))
         code = 1
+    except Exception:
+        # Ctrl-C while starting: rclpy's signal handler shut the context down under the node
+        # being built (RCLError 'context is not valid'); that is an interruption, not a crash.
+        if rclpy.ok():
+            raise
+        print('[INFO] [vio_node]: interrupted while starting', file=sys.stderr, flush=True)
     finally:
         if node is not None:
             node.shutdown()
