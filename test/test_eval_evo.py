@@ -57,6 +57,26 @@ def _evo_stats(ref_path: Path, est_path: Path, euroc: bool, align: bool, scale: 
     return dict(result.stats)
 
 
+def evo_ape_cli(gt_path: Path, est_path: Path, zip_path: Path) -> tuple[dict, int]:
+    """``evo_ape euroc GT EST -a``: its statistics and its number of associated pairs."""
+    evo_bin = Path(sys.executable).with_name('evo_ape')
+    subprocess.run(
+        [
+            str(evo_bin),
+            'euroc',
+            str(gt_path),
+            str(est_path),
+            '-a',
+            '--save_results',
+            str(zip_path),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    with zipfile.ZipFile(zip_path) as zf, zf.open('error_array.npy') as f:
+        return json.loads(zf.read('stats.json')), int(np.load(f).size)
+
+
 @pytest.mark.parametrize(
     ('name', 'euroc', 'mode'),
     [
@@ -94,23 +114,7 @@ def test_the_eval_command_prints_what_the_evo_ape_command_computes(
     printed = capsys.readouterr().out
     ours = json.loads(out_json.read_text())['ate_m']
     assert f'rmse     {ours["rmse"]:.6f}' in printed
-    evo_bin = Path(sys.executable).with_name('evo_ape')
-    zip_path = tmp_path / 'evo.zip'
-    subprocess.run(
-        [
-            str(evo_bin),
-            'euroc',
-            str(gt_path),
-            str(est_path),
-            '-a',
-            '--save_results',
-            str(zip_path),
-        ],
-        check=True,
-        capture_output=True,
-    )
-    with zipfile.ZipFile(zip_path) as zf:
-        theirs = json.loads(zf.read('stats.json'))
+    theirs, _ = evo_ape_cli(gt_path, est_path, tmp_path / 'evo.zip')
     for key in STATS:
         assert ours[key] == pytest.approx(theirs[key], abs=TOL), key
 
@@ -133,25 +137,7 @@ def test_an_estimate_with_repeated_stamps_is_scored_as_evo_ape_scores_it(
     est = with_repeated_stamps(perturbed(load_trajectory(gt_path), seed=5), n=9, seed=3)
     write_tum(est_path, est)
     assert int(np.sum(np.diff(est.stamps_ns) == 0)) == 9
-    zip_path = tmp_path / 'evo.zip'
-    evo_bin = Path(sys.executable).with_name('evo_ape')
-    subprocess.run(
-        [
-            str(evo_bin),
-            'euroc',
-            str(gt_path),
-            str(est_path),
-            '-a',
-            '--save_results',
-            str(zip_path),
-        ],
-        check=True,
-        capture_output=True,
-    )
-    with zipfile.ZipFile(zip_path) as zf:
-        theirs = json.loads(zf.read('stats.json'))
-        with zf.open('error_array.npy') as f:
-            evo_pairs = np.load(f).size
+    theirs, evo_pairs = evo_ape_cli(gt_path, est_path, tmp_path / 'evo.zip')
     ours_json, dropped_json = tmp_path / 'ours.json', tmp_path / 'dropped.json'
     base = ['eval', '--gt', str(gt_path), '--est', str(est_path), '--json']
     assert main([*base, str(ours_json)]) == 0
