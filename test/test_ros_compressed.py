@@ -6,7 +6,6 @@ The node (``adf-vio node``) keeps its default image topics; the replayed bags ha
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -16,16 +15,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
-from nav_msgs.msg import Odometry
-from std_msgs.msg import String
 from test_io_compressed import compress_bag
 from test_ros_node_lockstep import offline_outputs
-from test_ros_node_streams import MS, T0, NodeProcess, _texture
+from test_ros_node_streams import MS, T0, NodeProcess, Peer, _texture
 
 from adf_vio.ros import convert
 from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
-from adf_vio.ros.spin import Spinner
 
 ensure_dds_profile()
 pytestmark = pytest.mark.ros
@@ -36,18 +31,12 @@ PY = [sys.executable, '-m', 'adf_vio.cli']
 JPEG_TOLERANCE_M = 0.005
 
 
-class Listener:
-    """The test's own rclpy node: /vio/odometry and, optionally, compressed-image publishers."""
+class Listener(Peer):
+    """The streams tests' peer without its raw-image publishers (they would hide the
+    compressed topics from the node), optionally with CompressedImage ones instead."""
 
     def __init__(self, publish_compressed: bool = False) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node('test_listener', context=self.ctx)
-        self.odom: list[Odometry] = []
-        self.status: list[dict[str, Any]] = []
-        sub = self.node.create_subscription
-        sub(Odometry, '/vio/odometry', self.odom.append, sensor_qos(True, 1000))
-        sub(String, '/vio/status', lambda m: self.status.append(json.loads(m.data)), 1000)
+        super().__init__(publishers=False)
         if publish_compressed:
             from sensor_msgs.msg import CompressedImage, Imu
 
@@ -57,9 +46,6 @@ class Listener:
                 self.node.create_publisher(CompressedImage, f'/cam{i}/image_raw/compressed', qos)
                 for i in (0, 1)
             ]
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.spinner = Spinner(self.executor)
 
     def positions(self) -> list[tuple[int, np.ndarray]]:
         out = []
@@ -67,12 +53,6 @@ class Listener:
             p = m.pose.pose.position
             out.append((convert.stamp_to_ns(m.header.stamp), np.array([p.x, p.y, p.z])))
         return out
-
-    def close(self) -> None:
-        # The spin thread ends before the executor, node and context go (see adf_vio.ros.spin).
-        self.spinner.stop()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture

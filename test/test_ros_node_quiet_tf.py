@@ -61,14 +61,14 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
     try:
         peer.wait_matched()
         stamp = _send(peer, T0, 60)
-        assert _wait(lambda: any('event' not in s for s in peer.status))
-        assert _wait(lambda: any(set(s['streams'].values()) == {'stopped'} for s in peer.status))
+        assert _wait(lambda: bool(peer.status))
+        assert _wait(lambda: any(set(s['streams'].values()) == {'stopped'} for s in peer.events))
         quiet_from = len(node.text())
         time.sleep(2.5)  # five diagnosis periods of silence
         stopped_text = node.text()
         stamp = _send(peer, stamp, 30)
         assert node.wait_for('/imu0: messages again after')
-        assert _wait(lambda: any(s.get('event') == 'streams_resumed' for s in peer.status))
+        assert _wait(lambda: any(s['event'] == 'streams_resumed' for s in peer.events))
     finally:
         code = node.stop()
     text = node.text()
@@ -82,12 +82,13 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
     assert 'messages again' not in stopped_text
     for topic in ('/imu0', '/cam0/image_raw', '/cam1/image_raw'):
         assert f'{topic}: messages again after' in text
-    events = [s for s in peer.status if 'event' in s]
-    stops = [s for s in events if s['event'] == 'streams_stopped']
+    # The test peer keeps the stream events (no stamp) apart from the frame statuses.
+    assert all('event' not in s for s in peer.status)
+    stops = [s for s in peer.events if s['event'] == 'streams_stopped']
     assert 1 <= len(stops) <= 3  # the streams may stop in different diagnosis periods
     assert all(s['stamp_ns'] is None for s in stops)
     assert set(stops[-1]['streams'].values()) == {'stopped'}
-    frames = [s for s in peer.status if 'event' not in s]
+    frames = peer.status
     assert frames[0]['streams']['/imu0'] == 'receiving'
     assert frames[-1]['streams'] == dict.fromkeys(
         ('/imu0', '/cam0/image_raw', '/cam1/image_raw'), 'receiving'
