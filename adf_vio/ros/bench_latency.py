@@ -112,11 +112,13 @@ def main(argv: list[str] | None = None) -> int:
     node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     statuses = [s for s in statuses if 'event' not in s]  # frames only
-    process = [float(s['process_ms']) for s in statuses]
-    cpu = [float(s['process_cpu_ms']) for s in statuses]
+    # per-frame statuses only (IMU-only and stream events carry no processing time)
+    frames = [s for s in statuses if s.get('process_ms') is not None]
+    process = [float(s['process_ms']) for s in frames]
+    cpu = [float(s['process_cpu_ms']) for s in frames if s.get('process_cpu_ms') is not None]
     waits = [
         float(s['queue_ms']) - float(s['process_ms'])
-        for s in statuses
+        for s in frames
         if s.get('queue_ms') is not None
     ]
     n_frames = int(counts['frames'])
