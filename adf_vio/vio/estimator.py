@@ -386,20 +386,18 @@ class Estimator:
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
         ok = np.all(np.isfinite(left), axis=1)
-        present: set[int] = set()
         px = left * self.rig.focal
         good = np.flatnonzero(ok)
         tracks = self._tracks
-        for i in good:
-            tid = int(ids[i])
-            present.add(tid)
+        good_ids: list[int] = ids[good].tolist()
+        present = set(good_ids)
+        for tid, obs_l, obs_r in zip(good_ids, list(left[good]), list(right[good]), strict=True):
             tr = tracks.get(tid)
             if tr is None:
-                tr = Track([], [], [])
-                tracks[tid] = tr
+                tr = tracks[tid] = Track([], [], [])
             tr.frames.append(frame)
-            tr.left.append(left[i])
-            tr.right.append(right[i])
+            tr.left.append(obs_l)
+            tr.right.append(obs_r)
         prev_ids, prev_px = self._prev_px
         _, i_now, i_prev = np.intersect1d(ids[good], prev_ids, return_indices=True)
         motion = np.linalg.norm(px[good][i_now] - prev_px[i_prev], axis=1)

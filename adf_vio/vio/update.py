@@ -266,21 +266,31 @@ def _observation_tables(
             chosen = np.any(rank[:, None] == picks, axis=1) | (rank == n - 1)
         keep &= (n <= max_frames) | chosen
         n_keep = np.bincount(trk[keep], minlength=T)
-    right = np.array(list(itertools.chain.from_iterable(tr.right for tr in tracks)))
-    left = np.array(list(itertools.chain.from_iterable(tr.left for tr in tracks)))
-    right = right.reshape(-1, 2)
-    stereo = keep & np.isfinite(right).all(axis=1) if use_right else np.zeros_like(keep)
-    n_obs = n_keep + np.bincount(trk[stereo], minlength=T)
+    # only the kept observations' points are gathered (the lists hold (2,) arrays)
+    ik = np.flatnonzero(keep)
+    if ik.size == 0:
+        empty = np.zeros(0, np.intp)
+        return empty, empty, empty, np.zeros((0, 2))
+    sel = keep.tolist()
+    left = np.concatenate(
+        list(itertools.compress(itertools.chain.from_iterable(tr.left for tr in tracks), sel))
+    ).reshape(-1, 2)
+    right = np.concatenate(
+        list(itertools.compress(itertools.chain.from_iterable(tr.right for tr in tracks), sel))
+    ).reshape(-1, 2)
+    tk = trk[ik]
+    stereo = np.isfinite(right).all(axis=1) if use_right else np.zeros(ik.size, dtype=bool)
+    n_obs = n_keep + np.bincount(tk[stereo], minlength=T)
     valid = (n_keep > 0) & (n_obs >= 3)
-    keep &= valid[trk]
-    stereo &= valid[trk]
-    il, ir = np.flatnonzero(keep), np.flatnonzero(stereo)
-    idx = np.concatenate([il, ir])
+    kl = valid[tk]
+    kr = kl & stereo
+    il, ir = np.flatnonzero(kl), np.flatnonzero(kr)
+    idx = np.concatenate([il, ir])  # into the kept observations
     cam = np.concatenate([np.zeros(il.size, np.intp), np.ones(ir.size, np.intp)])
-    srt = np.lexsort((cam, trk[idx]))
+    srt = np.lexsort((cam, tk[idx]))
     idx, cam = idx[srt], cam[srt]
-    y = np.where(cam[:, None] == 1, right[idx], left.reshape(-1, 2)[idx])
-    return trk[idx], js[idx].astype(np.intp), cam, y
+    y = np.where(cam[:, None] == 1, right[idx], left[idx])
+    return tk[idx], js[ik[idx]].astype(np.intp), cam, y
 
 
 def linearize_tracks(
