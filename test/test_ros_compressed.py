@@ -155,3 +155,28 @@ def test_live_compressed_images_through_rclpy(ros_domain: int, tmp_path: Path) -
     assert text.count('cannot decode') == 1
     assert 'grfmt_png' not in text  # OpenCV's own complaints are silenced
     assert lst.odom, text
+
+
+def test_the_compressed_fallback_and_camera_info_follow_remapped_image_topics(
+    ros_domain: int, tmp_path: Path
+) -> None:
+    """``-r /cam0/image_raw:=/left/image_raw``: /left/image_raw/compressed, /left/camera_info."""
+    from sensor_msgs.msg import CompressedImage
+
+    lst = Listener()
+    qos = sensor_qos(True, 10)
+    for side in ('left', 'right'):
+        lst.node.create_publisher(CompressedImage, f'/{side}/image_raw/compressed', qos)
+    remap = {'/cam0/image_raw': '/left/image_raw', '/cam1/image_raw': '/right/image_raw'}
+    node = NodeProcess(tmp_path / 'node.log', remap=remap)
+    try:
+        for side in ('left', 'right'):
+            assert node.wait_for(f'subscribing to /{side}/image_raw/compressed instead', 30.0)
+    finally:
+        code = node.stop()
+        lst.close()
+    text = node.text()
+    assert code == 0, text
+    for side in ('left', 'right'):
+        assert f'subscribed to /{side}/camera_info (sensor_msgs/msg/CameraInfo' in text
+        assert f'no publisher on /{side}/image_raw, but /{side}/image_raw/compressed' in text

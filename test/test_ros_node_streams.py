@@ -106,8 +106,10 @@ def peer(ros_domain: int) -> Iterator[Peer]:
 class NodeProcess:
     """``adf-vio node`` with parameters, its output in a log file."""
 
-    def __init__(self, log: Path, **params: object) -> None:
+    def __init__(self, log: Path, remap: dict[str, str] | None = None, **params: object) -> None:
         args = [sys.executable, '-m', 'adf_vio.cli', 'node', '--ros-args']
+        for src, dst in (remap or {}).items():
+            args += ['-r', f'{src}:={dst}']
         for k, v in params.items():
             args += ['-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}']
         self.log = log
