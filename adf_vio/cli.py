@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     'eval': 'evaluate',
     'bench': 'bench',
     'slam2d': 'slam2d',
+    'study': 'study',
     'node': 'node',
     'replay': 'replay',
     'echo': 'echo',

@@ -54,6 +54,9 @@ init:
   static_gyro_norm: 0.15
   # Initial velocity std [m/s] (the paper: var 1e-6 from a known rest). Default: 1.0.
   velocity_std: 1.0
+  # Initial velocity in the body frame at the start [m/s] (3 numbers; zero by default: set it,
+  # with ``velocity_std``, when the start velocity is known). Default: [0.0, 0.0, 0.0].
+  velocity_body: [0.0, 0.0, 0.0]
   # Initial roll/pitch variance of each quaternion component at rest [-] (angle variance = 4x
   # this). Gravity from a static window is good to ~0.5 deg. Default: 2.5e-05.
   orientation_var: 2.5e-05

@@ -56,6 +56,10 @@ vio_node:
       static_gyro_std: 0.02
       static_gyro_norm: 0.15
       velocity_std: 1.0
+      velocity_body:
+      - 0.0
+      - 0.0
+      - 0.0
       orientation_var: 2.5e-05
       orientation_var_moving: 0.001
       yaw_var: 1.0e-06

@@ -8,6 +8,17 @@
   density is ``factor`` times the calibrated one (extra std
   ``sqrt(factor^2 - 1) * density * sqrt(rate)`` per axis); the filter keeps its noise model.
 
+For the stress study (:mod:`adf_vio.eval.study`) three more act on a time-ordered stream of
+IMU samples and frames (anything else with a ``stamp_ns``):
+
+- **camera outage** (:func:`drop_frames`): every frame in a time window is dropped;
+- **IMU rate** (:func:`decimate_imu`): the mean of each block of ``factor`` samples, stamped at
+  the block's mean stamp (an IMU at a lower output rate with its averaging filter; the white
+  noise density stays the calibrated one);
+- **wrong start attitude** (:func:`tilted_start`): the accelerometer of the start-up window
+  reads gravity tilted by a given angle, so the estimator's gravity initialisation starts with
+  exactly that roll/pitch error.
+
 Both act on the plain types at the estimator's inputs (:class:`FrameFeatures`,
 :class:`ImuSample`) through thin wrappers, so the estimator code is unchanged.
 """
@@ -16,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -161,3 +172,78 @@ class SwappingFrontEnd:
         out, n = swap_tracks(features, self.proportion, self._rng)
         self.swapped += n
         return out
+
+
+def drop_frames(items: Iterable[Any], start_ns: int, end_ns: int) -> Iterator[Any]:
+    """The stream without its frames (non-IMU items) stamped in ``[start_ns, end_ns)``."""
+    for item in items:
+        if isinstance(item, ImuSample) or not start_ns <= item.stamp_ns < end_ns:
+            yield item
+
+
+def decimate_imu(items: Iterable[Any], factor: int) -> Iterator[Any]:
+    """The stream with each block of ``factor`` IMU samples replaced by its mean.
+
+    The mean sample is stamped at the block's mean stamp; frames keep their place in stamp
+    order (a frame inside a block waits for the block's sample when it is stamped later). An
+    incomplete last block is dropped.
+
+    Raises:
+        ConfigError: ``factor`` < 1.
+    """
+    if factor < 1:
+        msg = f'IMU decimation factor must be >= 1, got {factor}'
+        raise ConfigError(msg)
+    block: list[ImuSample] = []
+    waiting: list[Any] = []
+    for item in items:
+        if not isinstance(item, ImuSample):
+            waiting.append(item)
+            continue
+        if factor == 1:
+            yield from waiting
+            waiting.clear()
+            yield item
+            continue
+        block.append(item)
+        if len(block) < factor:
+            continue
+        stamp = round(sum(s.stamp_ns for s in block) / factor)
+        sample = ImuSample(
+            stamp,
+            np.mean([s.gyro for s in block], axis=0),
+            np.mean([s.accel for s in block], axis=0),
+        )
+        block.clear()
+        yield from (f for f in waiting if f.stamp_ns <= stamp)
+        waiting = [f for f in waiting if f.stamp_ns > stamp]
+        yield sample
+    yield from waiting
+
+
+def tilted_gravity(gravity_body: Any, tilt_rad: float, rng: np.random.Generator) -> Any:
+    """The unit gravity direction ``gravity_body`` (3,) tilted by ``tilt_rad`` about a random
+    axis perpendicular to it (drawn from ``rng``)."""
+    from adf_vio.geometry.quaternion import quat_exp, rotate
+
+    g = np.asarray(gravity_body, dtype=np.float64)
+    g = g / np.linalg.norm(g)
+    axis = np.cross(g, rng.normal(size=3))
+    axis /= np.linalg.norm(axis)
+    return rotate(quat_exp(tilt_rad * axis), g)
+
+
+def tilted_start(
+    items: Iterable[Any], n_samples: int, gravity_body: Any, magnitude: float
+) -> Iterator[Any]:
+    """The stream with the first ``n_samples`` accelerometer readings replaced by
+    ``magnitude * gravity_body`` (a body at rest whose 'up' is ``gravity_body``, unit, e.g.
+    from :func:`tilted_gravity`); gyro samples and frames unchanged."""
+    up = np.asarray(gravity_body, dtype=np.float64) * magnitude
+    k = 0
+    for item in items:
+        if isinstance(item, ImuSample) and k < n_samples:
+            k += 1
+            yield ImuSample(item.stamp_ns, item.gyro, up.copy())
+        else:
+            yield item

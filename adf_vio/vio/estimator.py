@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import quat_between, quat_right
+from adf_vio.geometry.quaternion import quat_between, quat_right, rotate
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
@@ -255,6 +255,7 @@ class Estimator:
         st = FilterState(self.options.trail.size, self.options.trail.recent)
         q = quat_between(a_mean, np.array([0.0, 0.0, 1.0]))
         st.x[Q_] = q
+        st.x[V_] = rotate(q, np.asarray(o.velocity_body, dtype=np.float64))
         P = np.zeros((D_IMU, D_IMU))
         P[P_, P_] = 1e-8 * np.eye(3)
         P[V_, V_] = o.velocity_std**2 * np.eye(3)

@@ -60,6 +60,8 @@ class InitOptions:
             rest' only sets the gyro bias and the attitude prior; the velocity starts broad and
             is pinned by the image-based zero-velocity updates when the images are still.
         velocity_std: Initial velocity std [m/s] (the paper: var 1e-6 from a known rest).
+        velocity_body: Initial velocity in the body frame at the start [m/s] (3 numbers; zero
+            by default: set it, with ``velocity_std``, when the start velocity is known).
         orientation_var: Initial roll/pitch variance of each quaternion component at rest [-]
             (angle variance = 4x this). Gravity from a static window is good to ~0.5 deg.
         orientation_var_moving: The same for a start in motion [-] (the paper: 1e-3).
@@ -77,6 +79,7 @@ class InitOptions:
     static_gyro_std: float = 0.02
     static_gyro_norm: float = 0.15
     velocity_std: float = 1.0
+    velocity_body: tuple[float, ...] = (0.0, 0.0, 0.0)
     orientation_var: float = 2.5e-5
     orientation_var_moving: float = 1e-3
     yaw_var: float = 1e-6
@@ -242,6 +245,10 @@ class Options:
                 f'options: trail.size must be >= 3 and 1 <= trail.recent <= trail.size, '
                 f'got {self.trail.size} and {self.trail.recent}'
             )
+            raise ConfigError(msg)
+        if len(self.init.velocity_body) != 3:
+            vb = self.init.velocity_body
+            msg = f'options: init.velocity_body must be 3 numbers [m/s], got {vb}'
             raise ConfigError(msg)
         if self.visual.min_observations < 2:
             got = self.visual.min_observations
