@@ -214,3 +214,27 @@ def test_a_missing_scheduler_is_a_one_line_error(
 def test_frame_features_pass_through_the_projection_front_end() -> None:
     f = FrameFeatures(0, np.zeros(0, np.int64), *(np.zeros((0, 2)),) * 4)
     assert study._Passthrough().process(f) is f
+
+
+def test_the_real_imu_axis_runs_once_on_its_own_recorded_flight(tmp_path: Path) -> None:
+    imu, gt = tmp_path / 'imu0' / 'data.csv', tmp_path / 'groundtruth.txt'
+    imu.parent.mkdir()
+    imu.write_text('')
+    gt.write_text('')
+    tasks = study.make_tasks(
+        [('a.csv', 0.0), ('b.csv', 5.0)],
+        axes=['outage', 'real_imu'],
+        levels={'outage': [1]},
+        configs=['ekf-ekf'],
+        seeds=2,
+        real_imu=(str(imu), str(gt)),
+    )
+    real = [t for t in tasks if t.axis == 'real_imu']
+    assert len(tasks) - len(real) == 4  # outage 1 on two windows x 2 seeds
+    assert [(t.level, t.imu, t.start) for t in real] == [
+        (0.0, None, study.REAL_IMU_START),
+        (1.0, str(imu), study.REAL_IMU_START),
+    ] * 2
+    assert {t.window_name for t in real} == {tmp_path.name}
+    with pytest.raises(ConfigError, match='real_imu'):
+        study.make_tasks([('a.csv', 0.0)], axes=['real_imu'])

@@ -34,7 +34,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'velocities) through the real front end, instead of projections',
     )
     parser.add_argument(
-        '--axes', nargs='+', choices=list(AXES), help='axes to sweep (default: all)'
+        '--axes',
+        nargs='+',
+        choices=list(AXES),
+        help='axes to sweep (default: all; real_imu only when its recording is there)',
+    )
+    parser.add_argument(
+        '--real-imu',
+        metavar='DIR',
+        help='the recorded flight of the real_imu axis: DIR/imu0/data.csv and '
+        'DIR/groundtruth.txt (default: ../shared/data/euroc/V1_01_easy_imu)',
     )
     parser.add_argument(
         '--levels',
@@ -112,6 +121,22 @@ def _windows(args: argparse.Namespace) -> list[tuple[str, float]]:
     return out
 
 
+def _real_imu(args: argparse.Namespace) -> tuple[str, str] | None:
+    """The real_imu axis's (imu0/data.csv, groundtruth.txt), None when absent (default)."""
+    from pathlib import Path
+
+    from adf_vio.eval.simrun import semi_real_files
+
+    if args.real_imu:
+        base = Path(args.real_imu)
+        files = (base / 'imu0' / 'data.csv', base / 'groundtruth.txt')
+    else:
+        files = semi_real_files()
+        if not all(f.is_file() for f in files):
+            return None
+    return str(files[0]), str(files[1])
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the sweep, write the outputs, print the summary."""
     import os
@@ -123,9 +148,13 @@ def run(args: argparse.Namespace) -> int:
     from adf_vio.eval.divergence import DivergenceCriteria
 
     out = Path(args.out)
+    real_imu = _real_imu(args)
+    axes = args.axes
+    if not axes:
+        axes = [a for a in study.AXES if a != 'real_imu' or real_imu is not None]
     tasks = study.make_tasks(
         _windows(args),
-        axes=args.axes,
+        axes=axes,
         levels=_levels(args.levels),
         configs=args.configs,
         seeds=args.seeds,
@@ -133,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
         mode='rendered' if args.rendered else 'projections',
         criteria=DivergenceCriteria(max_ate_m=args.max_ate, max_position_std_m=args.max_std),
         options_path=args.config,
+        real_imu=real_imu,
     )
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
     where = f'Dask ({args.scheduler})' if args.scheduler else 'joblib'

@@ -16,7 +16,10 @@ front end). The axes (:data:`AXES`):
   tracking must resume (:func:`adf_vio.eval.corrupt.drop_frames`);
 - ``imu_rate``: the 200 Hz IMU decimated to 100, 50, 25 Hz (block means), frames at 20 Hz;
 - ``track_swap``, ``imu_noise``: the robustness study's corruptions (swapped track ids,
-  inflated IMU noise; :mod:`adf_vio.eval.corrupt`).
+  inflated IMU noise; :mod:`adf_vio.eval.corrupt`);
+- ``real_imu``: the semi-real flight (:func:`adf_vio.sim.make_sequence` with ``imu=``): EuRoC
+  V1_01_easy in flight, level 0 with the synthetic IMU along its ground truth, level 1 with
+  the real, recorded IMU (its own flight and window, whatever the other axes follow).
 
 The other axes start as the package does (gravity from the first accelerometer samples, zero
 velocity with a broad std). A run is scored as in the bench (:func:`adf_vio.eval.bench.score_run`:
@@ -59,7 +62,8 @@ class Axis:
         name: Axis name (the ``axis`` column).
         levels: The default levels.
         label: x-axis label of its figure.
-        nominal: The level that means 'no stress' (shared with other axes, see :func:`canonical`).
+        nominal: The level that means 'no stress' (shared with other axes, see :func:`canonical`;
+            NaN: none).
     """
 
     name: str
@@ -78,8 +82,13 @@ AXES: dict[str, Axis] = {
         Axis('imu_rate', (200.0, 100.0, 50.0, 25.0), 'IMU rate [Hz] (frames at 20 Hz)', 200.0),
         Axis('track_swap', (0.0, 0.05, 0.10, 0.15), 'proportion of swapped tracks', 0.0),
         Axis('imu_noise', (1.0, 2.0, 4.0, 8.0, 16.0), 'IMU noise density factor', 1.0),
+        Axis('real_imu', (0.0, 1.0), 'IMU on V1_01_easy: 0 synthetic, 1 the real one', math.nan),
     )
 }
+
+#: The semi-real window of the ``real_imu`` axis: start after the ground truth's first pose [s]
+#: (in flight).
+REAL_IMU_START = 60.0
 
 #: Axes whose runs start in flight from a given state (the others start as the package does).
 FLIGHT_START_AXES = ('attitude', 'velocity')
@@ -147,6 +156,7 @@ class StudyTask:
         mode: ``'projections'`` or ``'rendered'``.
         criteria: Divergence bounds.
         options_path: Base options YAML (None: the defaults).
+        imu: A recorded IMU of the window's flight (``imu0/data.csv``): the semi-real mode.
     """
 
     axis: str
@@ -159,13 +169,20 @@ class StudyTask:
     mode: str = 'projections'
     criteria: DivergenceCriteria = field(default_factory=DivergenceCriteria)
     options_path: str | None = None
+    imu: str | None = None
+
+    @property
+    def window_name(self) -> str:
+        """The flight's name: the file's stem (its folder's name for ``groundtruth.*``)."""
+        p = Path(self.window)
+        return p.parent.name if p.stem == 'groundtruth' else p.stem
 
     @property
     def key(self) -> str:
         """Unique key of the run in results.csv."""
         return (
-            f'{self.mode}/{Path(self.window).stem}/{self.axis}/{self.level:g}/'
-            f'{self.config.name}/{self.seed}'
+            f'{self.mode}/{self.window_name}@{self.start:g}+{self.duration:g}/'
+            f'{self.axis}/{self.level:g}/{self.config.name}/{self.seed}'
         )
 
 
@@ -180,8 +197,9 @@ def make_tasks(
     mode: str = 'projections',
     criteria: DivergenceCriteria | None = None,
     options_path: str | None = None,
+    real_imu: tuple[str, str] | None = None,
 ) -> list[StudyTask]:
-    """The runs of a sweep: window x axis level (shared levels once) x seed x configuration.
+    """The runs of a sweep: window x seed x axis level (shared levels once) x configuration.
 
     Args:
         windows: (trajectory file or ASL folder, start [s]) per flight.
@@ -193,9 +211,12 @@ def make_tasks(
         mode: ``'projections'`` or ``'rendered'``.
         criteria: Divergence bounds.
         options_path: Base options YAML.
+        real_imu: ``(imu0/data.csv, ground truth)`` of the recorded flight of the ``real_imu``
+            axis (run on its own window from :data:`REAL_IMU_START`, once, not per window).
 
     Raises:
-        ConfigError: An unknown axis, configuration or mode, or no seeds.
+        ConfigError: An unknown axis, configuration or mode, no seeds, or the ``real_imu``
+            axis without ``real_imu`` files or in the rendered mode.
     """
     if mode not in ('projections', 'rendered'):
         msg = f"study: mode must be 'projections' or 'rendered', got {mode!r}"
@@ -216,13 +237,47 @@ def make_tasks(
             c = canonical(a, float(lv))
             if c not in runs:
                 runs.append(c)
-    return [
+    real = [(a, lv) for a, lv in runs if a == 'real_imu']
+    runs = [r for r in runs if r not in real]
+    # seeds outside the levels: a worker process reuses its simulated flight (one per seed)
+    tasks = [
         StudyTask(a, lv, cfg, seed, w, start, duration, mode, crit, options_path)
         for w, start in windows
-        for a, lv in runs
         for seed in range(seeds)
+        for a, lv in runs
         for cfg in cfgs
     ]
+    if real:
+        if mode != 'projections' or real_imu is None:
+            msg = (
+                'study: the real_imu axis needs the projections mode and the recorded IMU and '
+                'ground truth of its flight (../shared/data/euroc/V1_01_easy_imu)'
+            )
+            raise ConfigError(msg)
+        imu_csv, gt_file = real_imu
+        for f in real_imu:
+            if not Path(f).is_file():
+                msg = f'study: real_imu axis: {f}: no such file'
+                raise ConfigError(msg)
+        tasks += [
+            StudyTask(
+                a,
+                lv,
+                cfg,
+                seed,
+                gt_file,
+                REAL_IMU_START,
+                duration,
+                mode,
+                crit,
+                options_path,
+                imu=imu_csv if lv >= 1.0 else None,
+            )
+            for seed in range(seeds)
+            for a, lv in real
+            for cfg in cfgs
+        ]
+    return tasks
 
 
 # -- inputs -------------------------------------------------------------------------------------
@@ -236,13 +291,15 @@ class _Projections:
     :class:`~adf_vio.vio.frontend.FrameFeatures` items; :class:`_Passthrough` is their front end.
     """
 
-    def __init__(self, trajectory: str, start: float, duration: float, seed: int) -> None:
+    def __init__(
+        self, trajectory: str, start: float, duration: float, seed: int, imu: str | None
+    ) -> None:
         from adf_vio.geometry.camera import PinholeRadtan
         from adf_vio.sim import make_sequence
         from adf_vio.vio.frontend import FrameFeatures
 
         traj = None if trajectory == PROCEDURAL else trajectory
-        seq = make_sequence(traj, start=start, duration=duration, seed=seed, render=False)
+        seq = make_sequence(traj, start=start, duration=duration, seed=seed, render=False, imu=imu)
         n_landmarks, max_features = 1500, 150
         obs = seq.observations(seq.landmarks(n_landmarks, seed=seed), pixel_noise=0.5)
         c0 = PinholeRadtan.from_calibration(seq.calibration.cam0)
@@ -283,9 +340,11 @@ class _Passthrough:
 
 
 @functools.lru_cache(maxsize=2)
-def _projections(trajectory: str, start: float, duration: float, seed: int) -> _Projections:
+def _projections(
+    trajectory: str, start: float, duration: float, seed: int, imu: str | None = None
+) -> _Projections:
     # shared by the runs of one worker process on the same flight and seed (read only)
-    return _Projections(trajectory, start, duration, seed)
+    return _Projections(trajectory, start, duration, seed, imu)
 
 
 def _rendered(source: str, duration: float) -> Any:
@@ -305,7 +364,7 @@ def dataset_of(task: StudyTask) -> Any:
     """The task's input dataset (projections are cached per worker process)."""
     if task.mode == 'rendered':
         return _rendered(task.window, task.duration)
-    return _projections(task.window, task.start, task.duration, task.seed)
+    return _projections(task.window, task.start, task.duration, task.seed, task.imu)
 
 
 def stressed_inputs(task: StudyTask, dataset: Any) -> tuple[Any, Iterable[Any], Any]:
@@ -434,7 +493,7 @@ def run_study_task(task: StudyTask) -> dict[str, str]:
         'config': task.config.name,
         'seed': str(task.seed),
         'mode': task.mode,
-        'window': Path(task.window).stem,
+        'window': task.window_name,
         'duration_s': f'{task.duration:g}',
     }
     try:
@@ -810,8 +869,9 @@ class Contrast:
         n: Number of paired runs.
         spread_m: The larger of the two configurations' ATE stds (the seed spread) [m].
         delta_divergence: Divergence rate of config minus that of the reference.
-        separated: ``|delta_ate_m|`` exceeds the seed spread of both (means +- std disjoint
-            in the sense ``|delta| > std_a + std_b``), or the divergence rates differ.
+        separated: The means differ by more than the seed spreads, ``|mean_a - mean_b| >
+            std_a + std_b`` (at least two non-diverged runs of each), or the divergence rates
+            differ.
     """
 
     mode: str
@@ -841,7 +901,12 @@ def contrasts(stats: Sequence[LevelStats]) -> list[Contrast]:
             d = np.array([ra[k] - rb[k] for k in ra if k in rb])
             dmean = float(d.mean()) if d.size else float('nan')
             ddiv = a.divergence_rate - b.divergence_rate
-            sep_ate = bool(d.size and abs(a.ate_mean_m - b.ate_mean_m) > a.ate_std_m + b.ate_std_m)
+            # a spread needs two runs of each
+            sep_ate = bool(
+                len(ra) >= 2
+                and len(rb) >= 2
+                and abs(a.ate_mean_m - b.ate_mean_m) > a.ate_std_m + b.ate_std_m
+            )
             out.append(
                 Contrast(
                     mode,
