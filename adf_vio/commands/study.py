@@ -184,7 +184,12 @@ def run(args: argparse.Namespace) -> int:
     print(study.format_table(stats), end='')
     print('\ncontrasts (paired over seeds; * = outside the seed spread or divergence differs):')
     print(study.format_contrasts(con), end='')
-    (out / 'summary.md').write_text(study.format_markdown(stats))
+    (out / 'summary.md').write_text(
+        'RMS ATE [m], mean ± std over the non-diverged runs (diverged/runs)\n\n'
+        + study.format_markdown(stats)
+        + '\nPosition NEES (mean over the non-diverged runs; 3 is consistent)\n\n'
+        + study.format_markdown(stats, 'nees')
+    )
     (out / 'contrasts.txt').write_text(study.format_contrasts(con))
     figs = study.plot_axes(stats, out)
     if args.figures:

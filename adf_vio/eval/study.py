@@ -500,7 +500,9 @@ def run_study_task(task: StudyTask) -> dict[str, str]:
         dataset = dataset_of(task)
         options, items, frontend = stressed_inputs(task, dataset)
         est = Estimator(options, dataset.calibration, frontend=frontend)
-        result = run_stream(est, items, progress=False)
+        # projections: no front end to run ahead in a thread (the frames are already tracked)
+        ahead = 64 if task.mode == 'rendered' else 0
+        result = run_stream(est, items, progress=False, track_ahead=ahead)
         cov = np.asarray(result.covariances)
         rec = score_run(
             sequence=dataset.name,
@@ -684,6 +686,10 @@ def _run_dask(
     except ImportError:
         msg = "study: --scheduler needs dask.distributed: pip install 'dask[distributed]'"
         raise ConfigError(msg) from None
+    import logging
+
+    # the scheduler's and workers' INFO lines (start, stop, connections) are not the study's
+    logging.getLogger('distributed').setLevel(logging.WARNING)
     cluster = None
     try:
         if scheduler == 'local':
@@ -817,16 +823,24 @@ def format_table(stats: Sequence[LevelStats]) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def format_markdown(stats: Sequence[LevelStats]) -> str:
-    """The wide table: one row per axis level, one ``ATE mean ± std (div/runs)`` cell per
-    configuration, then the mean NEES and CPU time per run over the configurations."""
+def format_markdown(stats: Sequence[LevelStats], what: str = 'ate') -> str:
+    """The wide table: one row per axis level, one cell per configuration.
+
+    Args:
+        stats: From :func:`summarise`.
+        what: ``'ate'``: ``ATE mean ± std (diverged/runs)`` [m] and the mean CPU time per run;
+            ``'nees'``: the mean position NEES of the non-diverged runs.
+    """
     cfgs = list(dict.fromkeys(s.config for s in stats))
+    modes = list(dict.fromkeys(s.mode for s in stats))
     rows: dict[tuple[str, str, float], dict[str, LevelStats]] = {}
     for s in stats:
         rows.setdefault((s.mode, s.axis, s.level), {})[s.config] = s
+    lead = '| Mode | Axis | Level | ' if len(modes) > 1 else '| Axis | Level | '
+    tail = ' CPU s/run |' if what == 'ate' else ''
     lines = [
-        '| Mode | Axis | Level | ' + ' | '.join(cfgs) + ' | NEES | CPU s/run |',
-        '|:---|:---|---:|' + '---:|' * len(cfgs) + '---:|---:|',
+        lead + ' | '.join(cfgs) + ' |' + tail,
+        '|' + ':---|' * (lead.count('|') - 2) + '---:|' * (len(cfgs) + 1 + (what == 'ate')),
     ]
     for (mode, axis, level), by_cfg in rows.items():
         cells = []
@@ -834,17 +848,16 @@ def format_markdown(stats: Sequence[LevelStats]) -> str:
             q = by_cfg.get(c)
             if q is None:
                 cells.append('')
-                continue
-            ate = '---' if math.isnan(q.ate_mean_m) else f'{q.ate_mean_m:.4f} ± {q.ate_std_m:.4f}'
-            cells.append(f'{ate} ({q.diverged}/{q.runs})')
-        nees = [q.nees_mean for q in by_cfg.values() if math.isfinite(q.nees_mean)]
-        cpu = [q.cpu_s for q in by_cfg.values()]
-        nees_txt = f'{np.mean(nees):.2f}' if nees else '---'
-        lines.append(
-            f'| {mode} | {axis} | {level:g} | '
-            + ' | '.join(cells)
-            + f' | {nees_txt} | {np.mean(cpu):.2f} |'
-        )
+            elif what == 'nees':
+                cells.append('---' if math.isnan(q.nees_mean) else f'{q.nees_mean:.2f}')
+            elif math.isnan(q.ate_mean_m):
+                cells.append(f'--- ({q.diverged}/{q.runs})')
+            else:
+                cells.append(f'{q.ate_mean_m:.4f} ± {q.ate_std_m:.4f} ({q.diverged}/{q.runs})')
+        head = f'| {mode} ' if len(modes) > 1 else ''
+        head += f'| {axis} | {level:g} | '
+        cpu = f' {np.mean([q.cpu_s for q in by_cfg.values()]):.2f} |' if what == 'ate' else ''
+        lines.append(head + ' | '.join(cells) + ' |' + cpu)
     return '\n'.join(lines) + '\n'
 
 
