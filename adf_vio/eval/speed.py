@@ -1,0 +1,146 @@
+"""Speed benchmark: ``adf-vio run`` per source kind (ROS 2 bag, ASL folder) and prediction.
+
+Each configuration runs as its own ``adf-vio run`` process (peak RSS per run), one at a time,
+and the table gives, per frame, the front end (its worker thread's wall time), the prediction
+(the IMU samples since the last frame) and the update [ms], then the real-time factor on the
+wall clock and on the process CPU time (data duration / CPU seconds, the fair figure on a
+shared machine), the peak RSS and the RMS ATE. The machine's load average is printed before
+and after: timings are only comparable within one run of this command. ::
+
+    python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
+        [--readme README.md]
+
+``SEQ_DIR`` is a folder written by ``adf-vio simulate`` (``mav0/`` and ``<name>_bag/``) or an
+ASL folder; with ``--readme`` the table replaces the block between ``<!-- speed-table:start
+-->`` and ``<!-- speed-table:end -->``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+#: The comparison figure quoted beside ours (measured by the issue's author, not here).
+PEER = (
+    'Python S-MSCKF port on a 40 s ASL sequence of this machine: 1.09x real time '
+    '(`adf-vio run --prediction ukf` before this work: 1.71x there)'
+)
+
+MARK_START = '<!-- speed-table:start -->'
+MARK_END = '<!-- speed-table:end -->'
+
+
+def sources(seq_dir: Path, kinds: list[str]) -> list[tuple[str, Path]]:
+    """``(kind, path)`` of the sources of one sequence folder that exist."""
+    out: list[tuple[str, Path]] = []
+    for kind in kinds:
+        if kind == 'asl' and (seq_dir / 'mav0').is_dir():
+            out.append(('asl', seq_dir))
+        elif kind == 'bag':
+            out.extend(('bag', b) for b in sorted(seq_dir.glob('*_bag')) if b.is_dir())
+    return out
+
+
+def run_one(source: Path, prediction: str, extra: list[str]) -> dict[str, Any]:
+    """One ``adf-vio run`` in a fresh process; its ``--stats`` summary."""
+    with tempfile.TemporaryDirectory(prefix='adf_vio_speed_') as tmp:
+        stats = Path(tmp) / 'stats.json'
+        cmd = [sys.executable, '-m', 'adf_vio.cli', '-q', 'run', str(source)]
+        cmd += ['--prediction', prediction, '--out', str(Path(tmp) / 'traj.tum')]
+        cmd += ['--stats', str(stats), '--no-progress', *extra]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        summary: dict[str, Any] = json.loads(stats.read_text())
+    return summary
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """The markdown table of the runs."""
+    head = (
+        '| sequence | source | prediction | front end [ms/frame] | prediction [ms/frame] '
+        '| update [ms/frame] | real-time factor wall | real-time factor CPU | peak RSS [MB] '
+        '| RMS ATE [m] |\n'
+        '|:---|:---|:---|---:|---:|---:|---:|---:|---:|---:|\n'
+    )
+    lines = []
+    for r in rows:
+        st = r['stage_ms']
+        ate = r.get('ate_rmse_m')
+        lines.append(
+            f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {st.get("frontend", 0):.1f} '
+            f'| {st.get("predict", 0):.1f} | {st.get("update", 0):.1f} '
+            f'| {r["realtime_factor"]:.2f}x | {r["realtime_factor_cpu"]:.2f}x '
+            f'| {r["peak_rss_mb"]:.0f} | {"n/a" if ate is None else f"{ate:.4f}"} |'
+        )
+    return head + '\n'.join(lines) + '\n'
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with the speed-table block replaced (appended when the markers are absent)."""
+    if MARK_START in text and MARK_END in text:
+        before, rest = text.split(MARK_START, 1)
+        _, after = rest.split(MARK_END, 1)
+        return f'{before}{MARK_START}\n{block}{MARK_END}{after}'
+    return f'{text.rstrip()}\n\n{MARK_START}\n{block}{MARK_END}\n'
+
+
+def _load() -> str:
+    a, b, c = os.getloadavg()
+    return f'{a:.1f} {b:.1f} {c:.1f}'
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print (and optionally write) the table."""
+    parser = argparse.ArgumentParser(prog='python -m adf_vio.eval.speed', description=__doc__)
+    parser.add_argument('sequences', nargs='+', type=Path, help='sequence folders')
+    parser.add_argument('--kinds', nargs='+', default=['bag', 'asl'], choices=['bag', 'asl'])
+    parser.add_argument('--predictions', nargs='+', default=['ekf', 'ukf'])
+    parser.add_argument('--serial', action='store_true', help='adf-vio run --serial')
+    parser.add_argument('--readme', type=Path, help='write the table into this README')
+    parser.add_argument('--json', type=Path, help='write every run summary here')
+    args = parser.parse_args(argv)
+    extra = ['--serial'] if args.serial else []
+    load_before = _load()
+    print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
+    rows: list[dict[str, Any]] = []
+    for seq in args.sequences:
+        found = sources(seq, args.kinds)
+        if not found:
+            print(f'{seq}: no bag or ASL folder found; skipped', file=sys.stderr)
+        for kind, src in found:
+            for pred in args.predictions:
+                summary = run_one(src, pred, extra)
+                summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred})
+                rows.append(summary)
+                st = summary['stage_ms']
+                print(
+                    f'{seq.name} {kind} {pred}: front end {st.get("frontend", 0):.1f}, '
+                    f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
+                    f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
+                    f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
+                    f'{summary["peak_rss_mb"]:.0f} MB, ATE {summary.get("ate_rmse_m")}; '
+                    f'load {_load()}',
+                    flush=True,
+                )
+    load_after = _load()
+    text = table(rows)
+    block = (
+        f'{text}\n{os.cpu_count()} CPUs, load average {load_before} before and {load_after} '
+        f'after (1, 5, 15 min). For comparison: {PEER}.\n'
+    )
+    print(block)
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + '\n')
+    if args.readme:
+        args.readme.write_text(replace_block(args.readme.read_text(), block))
+        print(f'table written into {args.readme}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

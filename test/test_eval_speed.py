@@ -1,0 +1,45 @@
+"""The speed benchmark's table, README block and source discovery (no timed runs here)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from adf_vio.eval.speed import MARK_END, MARK_START, replace_block, sources, table
+
+ROW = {
+    'sequence': 'MH_01_easy',
+    'kind': 'bag',
+    'prediction': 'ukf',
+    'stage_ms': {'frontend': 5.04, 'predict': 1.26, 'update': 2.51},
+    'realtime_factor': 5.123,
+    'realtime_factor_cpu': 4.2,
+    'peak_rss_mb': 161.4,
+    'ate_rmse_m': 0.00961,
+}
+
+
+def test_table_has_one_row_per_run_with_stages_factors_memory_and_ate() -> None:
+    text = table([ROW, {**ROW, 'kind': 'asl', 'ate_rmse_m': None}])
+    lines = text.strip().splitlines()
+    assert len(lines) == 4
+    assert lines[2] == (
+        '| MH_01_easy | bag | ukf | 5.0 | 1.3 | 2.5 | 5.12x | 4.20x | 161 | 0.0096 |'
+    )
+    assert lines[3].endswith('| n/a |')
+
+
+def test_readme_block_is_replaced_between_the_markers_or_appended() -> None:
+    text = f'# T\n\nbefore\n{MARK_START}\nold table\n{MARK_END}\nafter\n'
+    out = replace_block(text, 'new table\n')
+    assert out == f'# T\n\nbefore\n{MARK_START}\nnew table\n{MARK_END}\nafter\n'
+    appended = replace_block('# T\n', 'new table\n')
+    assert appended == f'# T\n\n{MARK_START}\nnew table\n{MARK_END}\n'
+
+
+def test_sources_finds_the_bag_and_the_asl_folder_of_a_simulated_sequence(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / 'mav0').mkdir()
+    (tmp_path / 'X_bag').mkdir()
+    assert sources(tmp_path, ['bag', 'asl']) == [('bag', tmp_path / 'X_bag'), ('asl', tmp_path)]
+    assert sources(tmp_path / 'none', ['bag', 'asl']) == []
