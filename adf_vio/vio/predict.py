@@ -117,16 +117,18 @@ def ukf_moments(
     L, info = _potrf(Pj, lower=1, clean=1)
     if info != 0:  # not PD or not finite: the careful factorisation (or its error)
         L = cholesky_psd(Pj, 'IMU-block covariance')
-    lq = np.sqrt(np.diag(Qd))
     X = np.repeat(m_i[None, :], 2 * (d + s) + 1, axis=0)
     E = np.zeros((2 * (d + s) + 1, s))
-    X[:d] += r * L.T
-    X[d : 2 * d] -= r * L.T
-    E[2 * d : 2 * d + s] = r * np.diag(lq)
-    E[2 * d + s : 2 * (d + s)] = -r * np.diag(lq)
+    rL = r * L.T
+    X[:d] += rL
+    X[d : 2 * d] -= rL
+    rq = r * np.sqrt(Qd.diagonal())
+    np.einsum('ii->i', E[2 * d : 2 * d + s])[:] = rq  # the diagonal of that block (a view)
+    np.einsum('ii->i', E[2 * d + s : 2 * (d + s)])[:] = -rq
     # one hemisphere for the sigma-point quaternions
     flip = X[:, 6:10] @ m_i[6:10] < 0.0
-    X[flip, 6:10] *= -1.0
+    if flip.any():
+        X[flip, 6:10] *= -1.0
     Y = propagate(X, E, u)
     w = 1.0 / (2 * n)
     w0 = d_trail / n
