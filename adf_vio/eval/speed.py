@@ -131,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     text = table(rows)
     block = (
         f'{text}\n{os.cpu_count()} CPUs, load average {load_before} before and {load_after} '
-        f'after (1, 5, 15 min). For comparison: {PEER}.\n'
+        f'after (1, 5, 15 min; other jobs slow every figure down: compare within one table). '
+        f'For comparison: {PEER}.\n'
     )
     print(block)
     if args.json:
