@@ -47,19 +47,24 @@ def test_colcon_build_gives_the_ros2_run_layout(colcon_install: Path) -> None:
 
 
 def test_built_vio_node_logs_parameters_and_exits_cleanly_on_sigint(
-    colcon_install: Path, ros_domain: int
+    colcon_install: Path, ros_domain: int, tmp_path: Path
 ) -> None:
     exe = colcon_install / 'adf_vio' / 'lib' / 'adf_vio' / 'vio_node'
     cmd = f'. {colcon_install}/setup.bash && exec {exe}'
-    proc = subprocess.Popen(
-        ['bash', '-c', cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    try:
-        time.sleep(4.0)
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=20)
-    finally:
-        proc.kill()
+    log = tmp_path / 'node.log'
+    with log.open('wb') as f:
+        proc = subprocess.Popen(['bash', '-c', cmd], stdout=f, stderr=subprocess.STDOUT)
+        try:
+            # Interrupt once it is up (a fixed 4 s was too short on the loaded machine).
+            deadline = time.monotonic() + 60
+            while 'waiting for /imu0' not in log.read_text(errors='replace'):
+                assert time.monotonic() < deadline, log.read_text(errors='replace')
+                time.sleep(0.1)
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=20)
+        finally:
+            proc.kill()
+    out = log.read_text(errors='replace')
     assert proc.returncode == 0, out
     assert 'parameter imu_topic' in out
     assert 'Traceback' not in out
@@ -114,7 +119,9 @@ def test_built_bag_replay_feeds_built_vio_node_in_lockstep(
     )  # fmt: skip
     try:
         replay = subprocess.run(
-            ['bash', '-c', f'{setup} && exec {lib / "bag_replay"} {bag} --rate 0 --lockstep'],
+            # --wait: the node may take more than the default 10 s to start on a loaded machine.
+            ['bash', '-c', f'{setup} && exec {lib / "bag_replay"} {bag} --rate 0 --lockstep '
+             '--wait 60'],
             capture_output=True, text=True, timeout=120, check=False,
         )  # fmt: skip
     finally:
