@@ -496,7 +496,8 @@ class VioNode(Node):
         except ImportError:
             self.get_logger().warning(
                 'tf2_msgs is not importable (it has no PyPI wheel): not publishing /tf and '
-                '/tf_static; vio/odometry carries the same pose'
+                '/tf_static; vio/odometry carries the same pose (scripts/build-ros-interfaces '
+                "builds tf2_msgs into a source checkout's .venv)"
             )
             return
         self._tf_type = TFMessage
