@@ -34,10 +34,21 @@ noise:
   gyro_random_walk: -1.0
   # Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration. Default: -1.0.
   accel_random_walk: -1.0
-  # Factor on the two white-noise densities (unmodelled vibration) [-]. Default: 2.0.
+  # Factor on the two white-noise densities [-]. Default: 2.0.
   noise_scale: 2.0
-  # Factor on the two random walks [-]. Default: 2.0.
-  random_walk_scale: 2.0
+  # Factor on the two random walks [-]. 20: the real V1_01_easy biases wander (gyro y 0.017-0.025
+  # rad/s between 20 s windows, accel bias not constant), and 2 left its orientation
+  # over-confident (semi-real projections, 30 s from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10,
+  # 2.3 / 3.9 at 20). Default: 20.0.
+  random_walk_scale: 20.0
+  # Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in quadrature to the scaled
+  # density (0: none). 1.1e-3: the real V1_01_easy gyro residual averaged over a 50 ms frame,
+  # 0.005 rad/s, times sqrt(0.05 s) (white noise of that density has that frame average); 6.5x
+  # the datasheet's 1.7e-4. Default: 0.0011.
+  gyro_vibration: 0.0011
+  # The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's 0.09 m/s^2 over 50 ms
+  # times sqrt(0.05 s); 10x the datasheet's 0.002. Default: 0.02.
+  accel_vibration: 0.02
 
 # Start-up.
 init:
@@ -66,8 +77,11 @@ init:
   yaw_var: 1.0e-06
   # Initial gyro bias std [rad/s]. Default: 0.03.
   gyro_bias_std: 0.03
-  # Initial accel bias std [m/s^2]. Default: 0.1.
-  accel_bias_std: 0.1
+  # Initial accel bias std [m/s^2]. 0.4: the real V1_01_easy ADIS16448 reads (-0.02, 0.37,
+  # 0.07) m/s^2 above its ground truth's specific force over the whole flight (a bias, or an
+  # accelerometer misalignment of 2 deg); 0.1 made it a 3.7-sigma value and the tilt at start-up
+  # over-confident. Default: 0.4.
+  accel_bias_std: 0.4
   # Initial std of the diagonal T_a [-]. Default: 0.005.
   accel_scale_std: 0.005
   # When the start is at rest (IMU window quiet, confirmed by still images at the second frame),
@@ -131,6 +145,11 @@ visual:
   # In the moment-matching update, re-triangulate the point at every sigma point (PIVO's X(x))
   # instead of keeping the mean's triangulation [-]. Default: false.
   ukf_retriangulate: false
+  # Random-walk std per frame of a track's pixel position, common to both cameras (KLT drift: the
+  # tracked point slides over the texture and the stereo match follows it), added to
+  # ``pixel_sigma`` in each track's measurement covariance [px] (0: white errors only).
+  # Default: 0.0.
+  track_drift: 0.0
 
 # Zero-velocity detection and updates.
 zupt:

@@ -49,7 +49,9 @@ vio_node:
       gyro_random_walk: -1.0
       accel_random_walk: -1.0
       noise_scale: 2.0
-      random_walk_scale: 2.0
+      random_walk_scale: 20.0
+      gyro_vibration: 0.0011
+      accel_vibration: 0.02
     init:
       gravity_samples: 20
       static_accel_std: 0.3
@@ -64,7 +66,7 @@ vio_node:
       orientation_var_moving: 0.001
       yaw_var: 1.0e-06
       gyro_bias_std: 0.03
-      accel_bias_std: 0.1
+      accel_bias_std: 0.4
       accel_scale_std: 0.005
       gyro_bias_from_rest: true
       gyro_bias_std_rest: 0.002
@@ -88,6 +90,7 @@ vio_node:
       batch_linearize: true
       spare_candidates: 10
       ukf_retriangulate: false
+      track_drift: 0.0
     zupt:
       enabled: true
       pixel_threshold: 0.3

@@ -36,3 +36,29 @@ def test_moment_matching_is_no_worse_than_the_ekf_on_the_mh01_flight(
     ekf = run_sim_projections(groundtruth_dir / name, start, 15.0, Options(prediction='ekf'))
     ukf = run_sim_projections(groundtruth_dir / name, start, 15.0, Options(prediction='ukf'))
     assert ukf.ate_rmse <= 1.05 * ekf.ate_rmse + 0.002
+
+
+V1_01_IMU = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'euroc' / 'V1_01_easy_imu'
+
+
+@pytest.mark.parametrize(('start', 'prediction'), [(0.0, 'ekf'), (60.0, 'ukf')])
+def test_the_real_v1_01_imu_gives_an_accurate_and_consistent_filter(
+    start: float, prediction: str
+) -> None:
+    """Semi-real: the real ADIS16448 stream as it is, landmarks projected along the ground
+    truth in the IMU frame; 20 s at rest then taking off (0 s), and in flight (60 s)."""
+    if not V1_01_IMU.is_dir():
+        pytest.skip(f'shared V1_01_easy IMU recording not found at {V1_01_IMU}')
+    from adf_vio.eval.simrun import run_projections
+
+    run = run_projections(
+        V1_01_IMU / 'groundtruth.txt',
+        start,
+        20.0,
+        Options(prediction=prediction),
+        imu=V1_01_IMU / 'imu0' / 'data.csv',
+    )
+    assert run.estimator.reset_count == 0
+    assert run.ate_rmse < 0.02
+    assert 0.5 < run.nees_position < 6.0
+    assert 0.5 < run.nees_orientation < 6.0

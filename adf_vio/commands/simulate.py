@@ -55,6 +55,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--no-imu-noise', action='store_true', help='exact IMU (no white noise, no bias walk)'
     )
     parser.add_argument(
+        '--no-vibration',
+        action='store_true',
+        help="no rotor vibration on the synthetic IMU (by default a real MAV's, fitted to EuRoC "
+        'V1_01_easy)',
+    )
+    parser.add_argument(
         '--noise', type=float, default=0.0, help='image noise standard deviation [grey levels]'
     )
     parser.add_argument(
@@ -106,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         imu_noise=not args.no_imu_noise,
         photometric=Photometric(noise=args.noise, exposure=args.exposure, blur=args.blur),
         imu=args.imu,
+        vibration=not args.no_vibration,
     )
     if seq.alignment is not None:
         print(seq.alignment.summary(), flush=True)

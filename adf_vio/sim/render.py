@@ -46,12 +46,49 @@ class Photometric:
     Attributes:
         noise: Standard deviation of additive Gaussian pixel noise [grey levels].
         exposure: Relative amplitude of slow exposure changes (0.3: gain 0.7 .. 1.3).
-        blur: Exposure time for motion blur [s] (0: none); rendered as sub-frames.
+        blur: Exposure time for motion blur [s] (0: none).
+        exposure_steps: Std of the auto-exposure steps, relative (0.15: the gain jumps by
+            about 15 %), each camera on its own (a step every 2 s on average), and the slow
+            changes out of phase between the cameras (0: none, both cameras alike).
+        vignetting: Extra darkening at the image corners, relative (0.3: 30 % darker), on top
+            of the lens's cos^4 falloff [-].
+        blur_method: ``'subframes'``: the blur is rendered as 5 sub-frames over the exposure
+            (5x the rendering cost); ``'rotation'``: the one rendered image is warped by the
+            camera's rotation at 5 instants over the exposure and averaged (a few percent of
+            the cost; the translation's share of the blur is left out: over 5 ms at 1 m/s a
+            point 2 m away moves about 1 px, at 1 rad/s the rotation moves it 2.3 px).
     """
 
     noise: float = 0.0
     exposure: float = 0.0
     blur: float = 0.0
+    exposure_steps: float = 0.0
+    vignetting: float = 0.0
+    blur_method: str = 'subframes'
+
+    def __post_init__(self) -> None:
+        if self.blur_method not in ('subframes', 'rotation'):
+            msg = f"blur_method must be 'subframes' or 'rotation', got {self.blur_method!r}"
+            raise ValueError(msg)
+
+    @classmethod
+    def hard(cls) -> Photometric:
+        """EuRoC-like image defects: sensor noise 3 grey levels, auto-exposure drift (+-25 %)
+        and steps (15 %) that differ between the cameras, 30 % extra vignetting, motion blur
+        over a 5 ms exposure (rotation warp)."""
+        return cls(
+            noise=3.0,
+            exposure=0.25,
+            blur=0.005,
+            exposure_steps=0.15,
+            vignetting=0.3,
+            blur_method='rotation',
+        )
+
+    @property
+    def active(self) -> bool:
+        """Any effect on."""
+        return bool(self.noise or self.exposure or self.blur or self.exposure_steps)
 
 
 @dataclass
@@ -330,8 +367,68 @@ def _remap(
     return np.asarray(val.reshape(-1)[:n], dtype=np.float32)
 
 
+def vignette_map(camera: CameraCalibration, strength: float) -> NDArray[np.float32]:
+    """``1 - strength r^2``, r the distance from the principal point over the farthest
+    corner's, shape (height, width)."""
+    cu, cv = float(camera.intrinsics[2]), float(camera.intrinsics[3])
+    u = np.arange(camera.width, dtype=np.float32) - np.float32(cu)
+    v = np.arange(camera.height, dtype=np.float32) - np.float32(cv)
+    r2 = u[None, :] ** 2 + v[:, None] ** 2
+    return np.asarray(1.0 - strength * r2 / r2.max(), dtype=np.float32)
+
+
+def rotation_blur(
+    radiance: NDArray[np.float32],
+    camera: CameraCalibration,
+    rotations: FloatArray,
+    step: int = 8,
+) -> NDArray[np.float32]:
+    """Motion blur by the camera's rotation: the image warped to each instant and averaged.
+
+    Pixel ``x`` at an instant with camera rotation ``R_k`` relative to the rendered one (world
+    from camera, ``R_k = R_0^T R(t_k)``) sees the direction ``R_k ray(x)``, which the rendered
+    image shows at ``pi(R_k ray(x))``. The maps are computed on a grid every ``step`` pixels
+    and interpolated bilinearly (they are smooth).
+
+    Args:
+        radiance: The rendered image, shape (H, W).
+        camera: Its calibration (distortion included).
+        rotations: Relative rotations, shape (K, 3, 3).
+        step: Grid spacing of the exact maps [px].
+
+    Returns:
+        The blurred image, shape (H, W).
+    """
+    from adf_vio.sim.camera import project_camera
+
+    tab = _camera_tables(camera)
+    H, W = camera.height, camera.width
+    rays = tab.rays.T.reshape(H, W, 3)
+    gy = np.r_[np.arange(0, H - 1, step), H - 1]
+    gx = np.r_[np.arange(0, W - 1, step), W - 1]
+    grid = rays[np.ix_(gy, gx)].reshape(-1, 3).astype(np.float64)
+    # full-resolution coordinates in grid units (for the bilinear upsampling of the maps)
+    fy = np.interp(np.arange(H), gy, np.arange(gy.size)).astype(np.float32)
+    fx = np.interp(np.arange(W), gx, np.arange(gx.size)).astype(np.float32)
+    ux, uy = np.meshgrid(fx, fy)
+    acc = np.zeros((H, W), dtype=np.float32)
+    for R in rotations:
+        d = grid @ np.asarray(R, dtype=np.float64).T
+        d[d[:, 2] < 1e-3, 2] = 1e-3
+        uv = project_camera(d, camera).reshape(gy.size, gx.size, 2).astype(np.float32)
+        mx = cv2.remap(uv[..., 0], ux, uy, cv2.INTER_LINEAR)
+        my = cv2.remap(uv[..., 1], ux, uy, cv2.INTER_LINEAR)
+        acc += cv2.remap(radiance, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    return acc / np.float32(len(rotations))
+
+
 def finish(
-    radiance: NDArray[np.float32], gain: float, noise: float, rng: np.random.Generator
+    radiance: NDArray[np.float32],
+    gain: float,
+    noise: float,
+    rng: np.random.Generator,
+    *,
+    optics: bool = True,
 ) -> NDArray[np.uint8]:
     """Optics blur, gain, noise and 8-bit quantisation of a rendered image.
 
@@ -340,13 +437,13 @@ def finish(
         gain: Exposure gain (1: nominal).
         noise: Gaussian noise standard deviation [grey levels].
         rng: Noise generator.
+        optics: Apply the lens's slight blur (sigma 0.6 px); False for an image that has it.
 
     Returns:
         mono8 image, shape (H, W).
     """
-    img = (np.float32(20.0) + cv2.GaussianBlur(radiance, (0, 0), 0.6) * np.float32(300.0)) * (
-        np.float32(gain)
-    )
+    rad = cv2.GaussianBlur(radiance, (0, 0), 0.6) if optics else radiance
+    img = (np.float32(20.0) + rad * np.float32(300.0)) * np.float32(gain)
     if noise > 0.0:
         img = img + rng.normal(0.0, noise, size=img.shape).astype(np.float32)
     return np.asarray(np.clip(np.rint(img), 0, 255), dtype=np.uint8)

@@ -28,7 +28,13 @@ from adf_vio.sim.camera import T_WC, project_camera, world_to_camera
 from adf_vio.sim.imu import ImuData, synthesize_imu
 from adf_vio.sim.motion import SplineMotion, procedural_room_bounds
 from adf_vio.sim.realimu import REAL_KNOT_SPACING, ImuAlignment, RecordedImu
-from adf_vio.sim.render import Photometric, StereoRenderer, finish
+from adf_vio.sim.render import (
+    Photometric,
+    StereoRenderer,
+    finish,
+    rotation_blur,
+    vignette_map,
+)
 from adf_vio.sim.scene import Scene
 
 logger = logging.getLogger(__name__)
@@ -95,6 +101,7 @@ class SimSequence:
     truth: TrajectoryT | None = None
     alignment: ImuAlignment | None = None
     _renderer: StereoRenderer | None = field(default=None, repr=False)
+    _steps: dict[int, tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False)
 
     @property
     def duration(self) -> float:
@@ -136,16 +143,58 @@ class SimSequence:
         times = self.frame_times if t is None else np.atleast_1d(t)
         return T_WC(self.motion.pose_matrix(times), self.camera(cam_index))
 
-    def gain(self, t: float) -> float:
-        """Exposure gain at time ``t`` [s] (1 without the exposure effect)."""
-        a = self.photometric.exposure
-        if a == 0.0:
-            return 1.0
-        phase = (self.seed % 97) * 0.37
-        return float(
-            1.0
-            + a * (0.7 * np.sin(2 * np.pi * t / 7.0 + phase) + 0.3 * np.sin(2 * np.pi * t / 2.3))
-        )
+    def gain(self, t: float, cam: int = 0) -> float:
+        """Exposure gain of a camera at time ``t`` [s] (1 without the exposure effects).
+
+        Slow changes (``exposure``): two sinusoids, out of phase between the cameras when
+        ``exposure_steps`` is on; auto-exposure steps (``exposure_steps``): a new level
+        ``exp(N(0, steps^2))`` per camera at random instants (every 2 s on average).
+        """
+        ph = self.photometric
+        g = 1.0
+        if ph.exposure != 0.0:
+            phase = (self.seed % 97) * 0.37 + (1.3 * cam if ph.exposure_steps > 0 else 0.0)
+            slow = phase if cam and ph.exposure_steps > 0 else 0.0
+            g = float(
+                1.0
+                + ph.exposure
+                * (
+                    0.7 * np.sin(2 * np.pi * t / 7.0 + phase)
+                    + 0.3 * np.sin(2 * np.pi * t / 2.3 + slow)
+                )
+            )
+        if ph.exposure_steps > 0.0:
+            times, levels = self._exposure_steps(cam)
+            k = int(np.searchsorted(times, t, side='right')) - 1
+            g *= float(np.exp(levels[k])) if k >= 0 else 1.0
+        return g
+
+    def _exposure_steps(self, cam: int) -> tuple[FloatArray, FloatArray]:
+        """Step instants [s] and log-gain levels of one camera (seeded, cached)."""
+        if cam not in self._steps:
+            rng = np.random.default_rng([self.seed, 31, cam])
+            n = max(int(self.duration / 2.0 * 3) + 5, 5)
+            times = np.cumsum(rng.exponential(2.0, n))
+            times = times[times < self.duration + 1.0]
+            levels = rng.normal(0.0, self.photometric.exposure_steps, times.shape[0])
+            self._steps[cam] = (times, np.clip(levels, -0.5, 0.5))
+        return self._steps[cam]
+
+    def _blur_rotations(self, t: float, cam: int) -> FloatArray:
+        """Camera rotations at 5 instants over the exposure relative to the one at ``t``."""
+        b = self.photometric.blur
+        ts = t + np.linspace(-0.5 * b, 0.5 * b, 5)
+        R = self.camera_poses(cam, np.r_[t, ts])[:, :3, :3]
+        return np.asarray(np.einsum('ji,kjl->kil', R[0], R[1:]), dtype=np.float64)
+
+    def _effects(self, rad: NDArray[np.float32], t: float, cam: int) -> NDArray[np.float32]:
+        """Rotation blur and extra vignetting on a rendered (radiance) image."""
+        ph = self.photometric
+        if ph.blur > 0.0 and ph.blur_method == 'rotation':
+            rad = rotation_blur(rad, self.camera(cam), self._blur_rotations(t, cam))
+        if ph.vignetting > 0.0:
+            rad = rad * vignette_map(self.camera(cam), ph.vignetting)
+        return rad
 
     def render_frame(self, index: int) -> StereoFrame:
         """Render stereo frame ``index`` (with the photometric effects).
@@ -158,16 +207,35 @@ class SimSequence:
         """
         t = float(self.frame_times[index])
         rng = np.random.default_rng([self.seed, index, 7])
-        blur = self.photometric.blur
+        ph = self.photometric
+        blur = ph.blur if ph.blur_method == 'subframes' else 0.0
         sub = [t] if blur <= 0.0 else list(t + np.linspace(-0.5 * blur, 0.5 * blur, 5))
         images = []
         for cam in (0, 1):
             poses = self.camera_poses(cam, np.array(sub))
-            rad = sum(self.renderer.render_radiance(T, cam) for T in poses) / len(sub)
-            images.append(
-                finish(np.asarray(rad, np.float32), self.gain(t), self.photometric.noise, rng)
-            )
+            total = sum(self.renderer.render_radiance(T, cam) for T in poses) / len(sub)
+            rad = self._effects(np.asarray(total, np.float32), t, cam)
+            images.append(finish(rad, self.gain(t, cam), ph.noise, rng))
         return StereoFrame(int(self.frame_stamps_ns[index]), images[0], images[1])
+
+    def harden_frame(self, frame: StereoFrame, index: int) -> StereoFrame:
+        """This sequence's photometric effects applied to a plain rendered frame.
+
+        ``frame`` is frame ``index`` rendered without effects (``Photometric()``, e.g. a
+        cached plain sequence); the result equals :meth:`render_frame` with the effects
+        (``blur_method`` 'rotation') up to the order of the lens blur and the input's 8-bit
+        rounding, at a few percent of the rendering cost.
+        """
+        t = float(self.frame_times[index])
+        rng = np.random.default_rng([self.seed, index, 7])
+        images = []
+        for cam, img in enumerate((frame.left, frame.right)):
+            rad = (np.asarray(img, np.float32) - np.float32(20.0)) / np.float32(300.0)
+            rad = self._effects(rad, t, cam)
+            images.append(
+                finish(rad, self.gain(t, cam), self.photometric.noise, rng, optics=False)
+            )
+        return StereoFrame(frame.stamp_ns, images[0], images[1])
 
     def frames(self) -> Iterator[StereoFrame]:
         """Rendered stereo frames in time order."""
@@ -315,6 +383,7 @@ def make_sequence(
     render: bool = True,
     name: str | None = None,
     imu: RecordedImu | str | Path | None = None,
+    vibration: bool = True,
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
 
@@ -336,7 +405,7 @@ def make_sequence(
         duration: Window length [s].
         seed: Seed of the IMU noise, biases, scene layout, textures and the procedural flight.
         calibration: Camera + IMU calibration; default the packaged EuRoC calibration.
-        imu_noise: Add EuRoC's white noise and bias random walks.
+        imu_noise: Add EuRoC's white noise and bias random walks (and the vibration).
         initial_bias: Start from random biases (sigma ``GYRO_BIAS_SIGMA``,
             ``ACCEL_BIAS_SIGMA``); False: zero initial biases.
         photometric: Image noise, exposure changes, motion blur (default none).
@@ -344,6 +413,10 @@ def make_sequence(
         name: Short name; default the trajectory file's stem or ``procedural``.
         imu: A recorded IMU (:class:`~adf_vio.sim.realimu.RecordedImu`, an ``imu0/data.csv``
             or an ASL folder) to use instead of the synthetic one; needs ``trajectory``.
+        vibration: Add the rotor vibration of a real MAV IMU to the synthetic one (with
+            ``imu_noise``): a Gaussian process with the power spectrum of the EuRoC V1_01_easy
+            residuals (:mod:`adf_vio.sim.vibration`), drawn from its own generator (seeded by
+            ``seed``), so the white noise and biases are those of ``vibration=False``.
 
     Returns:
         The sequence.
@@ -409,6 +482,15 @@ def make_sequence(
             gyro_bias0=bg0,
             accel_bias0=ba0,
         )
+        if imu_noise and vibration:
+            from adf_vio.sim.vibration import default_vibration, vibration_noise
+
+            vg, va = vibration_noise(
+                default_vibration(), n_imu, imu_cal.rate_hz, np.random.default_rng([seed, 23])
+            )
+            imu_data = dataclasses.replace(
+                imu_data, gyro=imu_data.gyro + vg, accel=imu_data.accel + va
+            )
         imu_stamps_abs = motion.t0_ns + imu_stamps
     else:
         step = round(imu_cal.rate_hz / calibration.cam0.rate_hz)

@@ -37,6 +37,7 @@ from adf_vio.vio.update import (
     Rig,
     SequentialEkf,
     Track,
+    drift_noise,
     ekf_update_linear,
     gate_threshold,
     linearize_track,
@@ -177,13 +178,24 @@ class Estimator:
             return v if v > 0 else default
 
         self.noise_densities = (
-            pick(no.accel_noise_density, imu.accel_noise_density) * no.noise_scale,
-            pick(no.gyro_noise_density, imu.gyro_noise_density) * no.noise_scale,
+            float(
+                np.hypot(
+                    pick(no.accel_noise_density, imu.accel_noise_density) * no.noise_scale,
+                    no.accel_vibration,
+                )
+            ),
+            float(
+                np.hypot(
+                    pick(no.gyro_noise_density, imu.gyro_noise_density) * no.noise_scale,
+                    no.gyro_vibration,
+                )
+            ),
             pick(no.accel_random_walk, imu.accel_random_walk) * no.random_walk_scale,
             pick(no.gyro_random_walk, imu.gyro_random_walk) * no.random_walk_scale,
         )
         self._Q1 = noise_covariance(*self.noise_densities, dt=1.0)
         self.sigma = options.visual.pixel_sigma / self.rig.focal
+        self.drift = options.visual.track_drift / self.rig.focal
         self.reset_count = 0
         self.reset_reason = ''
         self._pending_status = ''
@@ -454,14 +466,19 @@ class Estimator:
             meas = lin[k] if vo.batch_linearize else linearize_track(tr, st, self.rig, vo)
             if isinstance(meas, str):
                 continue
+            noise = None
+            if vo.track_drift > 0.0:
+                noise = drift_noise(meas, st.slot_frame, self.sigma, self.drift)
             if use_ukf:
-                nis = ukf_update(st, meas, self.rig, vo, self.sigma)
+                nis = ukf_update(st, meas, self.rig, vo, self.sigma, noise=noise)
             elif seq is not None:
                 r0 = meas.r0 - meas.H0 @ (st.x[meas.cols] - x_prior[meas.cols])
-                nis = seq.update(r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob)
+                nis = seq.update(
+                    r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob, noise=noise
+                )
             else:
                 nis = ekf_update_linear(
-                    st, meas.r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob
+                    st, meas.r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob, noise=noise
                 )
             if np.isfinite(nis) and nis <= gate_threshold(meas.r0.shape[0], vo.chi2_prob):
                 n_up += 1

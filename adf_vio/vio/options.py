@@ -34,8 +34,17 @@ class NoiseOptions:
         accel_noise_density: Accelerometer white noise [m/s^2/sqrt(Hz)]; <= 0: calibration.
         gyro_random_walk: Gyro bias random walk [rad/s^2/sqrt(Hz)]; <= 0: calibration.
         accel_random_walk: Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration.
-        noise_scale: Factor on the two white-noise densities (unmodelled vibration) [-].
-        random_walk_scale: Factor on the two random walks [-].
+        noise_scale: Factor on the two white-noise densities [-].
+        random_walk_scale: Factor on the two random walks [-]. 20: the real V1_01_easy
+            biases wander (gyro y 0.017-0.025 rad/s between 20 s windows, accel bias not
+            constant), and 2 left its orientation over-confident (semi-real projections, 30 s
+            from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10, 2.3 / 3.9 at 20).
+        gyro_vibration: Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in
+            quadrature to the scaled density (0: none). 1.1e-3: the real V1_01_easy gyro
+            residual averaged over a 50 ms frame, 0.005 rad/s, times sqrt(0.05 s) (white noise
+            of that density has that frame average); 6.5x the datasheet's 1.7e-4.
+        accel_vibration: The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's
+            0.09 m/s^2 over 50 ms times sqrt(0.05 s); 10x the datasheet's 0.002.
     """
 
     gyro_noise_density: float = -1.0
@@ -43,7 +52,9 @@ class NoiseOptions:
     gyro_random_walk: float = -1.0
     accel_random_walk: float = -1.0
     noise_scale: float = 2.0
-    random_walk_scale: float = 2.0
+    random_walk_scale: float = 20.0
+    gyro_vibration: float = 1.1e-3
+    accel_vibration: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -67,7 +78,10 @@ class InitOptions:
         orientation_var_moving: The same for a start in motion [-] (the paper: 1e-3).
         yaw_var: Extra variance of the yaw-rotating quaternion direction [-].
         gyro_bias_std: Initial gyro bias std [rad/s].
-        accel_bias_std: Initial accel bias std [m/s^2].
+        accel_bias_std: Initial accel bias std [m/s^2]. 0.4: the real V1_01_easy ADIS16448
+            reads (-0.02, 0.37, 0.07) m/s^2 above its ground truth's specific force over the
+            whole flight (a bias, or an accelerometer misalignment of 2 deg); 0.1 made it a
+            3.7-sigma value and the tilt at start-up over-confident.
         accel_scale_std: Initial std of the diagonal T_a [-].
         gyro_bias_from_rest: When the start is at rest (IMU window quiet, confirmed by still
             images at the second frame), measure the gyro bias with the window's mean rate.
@@ -84,7 +98,7 @@ class InitOptions:
     orientation_var_moving: float = 1e-3
     yaw_var: float = 1e-6
     gyro_bias_std: float = 0.03
-    accel_bias_std: float = 0.1
+    accel_bias_std: float = 0.4
     accel_scale_std: float = 0.005
     gyro_bias_from_rest: bool = True
     gyro_bias_std_rest: float = 0.002
@@ -138,6 +152,10 @@ class VisualOptions:
             linearised (replacements for rejected tracks) [-].
         ukf_retriangulate: In the moment-matching update, re-triangulate the point at every
             sigma point (PIVO's X(x)) instead of keeping the mean's triangulation [-].
+        track_drift: Random-walk std per frame of a track's pixel position, common to both
+            cameras (KLT drift: the tracked point slides over the texture and the stereo
+            match follows it), added to ``pixel_sigma`` in each track's measurement
+            covariance [px] (0: white errors only).
     """
 
     pixel_sigma: float = 1.5
@@ -156,6 +174,7 @@ class VisualOptions:
     batch_linearize: bool = True
     spare_candidates: int = 10
     ukf_retriangulate: bool = False
+    track_drift: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -437,6 +437,36 @@ def normalize_all_quaternions(state: FilterState) -> None:
     qs /= np.sqrt(np.einsum('ij,ij->i', qs, qs))[:, None]
 
 
+def drift_noise(
+    meas: TrackMeasurement, slot_frame: npt.NDArray[np.int64], sigma: float, drift: float
+) -> Array:
+    """Covariance of a track's projected measurement ``A^T y`` with a drift term.
+
+    The observation errors are white (``sigma``) plus a random walk along the track, the KLT
+    drift: the tracked point slides over the texture by ``drift`` per frame, and the stereo
+    match follows it, so the walk is common to both cameras::
+
+        Cov(y) = sigma^2 I + drift^2 min(k_i, k_j) (x) I_2,   R_0 = A^T Cov(y) A
+
+    with ``k`` the observation's frame counted from the track's first used one.
+
+    Args:
+        meas: The linearised track.
+        slot_frame: Frame number of each trail slot (``FilterState.slot_frame``).
+        sigma: White observation noise std (normalised image units).
+        drift: Random-walk std per frame (normalised image units).
+
+    Returns:
+        ``R_0``, shape (2K - 3, 2K - 3).
+    """
+    f = slot_frame[meas.obs_slot].astype(np.float64)
+    k = f - f.min()
+    M = np.minimum(k[:, None], k[None, :]) * (drift * drift)
+    C = np.kron(M, np.eye(2)) + (sigma * sigma) * np.eye(2 * k.shape[0])
+    R0: Array = meas.A.T @ C @ meas.A
+    return 0.5 * (R0 + R0.T)
+
+
 def ekf_update_linear(
     state: FilterState,
     r: Array,
@@ -445,6 +475,7 @@ def ekf_update_linear(
     sigma: float,
     *,
     prob: float | None,
+    noise: Array | None = None,
 ) -> float:
     """EKF update with a linearised measurement ``r = H dx_cols + N(0, sigma^2 I)``.
 
@@ -459,6 +490,7 @@ def ekf_update_linear(
         cols: State indices, shape (c,).
         sigma: Measurement noise std.
         prob: Chi-square gate probability, or None for no gate.
+        noise: A full measurement covariance, shape (k, k), instead of ``sigma^2 I``.
 
     Returns:
         The NIS ``r^T S^-1 r``; ``inf`` (nothing changed) when ``S`` is not PD. The update is
@@ -466,7 +498,7 @@ def ekf_update_linear(
     """
     state.flush()
     PHt = state.P[:, cols] @ H.T
-    S = H @ PHt[cols] + (sigma * sigma) * np.eye(r.shape[0])
+    S = H @ PHt[cols] + ((sigma * sigma) * np.eye(r.shape[0]) if noise is None else noise)
     try:
         L: Array = np.linalg.cholesky(S).astype(np.float64, copy=False)
     except np.linalg.LinAlgError:
@@ -524,11 +556,15 @@ class SequentialEkf:
         sigma: float,
         *,
         prob: float | None,
+        noise: Array | None = None,
     ) -> float:
         """One update, as :func:`ekf_update_linear` (same arguments and return value)."""
         PHt = self.cov_times(cols, H)
         S = H @ PHt[cols]
-        S.flat[:: S.shape[0] + 1] += sigma * sigma
+        if noise is None:
+            S.flat[:: S.shape[0] + 1] += sigma * sigma
+        else:
+            S += noise
         L, info = _potrf(S, lower=1, clean=1)
         if info != 0:
             try:
@@ -567,7 +603,13 @@ def ekf_update(state: FilterState, meas: TrackMeasurement, sigma: float, prob: f
 
 
 def ukf_update(
-    state: FilterState, meas: TrackMeasurement, rig: Rig, opts: VisualOptions, sigma: float
+    state: FilterState,
+    meas: TrackMeasurement,
+    rig: Rig,
+    opts: VisualOptions,
+    sigma: float,
+    *,
+    noise: Array | None = None,
 ) -> float:
     """Moment-matching update with one track (see the module docstring); returns its NIS.
 
@@ -596,7 +638,7 @@ def ukf_update(
         out: Array = proj.reshape(B, -1) @ A
         return out
 
-    Rn = (sigma * sigma) * np.eye(A.shape[1])
+    Rn = (sigma * sigma) * np.eye(A.shape[1]) if noise is None else noise
     # floor the radial quaternion directions (zero variance) for the Cholesky factor
     jitter = np.zeros(meas.cols.size)
     jitter[
