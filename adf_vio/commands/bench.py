@@ -28,6 +28,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'DIR/sequences): MH_01_easy from 20 s, V1_02_medium and V2_01_easy from 10 s',
     )
     parser.add_argument(
+        '--hard',
+        action='store_true',
+        help='with --simulate, also the hard variants (<name>_hard: image noise 3 grey levels, '
+        'exposure drift and steps differing between the cameras, vignetting, 5 ms motion '
+        'blur), hardened from the plain images',
+    )
+    parser.add_argument(
+        '--semi-real',
+        action='store_true',
+        help='add the semi-real sequences: the real EuRoC V1_01_easy IMU with images rendered '
+        'along its ground truth, 60 s from 0 s and from 60 s (V1_01_real_imu_0, _60; needs '
+        '../shared/data/euroc/V1_01_easy_imu or --semi-real-dir)',
+    )
+    parser.add_argument(
+        '--semi-real-dir',
+        metavar='DIR',
+        help='folder holding V1_01_easy_imu/ (default ../shared/data/euroc)',
+    )
+    parser.add_argument(
         '--sim-duration', type=float, default=60.0, help='synthetic sequence length [s]'
     )
     parser.add_argument(
@@ -139,10 +158,13 @@ def run(args: argparse.Namespace) -> int:
         if not Path(s).exists():
             msg = f'{s}: no such sequence (expected an ASL folder or a bag)'
             raise ConfigError(msg)
-    if args.simulate:
+    if args.hard and not args.simulate:
+        msg = '--hard needs --simulate (it adds the hard variants of the synthetic sequences)'
+        raise ConfigError(msg)
+    if args.simulate or args.semi_real:
         sources += [str(p) for p in _simulate(args, out / 'sequences')]
     if not sources:
-        msg = 'no sequences: give ASL folders or bags, or --simulate'
+        msg = 'no sequences: give ASL folders or bags, or --simulate / --semi-real'
         raise ConfigError(msg)
     criteria = DivergenceCriteria(
         max_ate_m=args.max_ate, max_position_std_m=args.max_std, resets_diverge=not args.resets_ok
@@ -192,22 +214,56 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
-    """Generate (or reuse) the standard synthetic sequences, in parallel like the runs."""
+    """Generate (or reuse) the standard synthetic sequences (with --hard their hard variants,
+    hardened from the plain ones) and the semi-real ones, in parallel like the runs."""
+    import dataclasses
+
     from joblib import Parallel, delayed
 
-    from adf_vio.eval.sequences import STANDARD_SEQUENCES, default_groundtruth_dir, generate
+    from adf_vio.eval.sequences import (
+        HARD_SEQUENCES,
+        SEMI_REAL_SEQUENCES,
+        STANDARD_SEQUENCES,
+        default_groundtruth_dir,
+        generate,
+    )
 
     gt_dir = Path(args.sim_trajectories) if args.sim_trajectories else default_groundtruth_dir()
-    specs = [
-        type(s)(s.name, s.groundtruth_file, s.start_s, args.sim_duration, s.seed)
-        for s in STANDARD_SEQUENCES
-    ]
-    n_jobs = max(1, min(args.jobs, len(specs)))
-    if n_jobs == 1:
-        return [generate(s, root / s.name, gt_dir) for s in specs]
-    done: list[Path] = Parallel(n_jobs=n_jobs)(
-        delayed(generate)(s, root / s.name, gt_dir, False) for s in specs
-    )
+    jobs: list[tuple[Any, Path, Path | None]] = []
+    if args.simulate:
+        jobs += [
+            (dataclasses.replace(s, duration_s=args.sim_duration), gt_dir, None)
+            for s in STANDARD_SEQUENCES
+        ]
+    if args.semi_real:
+        real_dir = Path(args.semi_real_dir) if args.semi_real_dir else gt_dir.parent
+        jobs += [
+            (dataclasses.replace(s, duration_s=args.sim_duration), real_dir, None)
+            for s in SEMI_REAL_SEQUENCES
+        ]
+    n_jobs = max(1, min(args.jobs, len(jobs)))
+
+    def run(batch: list[tuple[Any, Path, Path | None]]) -> list[Path]:
+        if n_jobs == 1:
+            return [generate(s, root / s.name, d, None, p) for s, d, p in batch]
+        out: list[Path] = Parallel(n_jobs=n_jobs)(
+            delayed(generate)(s, root / s.name, d, False, p) for s, d, p in batch
+        )
+        return out
+
+    done = run(jobs)
+    if args.hard:  # after the plain ones, whose images they harden
+        plain = {s.groundtruth_file: root / s.name for s in STANDARD_SEQUENCES}
+        done += run(
+            [
+                (
+                    dataclasses.replace(s, duration_s=args.sim_duration),
+                    gt_dir,
+                    plain[s.groundtruth_file],
+                )
+                for s in HARD_SEQUENCES
+            ]
+        )
     return done
 
 

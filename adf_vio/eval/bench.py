@@ -172,6 +172,7 @@ class RunRecord:
         rpe_rot_deg: RPE rotation RMSE over 10 poses [deg], or NaN.
         nees_position: Mean position NEES (3 for a consistent filter) after aligning the first
             pose (the filter's gauge), or NaN.
+        nees_orientation: Mean orientation NEES (3 dof), the same gauge, or NaN.
         seed: The task's seed.
         corruption: The task's corruption levels.
         times_s: Time from start of each associated pose, shape (M,) [s] (for plots).
@@ -196,6 +197,7 @@ class RunRecord:
     rpe_trans_m: float = float('nan')
     rpe_rot_deg: float = float('nan')
     nees_position: float = float('nan')
+    nees_orientation: float = float('nan')
     seed: int = 0
     corruption: tuple[tuple[str, float], ...] = ()
     times_s: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -225,6 +227,7 @@ class RunRecord:
             'rpe_trans_m': f'{self.rpe_trans_m:.6f}',
             'rpe_rot_deg': f'{self.rpe_rot_deg:.6f}',
             'nees_position': f'{self.nees_position:.3f}',
+            'nees_orientation': f'{self.nees_orientation:.3f}',
             'seed': self.seed,
         }
         for key, value in self.corruption:
@@ -260,6 +263,7 @@ def score_run(
     groundtruth: Trajectory | None,
     estimate: Trajectory | None,
     position_covariances: FloatArray | None = None,
+    pose_covariances: FloatArray | None = None,
     n_resets: int = 0,
     duration_s: float = float('nan'),
     wall_s: float = float('nan'),
@@ -279,6 +283,8 @@ def score_run(
         groundtruth: Ground truth (None: cannot score; the run counts as failed).
         estimate: The estimated trajectory, None when the run failed.
         position_covariances: Position covariances of the estimate, shape (N, 3, 3), or None.
+        pose_covariances: Full pose covariances, shape (N, 6, 6) (position, world rotation
+            vector), or None: also gives the orientation NEES.
         n_resets: Estimator resets.
         duration_s: Sequence duration [s].
         wall_s: Estimator wall time [s].
@@ -354,6 +360,19 @@ def score_run(
         dp = result.ref.positions - (p_est @ R.T + t)
         with contextlib.suppress(AdfVioError):
             extra['nees_position'] = nees(dp, R @ C @ R.T).mean
+        if pose_covariances is not None:
+            from adf_vio.eval.align import Alignment
+            from adf_vio.eval.metrics import pose_nees
+
+            sub = Trajectory(estimate.stamps_ns[idx], p_est, estimate.orientations_wxyz[idx])
+            with contextlib.suppress(AdfVioError):
+                _, n_o = pose_nees(
+                    result.ref,
+                    sub,
+                    np.asarray(pose_covariances)[idx],
+                    Alignment(R, t, 1.0, 'se3'),
+                )
+                extra['nees_orientation'] = n_o.mean
     t0 = result.stamps_ns[0]
     return RunRecord(
         ate_rmse_m=result.stats.rmse,
@@ -427,6 +446,7 @@ def run_task(task: BenchTask) -> RunRecord:
         groundtruth=groundtruth,
         estimate=est.trajectory,
         position_covariances=est.position_covariances,
+        pose_covariances=est.pose_covariances,
         n_resets=est.n_resets,
         duration_s=dataset.duration_s,
         wall_s=est.wall_s if math.isfinite(est.wall_s) else time.perf_counter() - t0,
@@ -442,6 +462,7 @@ def run_task(task: BenchTask) -> RunRecord:
 class _Estimate:
     trajectory: Trajectory | None
     position_covariances: FloatArray | None
+    pose_covariances: FloatArray | None
     n_resets: int
     wall_s: float
     cpu_s: float
@@ -479,6 +500,7 @@ def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
     return _Estimate(
         trajectory=result.trajectory,
         position_covariances=cov[:, :3, :3] if cov.size else None,
+        pose_covariances=cov if cov.size else None,
         n_resets=len(result.resets),
         wall_s=float(result.wall_s),
         cpu_s=float(result.cpu_s),

@@ -4,17 +4,32 @@ EuRoC-like stereo-inertial sequences that follow real EuRoC flights (the ground 
 ``../shared/data/euroc/groundtruth``, or any folder holding those files), 60 s each:
 MH_01_easy from 20 s after its start (after take-off), V1_02_medium and V2_01_easy from 10 s.
 They are written as ASL folders under ``DIR/sequences/<name>`` and reused when the folder was
-made with the same parameters (``sim.json``).
+made with the same parameters (``sim.json``). The synthetic IMU carries the rotor vibration
+of a real MAV (:mod:`adf_vio.sim.vibration`).
+
+- :data:`HARD_SEQUENCES`: the same flights with EuRoC-like image defects
+  (:meth:`adf_vio.sim.render.Photometric.hard`: noise 3 grey levels, exposure drift and steps
+  differing between the cameras, vignetting, 5 ms motion blur); derived from the plain
+  sequence's images when it is cached (:meth:`adf_vio.sim.SimSequence.harden_frame`, a few
+  percent of the rendering cost).
+- :data:`SEMI_REAL_SEQUENCES`: the real EuRoC V1_01_easy IMU (``../shared/data/euroc/
+  V1_01_easy_imu``) with images rendered along its ground truth, two 60 s windows (from
+  0 s: at rest, then taking off; from 60 s: in flight).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from adf_vio.errors import ConfigError
+
+if TYPE_CHECKING:
+    from adf_vio.io.types import ImuSample, StereoFrame
 
 _log = logging.getLogger(__name__)
 
@@ -29,6 +44,10 @@ class StandardSequence:
         start_s: Window start after the trajectory's first pose [s].
         duration_s: Window length [s].
         seed: Simulator seed.
+        imu_file: A recorded IMU of the flight (relative to the same folder as
+            ``groundtruth_file``): a semi-real sequence; None: the synthetic IMU.
+        hard: EuRoC-like image defects (:meth:`~adf_vio.sim.render.Photometric.hard`).
+        vibration: Rotor vibration on the synthetic IMU.
     """
 
     name: str
@@ -36,6 +55,9 @@ class StandardSequence:
     start_s: float
     duration_s: float = 60.0
     seed: int = 0
+    imu_file: str | None = None
+    hard: bool = False
+    vibration: bool = True
 
 
 #: The bench's default synthetic sequences.
@@ -46,21 +68,45 @@ STANDARD_SEQUENCES: tuple[StandardSequence, ...] = (
 )
 
 
+#: The hard variants of the standard sequences.
+HARD_SEQUENCES: tuple[StandardSequence, ...] = tuple(
+    StandardSequence(f'{s.name}_hard', s.groundtruth_file, s.start_s, hard=True)
+    for s in STANDARD_SEQUENCES
+)
+
+#: The semi-real sequences (relative to ``../shared/data/euroc``).
+SEMI_REAL_SEQUENCES: tuple[StandardSequence, ...] = tuple(
+    StandardSequence(
+        f'V1_01_real_imu_{int(start)}',
+        'V1_01_easy_imu/groundtruth.txt',
+        start,
+        imu_file='V1_01_easy_imu/imu0/data.csv',
+    )
+    for start in (0.0, 60.0)
+)
+
+
 def default_groundtruth_dir() -> Path:
     """``../shared/data/euroc/groundtruth`` next to the repository (dev and CI machines)."""
     return Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'euroc' / 'groundtruth'
 
 
 def generate(
-    spec: StandardSequence, folder: Path, groundtruth_dir: Path, progress: bool | None = None
+    spec: StandardSequence,
+    folder: Path,
+    groundtruth_dir: Path,
+    progress: bool | None = None,
+    plain: Path | None = None,
 ) -> Path:
     """Generate one sequence as an ASL folder (or reuse an identical cached one).
 
     Args:
         spec: What to generate.
         folder: The ASL folder to write (``folder/mav0``).
-        groundtruth_dir: Folder holding ``spec.groundtruth_file``.
+        groundtruth_dir: Folder holding ``spec.groundtruth_file`` (and ``spec.imu_file``).
         progress: Show a tqdm bar over the rendered frames (None: only on a TTY).
+        plain: For a hard spec, the folder of the same spec without ``hard``: when it holds
+            that sequence (its ``sim.json``), its images are hardened instead of rendered.
 
     Returns:
         ``folder``.
@@ -71,9 +117,10 @@ def generate(
     """
     from tqdm import tqdm
 
+    from adf_vio.io import open_dataset
     from adf_vio.io.asl import AslWriter
     from adf_vio.io.types import StereoFrame
-    from adf_vio.sim import make_sequence
+    from adf_vio.sim import Photometric, make_sequence
 
     source = groundtruth_dir / spec.groundtruth_file
     if not source.is_file():
@@ -87,16 +134,33 @@ def generate(
     if stamp.is_file() and json.loads(stamp.read_text()) == params:
         _log.info('%s: reusing the cached sequence', folder)
         return folder
+    imu = None
+    if spec.imu_file is not None:
+        imu = groundtruth_dir / spec.imu_file
+        if not imu.is_file():
+            msg = f'{imu}: recorded IMU of the semi-real sequence {spec.name} not found'
+            raise ConfigError(msg)
     seq = make_sequence(
-        source, start=spec.start_s, duration=spec.duration_s, seed=spec.seed, name=spec.name
+        source,
+        start=spec.start_s,
+        duration=spec.duration_s,
+        seed=spec.seed,
+        name=spec.name,
+        imu=imu,
+        vibration=spec.vibration,
+        photometric=Photometric.hard() if spec.hard else None,
     )
+    stream: Iterator[ImuSample | StereoFrame] = seq.stream()
+    if spec.hard and plain is not None and _same_plain(spec, plain, source):
+        _log.info('%s: hardening the images of %s', spec.name, plain)
+        stream = _hardened(seq, open_dataset(plain))
     n_frames = int(seq.frame_stamps_ns.shape[0])
     disable = None if progress is None else not progress  # None: tqdm's own TTY check
     bar = tqdm(total=n_frames, desc=f'simulate {spec.name}', unit='frame', disable=disable)
     folder.mkdir(parents=True, exist_ok=True)
     stamp.unlink(missing_ok=True)
     with AslWriter(folder, seq.calibration, overwrite=True) as writer:
-        for item in seq.stream():
+        for item in stream:
             if isinstance(item, StereoFrame):
                 writer.write_stereo(item)
                 bar.update()
@@ -106,3 +170,33 @@ def generate(
     bar.close()
     stamp.write_text(json.dumps(params, indent=1) + '\n')
     return folder
+
+
+def _same_plain(spec: StandardSequence, plain: Path, source: Path) -> bool:
+    """Whether ``plain`` holds ``spec`` without the hard effects (its sim.json)."""
+    stamp = plain / 'sim.json'
+    if not stamp.is_file():
+        return False
+    want = {**asdict(spec), 'source': str(source.resolve())}
+    got = json.loads(stamp.read_text())
+    want.pop('name'), got.pop('name', None)
+    want.pop('hard'), got.pop('hard', None)
+    want.pop('vibration'), got.pop('vibration', None)  # the IMU comes from the new sequence
+    return bool(got == want)
+
+
+def _hardened(seq: Any, plain: Any) -> Iterator[ImuSample | StereoFrame]:
+    """The sequence's IMU with the plain sequence's frames hardened, in time order."""
+    from adf_vio.io.types import StereoFrame
+
+    frames = (f for f in plain.stream() if isinstance(f, StereoFrame))
+    index = {int(s): j for j, s in enumerate(seq.frame_stamps_ns)}
+    pending = next(frames, None)
+    for sample in seq.imu_samples():
+        while pending is not None and pending.stamp_ns < sample.stamp_ns:
+            yield seq.harden_frame(pending, index[pending.stamp_ns])
+            pending = next(frames, None)
+        yield sample
+    while pending is not None:
+        yield seq.harden_frame(pending, index[pending.stamp_ns])
+        pending = next(frames, None)
