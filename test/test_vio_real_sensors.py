@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
 
+from adf_vio.cli import main
+from adf_vio.eval.bench import score_run
 from adf_vio.io.calibration import default_calibration
+from adf_vio.io.types import Trajectory
 from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.options import NoiseOptions, Options, VisualOptions
 from adf_vio.vio.update import TrackMeasurement, drift_noise
@@ -53,3 +59,39 @@ def test_the_drift_term_is_white_noise_without_drift_and_grows_along_the_track()
     # the walk is common to both cameras: the stereo pair at a frame shares it
     assert np.allclose(R, R.T)
     assert VisualOptions().track_drift >= 0.0
+
+
+def test_the_bench_scores_the_orientation_nees_and_checks_its_new_options(
+    caplog: pytest.LogCaptureFixture, tmp_path: Path
+) -> None:
+    n = 400
+    t = np.arange(n) * 0.05
+    pos = np.stack([2 * np.cos(0.2 * t), 2 * np.sin(0.2 * t), 1 + 0.2 * np.sin(t)], 1)
+    q = Rotation.from_euler('z', 0.2 * t[:, None]).as_quat(scalar_first=True)
+    gt = Trajectory((10**18 + t * 1e9).astype(np.int64), pos, q)
+    rng = np.random.default_rng(1)
+    dth = rng.normal(0.0, 0.01, (n, 3))
+    dth[0] = 0.0
+    dp = rng.normal(0.0, 0.02, (n, 3))
+    dp[0] = 0.0
+    q_est = (Rotation.from_rotvec(dth) * Rotation.from_quat(q, scalar_first=True)).as_quat(
+        scalar_first=True
+    )
+    est = Trajectory(gt.stamps_ns, pos + dp, q_est)
+    C = np.zeros((n, 6, 6))
+    C[:, :3, :3] = 0.02**2 * np.eye(3)
+    C[:, 3:, 3:] = 0.01**2 * np.eye(3)
+    rec = score_run(
+        sequence='s',
+        config='ekf-ekf',
+        source='/s',
+        groundtruth=gt,
+        estimate=est,
+        position_covariances=C[:, :3, :3],
+        pose_covariances=C,
+    )
+    assert rec.nees_orientation == pytest.approx(3.0, rel=0.2)
+    assert rec.nees_position == pytest.approx(3.0, rel=0.2)
+    assert 'nees_orientation' in rec.summary()
+    assert main(['bench', '--hard', '--out', str(tmp_path)]) == 1
+    assert '--hard needs --simulate' in caplog.text
