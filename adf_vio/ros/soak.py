@@ -57,6 +57,9 @@ class Observed:
     odom_stamps: list[int] = field(default_factory=list)
     status_stamps: list[int] = field(default_factory=list)
     resets: list[tuple[int, int, str]] = field(default_factory=list)  # (stamp, count, reason)
+    #: The reset count of the first status seen: resets from before the listener matched the
+    #: node (discovery can take seconds, longer than one pass of a short bag), not checked.
+    resets_before_first: int = 0
     states: dict[str, int] = field(default_factory=dict)
     last: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -74,7 +77,9 @@ class Observed:
             self.status_stamps.append(int(s['stamp_ns']))
             self.states[s['state']] = self.states.get(s['state'], 0) + 1
             count = int(s.get('resets', 0))
-            previous = self.resets[-1][1] if self.resets else 0
+            if not self.last:  # resets before the listener matched can't be attributed
+                self.resets_before_first = count
+            previous = self.resets[-1][1] if self.resets else self.resets_before_first
             for k in range(previous + 1, count + 1):  # each reset since the last status
                 self.resets.append((int(s['stamp_ns']), k, str(s.get('reset_reason', ''))))
             self.last = s
@@ -157,7 +162,12 @@ def evaluate(
         "each loop's reset on the status topic",
         len(jump_resets) == len(loops) and not other,
         f'{len(loops)} loop restarts, {len(jump_resets)} resets "{JUMP_REASON}", '
-        f'{len(other)} other resets {[r[2] for r in other]}',
+        f'{len(other)} other resets {[r[2] for r in other]}'
+        + (
+            f' ({obs.resets_before_first} before the first status seen, not counted)'
+            if obs.resets_before_first
+            else ''
+        ),
     )
 
 
