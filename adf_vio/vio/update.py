@@ -41,7 +41,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
-from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.errors import NumericalError
@@ -467,6 +466,42 @@ def drift_noise(
     return 0.5 * (R0 + R0.T)
 
 
+def _gated_innovation(
+    H: Array,
+    PHt: Array,
+    cols: npt.NDArray[np.intp],
+    r: Array,
+    *,
+    sigma: float,
+    prob: float | None,
+    noise: Array | None,
+) -> tuple[Array, Array, float] | float:
+    """The innovation step shared by the EKF updates: ``S``, its Cholesky factor, the gate.
+
+    ``S = H (P H^T)[cols] + R`` with ``R = sigma^2 I`` or ``noise``; ``L L^T = S`` through
+    :func:`~adf_vio.gaussian.cholesky_psd` (plain LAPACK first, the jitter ladder on failure);
+    ``v = S^-1 r`` and the NIS ``r^T v``.
+
+    Returns:
+        ``(L, v, nis)`` when the update is to be applied; the NIS alone when the gate rejects
+        it (``NIS > chi2_k(prob)``), ``inf`` when ``S`` is not PD.
+    """
+    S = H @ PHt[cols]
+    if noise is None:
+        S.flat[:: S.shape[0] + 1] += sigma * sigma
+    else:
+        S += noise
+    try:
+        L = cholesky_psd(S, 'innovation covariance')
+    except NumericalError:
+        return float('inf')
+    v = cho_solve(L, r)
+    nis = float(r @ v)
+    if prob is not None and nis > gate_threshold(r.shape[0], prob):
+        return nis
+    return L, v, nis
+
+
 def ekf_update_linear(
     state: FilterState,
     r: Array,
@@ -498,18 +533,10 @@ def ekf_update_linear(
     """
     state.flush()
     PHt = state.P[:, cols] @ H.T
-    S = H @ PHt[cols] + ((sigma * sigma) * np.eye(r.shape[0]) if noise is None else noise)
-    try:
-        L: Array = np.linalg.cholesky(S).astype(np.float64, copy=False)
-    except np.linalg.LinAlgError:
-        try:
-            L = cholesky_psd(S, 'innovation covariance')
-        except NumericalError:
-            return float('inf')
-    v = cho_solve(L, r)
-    nis = float(r @ v)
-    if prob is not None and nis > gate_threshold(r.shape[0], prob):
-        return nis
+    gated = _gated_innovation(H, PHt, cols, r, sigma=sigma, prob=prob, noise=noise)
+    if isinstance(gated, float):
+        return gated
+    L, v, nis = gated
     state.x += PHt @ v
     W = scipy.linalg.solve_triangular(L, PHt.T, lower=True, check_finite=False)
     state.P -= W.T @ W
@@ -560,21 +587,10 @@ class SequentialEkf:
     ) -> float:
         """One update, as :func:`ekf_update_linear` (same arguments and return value)."""
         PHt = self.cov_times(cols, H)
-        S = H @ PHt[cols]
-        if noise is None:
-            S.flat[:: S.shape[0] + 1] += sigma * sigma
-        else:
-            S += noise
-        L, info = _potrf(S, lower=1, clean=1)
-        if info != 0:
-            try:
-                L = cholesky_psd(S, 'innovation covariance')
-            except NumericalError:
-                return float('inf')
-        v = cho_solve(L, r)
-        nis = float(r @ v)
-        if prob is not None and nis > gate_threshold(r.shape[0], prob):
-            return nis
+        gated = _gated_innovation(H, PHt, cols, r, sigma=sigma, prob=prob, noise=noise)
+        if isinstance(gated, float):
+            return gated
+        L, v, nis = gated
         self.state.x += PHt @ v
         Wk, _ = _trtrs(L, PHt.T, lower=1)
         k = Wk.shape[0]
