@@ -145,16 +145,25 @@ def test_a_frame_older_than_released_imu_is_late() -> None:
     assert seq.counts['frame_late'] == 1
 
 
-def test_a_jump_back_in_time_clears_the_buffer_and_is_flagged() -> None:
+def test_a_jump_back_in_time_delivers_the_old_pass_then_flags_the_jump() -> None:
     seq = Sequencer(clock=FakeClock(), jump_back_s=1.0)
     seq.push_imu(_imu(5_000 * MS))
     seq.push_frame(_frame(5_000 * MS))
     seq.push_imu(_imu(5_005 * MS))
-    assert len(_drain(seq)) == 2
-    seq.push_imu(_imu(0))
+    seq.push_frame(_frame(5_050 * MS))  # waits for IMU covering it
+    assert len(_drain(seq)) == 3
+    seq.push_imu(_imu(0))  # the next pass
+    seq.push_frame(_frame(0))
+    assert not seq.jumped_back
+    assert seq.pending == (1, 2)
+    # The old pass's pending frame leaves first (nothing dropped), then the jump is raised
+    # (pop returns None once), then the new pass.
+    assert _drain(seq) == [('frame', 5_050 * MS)]
     assert seq.jumped_back
-    assert seq.counts == {'imu_cleared_time_jump': 1, 'frame_cleared_time_jump': 0}
-    assert seq.pending == (1, 0)
+    seq.jumped_back = False
+    seq.push_imu(_imu(5 * MS))
+    assert _drain(seq) == [('imu', 0), ('frame', 0)]
+    assert not any(seq.counts.values())
 
 
 def test_flush_returns_everything_in_stamp_order_like_the_offline_stream() -> None:
@@ -205,12 +214,15 @@ def test_old_pass_imu_arriving_after_the_new_pass_images_is_dropped() -> None:
     seq.push_frame(_frame(1_000 * MS))
     _drain(seq)
     seq.push_frame(_frame(0))  # new pass: its images overtook the old pass' last IMU
-    assert seq.jumped_back
-    seq.push_imu(_imu(1_050 * MS))  # old pass, delivered late
+    seq.push_imu(_imu(1_050 * MS))  # old pass, delivered late: out of order now, dropped
     seq.push_imu(_imu(0))
-    assert seq.counts['imu_cleared_time_jump'] == 9 + 1  # 9 were pending at the jump
+    assert seq.counts['imu_cleared_time_jump'] == 1
+    old = _drain(seq)  # the 9 samples pending at the jump are delivered, not dropped
+    assert old == [('imu', (1_000 + k * 5) * MS) for k in range(1, 10)]
+    assert seq.jumped_back
+    seq.jumped_back = False
     assert _drain(seq) == [('imu', 0), ('frame', 0)]
     clock.t = 3.0  # after the guard, a forward jump (an IMU gap) is data again
     seq.push_imu(_imu(900 * MS))
-    assert seq.counts['imu_cleared_time_jump'] == 10
+    assert seq.counts['imu_cleared_time_jump'] == 1
     assert seq.pending == (1, 0)

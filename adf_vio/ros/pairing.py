@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import heapq
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -148,15 +148,19 @@ class Sequencer:
     _since_jump_ns: int | None = None
     jump_guard_s: float = 2.0
     jumped_back: bool = False
+    _tail: deque[Item] = field(default_factory=deque)
+    _tail_pending: bool = False
 
     def _check_jump(self, stamp_ns: int) -> None:
         if self._last_out_ns is not None and stamp_ns < self._last_out_ns - int(
             self.jump_back_s * 1e9
         ):
-            self.counts['imu_cleared_time_jump'] += len(self._imu)
-            self.counts['frame_cleared_time_jump'] += len(self._frames)
-            self.clear()
-            self.jumped_back = True
+            # The finished pass's pending items are still in order: they leave first (as at
+            # the end of a stream), then ``jumped_back`` is raised for the reset, then the
+            # new pass follows. Only what arrives late from the old pass is dropped.
+            self._tail.extend(self.flush())
+            self._forget()
+            self._tail_pending = True
             self._guard_until = self.clock() + self.jump_guard_s
             self._since_jump_ns = stamp_ns
 
@@ -239,7 +243,18 @@ class Sequencer:
             self.counts['frame_overflow'] += 1
 
     def pop(self) -> Item | None:
-        """The next item that is ready, in stamp order, or None."""
+        """The next item that is ready, in stamp order, or None.
+
+        After a jump back in time the previous pass's pending items come first; when they are
+        out, ``jumped_back`` is raised and None returned once, so that the consumer resets
+        before the new pass.
+        """
+        if self._tail:
+            return self._tail.popleft()
+        if self._tail_pending:
+            self._tail_pending = False
+            self.jumped_back = True
+            return None
         now = self.clock()
         frame = self._frames[0] if self._frames else None
         if self._imu:
@@ -291,7 +306,12 @@ class Sequencer:
         return out
 
     def clear(self) -> None:
-        """Forget pending items and the stream position (after a reset or a time jump)."""
+        """Forget pending items and the stream position (after a reset)."""
+        self._tail.clear()
+        self._tail_pending = False
+        self._forget()
+
+    def _forget(self) -> None:
         self._imu.clear()
         self._imu_stamps.clear()
         self._frames.clear()
@@ -299,5 +319,6 @@ class Sequencer:
 
     @property
     def pending(self) -> tuple[int, int]:
-        """(IMU samples, frames) waiting."""
-        return len(self._imu), len(self._frames)
+        """(IMU samples, frames) waiting (the previous pass's tail included)."""
+        tail_frames = sum(1 for it in self._tail if isinstance(it, StereoFrame))
+        return len(self._imu) + len(self._tail) - tail_frames, len(self._frames) + tail_frames
