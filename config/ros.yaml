@@ -36,6 +36,7 @@ vio_node:
     time_jump_back_s: 0.5
     camera_timeout_s: 1.0
     imu_only_status_s: 0.2
+    executor: events
     prediction: ukf
     update: ekf
     hybrid_frames: 40

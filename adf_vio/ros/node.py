@@ -95,6 +95,9 @@ PARAMETERS: dict[str, object] = {
     # propagates on IMU alone), at most every imu_only_status_s of stream time.
     'camera_timeout_s': 1.0,
     'imu_only_status_s': 0.2,
+    # The executor that runs the callbacks: events (rclpy's C++ EventsExecutor, a fraction of
+    # the CPU per message) or single (rclpy's SingleThreadedExecutor, written in Python).
+    'executor': 'events',
 }
 
 
@@ -257,6 +260,10 @@ class VioNode(Node):
         }
         self.subs: dict[str, Any] = {}
         self.reliable: dict[str, bool] = {}
+        # Set when a subscription was re-created: the EventsExecutor then needs the node
+        # re-added before it delivers the new subscription's messages (measured: otherwise
+        # a camera re-subscribed best effort stays silent); spin() does it.
+        self.entities_changed = False
         self._switch: set[str] = set()
         for key in self.topics:
             self._subscribe(key, reliable=mode != 'best_effort')
@@ -519,6 +526,7 @@ class VioNode(Node):
         topic, msg_type = self.topics[key]
         if key in self.subs:
             self.destroy_subscription(self.subs.pop(key))
+            self.entities_changed = True
         events = SubscriptionEventCallbacks(
             incompatible_qos=lambda _e, k=key: self._on_incompatible(k),
             message_lost=lambda e, k=key: self._on_lost(k, e),
@@ -960,6 +968,40 @@ class VioNode(Node):
             print(f'[INFO] [vio_node]: {text}', file=sys.stderr, flush=True)
 
 
+def make_executor(kind: str) -> Any:
+    """The executor named by the ``executor`` parameter (``events`` or ``single``)."""
+    if kind == 'single':
+        return rclpy.executors.SingleThreadedExecutor()
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:  # an rclpy older than Jazzy 7.1
+            return rclpy.executors.SingleThreadedExecutor()
+        return EventsExecutor()
+    msg = f'parameter executor must be events or single, got {kind!r}'
+    raise ConfigError(msg)
+
+
+def spin(node: VioNode, kind: str) -> None:
+    """Run ``node``'s callbacks until the context shuts down (SIGINT).
+
+    In short ``spin_once`` steps: ``EventsExecutor.spin()`` keeps the GIL while it waits and
+    would starve the estimator's worker thread; ``spin_once`` releases it (measured). After
+    a subscription was re-created (``node.entities_changed``) the node is re-added.
+    """
+    executor = make_executor(kind)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+            if node.entities_changed:
+                node.entities_changed = False
+                executor.remove_node(node)
+                executor.add_node(node)
+    finally:
+        executor.remove_node(node)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error."""
     profile = ensure_dds_profile()
@@ -972,7 +1014,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = 0
     try:
         node = VioNode()
-        rclpy.spin(node)
+        spin(node, str(node.p['executor']))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except AdfVioError as exc:
