@@ -23,11 +23,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--stats', help='write a JSON summary (ATE, timings, resets) here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument(
-        '--serial',
-        action='store_true',
-        help='read and track in the filter thread (default: a worker thread tracks ahead; '
-        'the same results)',
+        '--track-ahead',
+        type=int,
+        default=0,
+        metavar='N',
+        help='read and track up to N items ahead in a worker thread (the same results; '
+        'default 0: one thread, which used less CPU and less wall time on a 2-core machine)',
     )
+    parser.add_argument('--serial', action='store_true', help=argparse.SUPPRESS)  # the default
 
 
 def _single_threaded_blas() -> None:
@@ -64,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     ds = open_dataset(args.source, calibration=args.calibration)
     log.info('running %s (prediction %s, update %s)', args.source, opts.prediction, opts.update)
     result = run_dataset(
-        ds, opts, progress=not args.no_progress, track_ahead=0 if args.serial else 64
+        ds, opts, progress=not args.no_progress, track_ahead=0 if args.serial else args.track_ahead
     )
     write_tum(args.out, result.trajectory)
     summary = result.summary()

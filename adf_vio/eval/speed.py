@@ -1,10 +1,10 @@
 """Speed benchmark: ``adf-vio run`` per source kind (ROS 2 bag, ASL folder) and prediction.
 
 Each configuration runs as its own ``adf-vio run`` process (peak RSS per run), one at a time,
-and the table gives, per frame, the front end (its worker thread's wall time), the prediction
-(the IMU samples since the last frame) and the update [ms], then the real-time factor on the
-wall clock and on the process CPU time (data duration / CPU seconds, the fair figure on a
-shared machine), the peak RSS and the RMS ATE. The machine's load average is printed before
+and the table gives, per frame, the front end (wall time; with ``--track-ahead`` its worker
+thread's), the prediction (the IMU samples since the last frame) and the update [ms], then
+the real-time factor on the wall clock and on the process CPU time (data duration / CPU
+seconds, the fair figure on a shared machine), the peak RSS and the RMS ATE. The machine's load average is printed before
 and after: timings are only comparable within one run of this command. ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
@@ -100,11 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('sequences', nargs='+', type=Path, help='sequence folders')
     parser.add_argument('--kinds', nargs='+', default=['bag', 'asl'], choices=['bag', 'asl'])
     parser.add_argument('--predictions', nargs='+', default=['ekf', 'ukf'])
-    parser.add_argument('--serial', action='store_true', help='adf-vio run --serial')
+    parser.add_argument(
+        '--track-ahead', type=int, default=0, metavar='N', help='adf-vio run --track-ahead N'
+    )
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
     args = parser.parse_args(argv)
-    extra = ['--serial'] if args.serial else []
+    extra = ['--track-ahead', str(args.track_ahead)] if args.track_ahead else []
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
     rows: list[dict[str, Any]] = []

@@ -500,9 +500,7 @@ def run_study_task(task: StudyTask) -> dict[str, str]:
         dataset = dataset_of(task)
         options, items, frontend = stressed_inputs(task, dataset)
         est = Estimator(options, dataset.calibration, frontend=frontend)
-        # projections: no front end to run ahead in a thread (the frames are already tracked)
-        ahead = 64 if task.mode == 'rendered' else 0
-        result = run_stream(est, items, progress=False, track_ahead=ahead)
+        result = run_stream(est, items, progress=False)
         cov = np.asarray(result.covariances)
         rec = score_run(
             sequence=dataset.name,

@@ -155,7 +155,7 @@ def run_stream(
     total: int | None = None,
     progress: bool = True,
     source: str = 'stream',
-    track_ahead: int = 64,
+    track_ahead: int = 0,
 ) -> RunResult:
     """Feed a time-ordered stream into the estimator and collect the frame outputs.
 
@@ -172,7 +172,8 @@ def run_stream(
         source: Name of the source (a path) for error messages.
         track_ahead: Read and track up to this many items ahead in a worker thread while the
             filter runs (:func:`adf_vio.vio.pipeline.tracked_stream`; the same results);
-            0: everything in the calling thread.
+            0 (the default): everything in the calling thread, which measured less CPU and
+            less wall time on 2 cores (the two threads contend for the GIL).
 
     Returns:
         The :class:`RunResult`.
@@ -249,7 +250,7 @@ def run_dataset(
     options: Options,
     progress: bool = True,
     estimator: Estimator | None = None,
-    track_ahead: int = 64,
+    track_ahead: int = 0,
 ) -> RunResult:
     """Run the estimator over a dataset (``open_dataset``) or a simulated sequence.
 
