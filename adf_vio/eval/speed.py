@@ -4,8 +4,9 @@ Each configuration runs as its own ``adf-vio run`` process (peak RSS per run), o
 and the table gives, per frame, the front end (wall time; with ``--track-ahead`` its worker
 thread's), the prediction (the IMU samples since the last frame) and the update [ms], then
 the real-time factor on the wall clock and on the process CPU time (data duration / CPU
-seconds, the fair figure on a shared machine), the peak RSS and the RMS ATE. The machine's load average is printed before
-and after: timings are only comparable within one run of this command. ::
+seconds, the fair figure on a shared machine), the peak RSS and the RMS ATE. The machine's
+load average is printed before and after: timings are only comparable within one run of this
+command. ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
         [--readme README.md]
