@@ -30,7 +30,7 @@ vio_node:
     stereo_sync_tolerance_s: 0.005
     imu_timeout_s: 0.5
     image_delay_s: 0.1
-    max_pending_frames: 10
+    max_pending_frames: 30
     max_pending_imu: 4000
     wait_warning_s: 5.0
     time_jump_back_s: 0.5

@@ -8,6 +8,8 @@ instantly and spends ``frame_cost_s`` on every frame.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -29,9 +31,16 @@ class Clock:
 
 
 def slow_consumer(
-    seconds: float, frame_cost_s: float, max_frames: int = 10, max_imu: int = 4000
+    seconds: float,
+    frame_cost_s: float | Callable[[float], float],
+    max_frames: int = 10,
+    max_imu: int = 4000,
 ) -> dict[str, int]:
-    """Stream ``seconds`` of data into a Sequencer drained by a consumer of that speed."""
+    """Stream ``seconds`` of data into a Sequencer drained by a consumer of that speed.
+
+    ``frame_cost_s`` may be a function of the clock [s] (a stretch of expensive frames).
+    """
+    cost = frame_cost_s if callable(frame_cost_s) else (lambda _t: float(frame_cost_s))
     clock = Clock()
     seq = Sequencer(clock=clock, max_frames=max_frames, max_imu=max_imu)
     busy_until = 0.0
@@ -51,7 +60,7 @@ def slow_consumer(
                 imu_out += 1
             else:
                 frames_out += 1
-                busy_until = clock.t + frame_cost_s
+                busy_until = clock.t + cost(clock.t)
     clock.t += 10.0
     for item in seq.flush():
         imu_out += isinstance(item, ImuSample)
@@ -93,3 +102,20 @@ def test_a_stalled_consumer_does_not_let_the_imu_queue_grow_without_bound() -> N
     r = slow_consumer(30.0, frame_cost_s=3600.0, max_imu=1000)
     assert r['max_pending_frames'] <= 10
     assert r['max_pending_imu'] <= 1001
+
+
+def test_the_node_default_queue_absorbs_a_stretch_of_slow_frames_that_ten_would_drop() -> None:
+    """Measured on V2_01 at real time (bench_latency): for ~4 s the frames cost 50-80 ms wall
+    (the machine busier) against 25 ms otherwise; with 10 pending frames the node dropped 19,
+    with the default 30 none. The same pattern through the Sequencer alone:"""
+    from adf_vio.ros.node import PARAMETERS
+
+    def cost(t: float) -> float:
+        return 0.065 if 10.0 <= t < 14.0 else 0.025
+
+    default = int(PARAMETERS['max_pending_frames'])  # type: ignore[call-overload]
+    assert slow_consumer(30.0, cost, max_frames=10)['frame_overflow'] > 0
+    r = slow_consumer(30.0, cost, max_frames=default)
+    assert r['frames_dropped'] == 0
+    assert r['frames_out'] == r['frames_in']
+    assert r['max_pending_frames'] <= default

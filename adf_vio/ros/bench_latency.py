@@ -110,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     text = log_path.read_text(errors='replace')
     summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})', text)
     node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
+    cpu_line = re.search(r'summary: .*, cpu (\{.*?\})', text)
+    node_cpu = json.loads(cpu_line.group(1)) if cpu_line else {}
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     statuses = [s for s in statuses if 'event' not in s]  # frames only
     # per-frame statuses only (IMU-only and stream events carry no processing time)
@@ -140,6 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
     print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
     print(f'node queueing per frame (stereo pair complete -> processing): {_percentiles(waits)}')
+    if node_cpu:
+        rest = node_cpu['process_s'] - node_cpu['worker_s']
+        print(
+            f'node CPU: {node_cpu["process_s"]:.1f} s in {node_cpu["wall_s"]:.1f} s of wall time '
+            f'(estimator worker thread {node_cpu["worker_s"]:.1f} s, callbacks, start-up and '
+            f'DDS {rest:.1f} s)'
+        )
     load = os.getloadavg()
     print(
         f'machine: {os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}'

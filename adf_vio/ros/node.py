@@ -86,7 +86,9 @@ PARAMETERS: dict[str, object] = {
     'stereo_sync_tolerance_s': 0.005,
     'imu_timeout_s': 0.5,
     'image_delay_s': 0.1,
-    'max_pending_frames': 10,
+    # 30 stereo frames (1.5 s at 20 Hz, 22 MB of 752x480 pairs) absorb a few seconds of frames
+    # that cost more than the frame interval (measured on a busy 2-core machine: 10 dropped).
+    'max_pending_frames': 30,
     'max_pending_imu': 4000,
     'wait_warning_s': 5.0,
     # A stamp this much older than the stream position is a jump back (bag loop): reset.
@@ -632,6 +634,12 @@ class VioNode(Node):
 
     # ---------------------------------------------------------------------- worker
     def _work(self) -> None:
+        try:
+            self._work_loop()
+        finally:
+            self._worker_cpu_s = time.thread_time()
+
+    def _work_loop(self) -> None:
         while self._running:
             with self.lock:
                 if self._reset_requested is not None:
@@ -958,9 +966,14 @@ class VioNode(Node):
         with self.lock:
             self.lock.notify_all()
         self.worker.join(timeout=5.0)
+        cpu = {
+            'wall_s': round(time.monotonic() - self._started, 1),
+            'process_s': round(time.process_time(), 1),
+            'worker_s': round(getattr(self, '_worker_cpu_s', float('nan')), 1),
+        }
         text = (
             f'summary: counts {json.dumps(dict(self.counts))}, '
-            f'drops {json.dumps(dict(self.drops))}'
+            f'drops {json.dumps(dict(self.drops))}, cpu {json.dumps(cpu)}'
         )
         if self.context.ok():
             self.get_logger().info(text)
