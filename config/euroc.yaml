@@ -42,10 +42,13 @@ noise:
   # 2.3 / 3.9 at 20). Default: 20.0.
   random_walk_scale: 20.0
   # Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in quadrature to the scaled
-  # density (0: none). 1.1e-3: the real V1_01_easy gyro residual averaged over a 50 ms frame,
-  # 0.005 rad/s, times sqrt(0.05 s) (white noise of that density has that frame average); 6.5x
-  # the datasheet's 1.7e-4. Default: 0.0011.
-  gyro_vibration: 0.0011
+  # density (0: none). 2e-3: the real V1_01_easy gyro residual is not white: averaged over T its
+  # std times sqrt(T) (the density of a white noise with that average) is 0.9-1.2e-3 at
+  # T = 50 ms but 1.8-2.0e-3 (worst axis, y) at 0.5-2 s, the time over which tracks and trail
+  # constrain the attitude (12x the datasheet's 1.7e-4). The former 1.1e-3 (its 50 ms value)
+  # left the vibrating V1_02_medium over-confident (position NEES 7.7, RMS ATE 0.042 m; 2e-3:
+  # 5.0, 0.036 m). Default: 0.002.
+  gyro_vibration: 0.002
   # The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's 0.09 m/s^2 over 50 ms
   # times sqrt(0.05 s); 10x the datasheet's 0.002. Default: 0.02.
   accel_vibration: 0.02
@@ -262,8 +265,15 @@ frontend:
   stereo_lr_threshold_px: 1.0
   # Matches triangulated closer than this are rejected [m]. Default: 0.1.
   stereo_min_depth_m: 0.1
-  # Image equalisation, one of 'none', 'hist' (global), 'clahe'. Default: 'none'.
-  equalize: 'none'
+  # Image equalisation before tracking, one of 'none', 'hist' (global), 'clahe' (contrast-limited
+  # adaptive, 8x8 tiles, as VINS-Fusion's EuRoC configuration). 'clahe': Lucas-Kanade assumes
+  # constant brightness, and an auto-exposure step (or a gain that differs between the cameras)
+  # shifts every track by pixels; on the bench's hard V1_02_medium (15 % exposure steps) the
+  # tracks around a step were off by 5-47 px RMS against the true poses and the run drifted
+  # (RMS ATE 0.079 m); CLAHE gives 0.7 px there, as on the plain images (0.044 m). It costs
+  # ~3 ms CPU per stereo frame. 'hist' equalises each image on its own histogram, which changes
+  # with the view, and did worse (0.104 m). Default: 'clahe'.
+  equalize: 'clahe'
   # CLAHE clip limit [-]. Default: 2.0.
   clahe_clip_limit: 2.0
   # Image intensity standard deviation below which a frame is flagged ``low_texture`` (black,

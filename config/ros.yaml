@@ -51,7 +51,7 @@ vio_node:
       accel_random_walk: -1.0
       noise_scale: 2.0
       random_walk_scale: 20.0
-      gyro_vibration: 0.0011
+      gyro_vibration: 0.002
       accel_vibration: 0.02
     init:
       gravity_samples: 20
@@ -139,7 +139,7 @@ vio_node:
       stereo_epipolar_threshold_px: 1.5
       stereo_lr_threshold_px: 1.0
       stereo_min_depth_m: 0.1
-      equalize: none
+      equalize: clahe
       clahe_clip_limit: 2.0
       low_texture_std: 3.0
       drop_frozen: true

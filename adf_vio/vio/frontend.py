@@ -116,7 +116,15 @@ class FrontEndOptions:
             its cam0 point, in undistorted cam1 pixels [px].
         stereo_lr_threshold_px: Maximum left->right->left error [px].
         stereo_min_depth_m: Matches triangulated closer than this are rejected [m].
-        equalize: Image equalisation, one of 'none', 'hist' (global), 'clahe'.
+        equalize: Image equalisation before tracking, one of 'none', 'hist' (global), 'clahe'
+            (contrast-limited adaptive, 8x8 tiles, as VINS-Fusion's EuRoC configuration).
+            'clahe': Lucas-Kanade assumes constant brightness, and an auto-exposure step (or a
+            gain that differs between the cameras) shifts every track by pixels; on the bench's
+            hard V1_02_medium (15 % exposure steps) the tracks around a step were off by 5-47 px
+            RMS against the true poses and the run drifted (RMS ATE 0.079 m); CLAHE gives
+            0.7 px there, as on the plain images (0.044 m). It costs ~3 ms CPU per stereo frame.
+            'hist' equalises each image on its own histogram, which changes with the view, and
+            did worse (0.104 m).
         clahe_clip_limit: CLAHE clip limit [-].
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
@@ -159,7 +167,7 @@ class FrontEndOptions:
     stereo_epipolar_threshold_px: float = 1.5
     stereo_lr_threshold_px: float = 1.0
     stereo_min_depth_m: float = 0.1
-    equalize: str = 'none'
+    equalize: str = 'clahe'
     clahe_clip_limit: float = 2.0
     low_texture_std: float = 3.0
     drop_frozen: bool = True

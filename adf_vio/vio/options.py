@@ -40,9 +40,13 @@ class NoiseOptions:
             constant), and 2 left its orientation over-confident (semi-real projections, 30 s
             from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10, 2.3 / 3.9 at 20).
         gyro_vibration: Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in
-            quadrature to the scaled density (0: none). 1.1e-3: the real V1_01_easy gyro
-            residual averaged over a 50 ms frame, 0.005 rad/s, times sqrt(0.05 s) (white noise
-            of that density has that frame average); 6.5x the datasheet's 1.7e-4.
+            quadrature to the scaled density (0: none). 2e-3: the real V1_01_easy gyro
+            residual is not white: averaged over T its std times sqrt(T) (the density of a
+            white noise with that average) is 0.9-1.2e-3 at T = 50 ms but 1.8-2.0e-3 (worst
+            axis, y) at 0.5-2 s, the time over which tracks and trail constrain the attitude
+            (12x the datasheet's 1.7e-4). The former 1.1e-3 (its 50 ms value) left the
+            vibrating V1_02_medium over-confident (position NEES 7.7, RMS ATE 0.042 m; 2e-3:
+            5.0, 0.036 m).
         accel_vibration: The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's
             0.09 m/s^2 over 50 ms times sqrt(0.05 s); 10x the datasheet's 0.002.
     """
@@ -53,7 +57,7 @@ class NoiseOptions:
     accel_random_walk: float = -1.0
     noise_scale: float = 2.0
     random_walk_scale: float = 20.0
-    gyro_vibration: float = 1.1e-3
+    gyro_vibration: float = 2e-3
     accel_vibration: float = 0.02
 
 
