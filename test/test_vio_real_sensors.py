@@ -30,8 +30,9 @@ def test_vibration_terms_add_in_quadrature_to_the_scaled_datasheet_densities() -
     acc0, gyr0, _, _ = Estimator(off, cal, frontend=object()).noise_densities
     assert acc0 == 2.0 * cal.imu.accel_noise_density
     assert gyr0 == 2.0 * cal.imu.gyro_noise_density
-    # the defaults model the real V1_01 IMU over a frame: 6-10x the datasheet
-    assert 5.0 < gyr / cal.imu.gyro_noise_density < 10.0
+    # the defaults model the real V1_01 IMU: the gyro at 0.5-2 s (10-14x the datasheet), the
+    # accelerometer over a frame (8-12x)
+    assert 10.0 < gyr / cal.imu.gyro_noise_density < 14.0
     assert 8.0 < acc / cal.imu.accel_noise_density < 12.0
 
 
