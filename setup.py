@@ -36,8 +36,8 @@ setup(
     entry_points={
         'console_scripts': [
             'adf-vio = adf_vio.cli:main',
-            'vio_node = adf_vio.ros.node:main',
-            'bag_replay = adf_vio.ros.replay:main',
+            'vio_node = adf_vio.ros.entry:vio_node',
+            'bag_replay = adf_vio.ros.entry:bag_replay',
         ],
     },
 )

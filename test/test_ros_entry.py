@@ -1,0 +1,32 @@
+"""``ros2 run adf_vio vio_node``: a Ctrl-C at any time during start-up exits without traceback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+ENTRY = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
+
+
+@pytest.mark.parametrize('delay_s', [0.05, 0.3, 0.8, 2.5])
+def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: float) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    proc = subprocess.Popen(
+        [sys.executable, '-c', ENTRY], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
+    )
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    text = out.decode(errors='replace')
+    assert 'Traceback' not in text, text
+    # 130 while the modules load ("interrupted while starting"), 0 once rclpy handles SIGINT
+    assert proc.returncode in (0, 130), text
+    if proc.returncode == 130:
+        assert 'interrupted while starting' in text
