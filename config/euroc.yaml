@@ -17,10 +17,11 @@ imu_integration: 'midpoint'
 # matrices are small; multithreaded OpenBLAS made the test suite 15x slower on the 2-core machine
 # (7 min 52 s vs 30 s). Default: 1.
 blas_threads: 1
-# OpenCV threads of the process, set when an Estimator is built (0: leave as is). The front end's
-# calls are short; with its own worker thread (adf-vio run) one OpenCV thread each used less CPU
-# and less wall time on the 2-core machine. Default: 1.
-opencv_threads: 1
+# OpenCV threads of the process, set when an Estimator is built (0: leave as is, OpenCV's own
+# pool). On the idle 2-core machine, results equal: the pool ran `adf-vio run` 15 % faster
+# (wall) for 17 % more CPU and halved vio_node's latency p95 (65 -> 33 ms) at the same CPU; 1 is
+# the frugal choice on a machine with no core to spare. Default: 0.
+opencv_threads: 0
 # Gravity magnitude [m/s^2]. Default: 9.81.
 gravity: 9.81
 

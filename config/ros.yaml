@@ -42,7 +42,7 @@ vio_node:
     hybrid_frames: 40
     imu_integration: midpoint
     blas_threads: 1
-    opencv_threads: 1
+    opencv_threads: 0
     gravity: 9.81
     noise:
       gyro_noise_density: -1.0

@@ -228,8 +228,10 @@ class Options:
             as is). The filter's matrices are small; multithreaded OpenBLAS made the test
             suite 15x slower on the 2-core machine (7 min 52 s vs 30 s).
         opencv_threads: OpenCV threads of the process, set when an Estimator is built (0: leave
-            as is). The front end's calls are short; with its own worker thread (adf-vio run)
-            one OpenCV thread each used less CPU and less wall time on the 2-core machine.
+            as is, OpenCV's own pool). Measured on the idle 2-core machine, results equal: the
+            pool ran `adf-vio run` 15 % faster (wall) for 17 % more CPU, and in vio_node it
+            halved the latency p95 (65 -> 33 ms) at the same CPU; 1 is the frugal choice on
+            a machine with no core to spare.
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
         frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
@@ -240,7 +242,7 @@ class Options:
     hybrid_frames: int = 40
     imu_integration: str = 'midpoint'
     blas_threads: int = 1
-    opencv_threads: int = 1
+    opencv_threads: int = 0
     gravity: float = 9.81
     noise: NoiseOptions = field(default_factory=NoiseOptions)
     init: InitOptions = field(default_factory=InitOptions)
