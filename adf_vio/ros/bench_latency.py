@@ -108,10 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
 
     text = log_path.read_text(errors='replace')
-    summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})', text)
-    node_counts, drops = ({}, {}) if summary is None else map(json.loads, summary.groups())
-    cpu_line = re.search(r'summary: .*, cpu (\{.*?\})', text)
-    node_cpu = json.loads(cpu_line.group(1)) if cpu_line else {}
+    summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})(?:, cpu (\{.*?\}))?', text)
+    node_counts, drops, node_cpu = (
+        ({}, {}, {}) if summary is None else (json.loads(g) if g else {} for g in summary.groups())
+    )
     lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     statuses = [s for s in statuses if 'event' not in s]  # frames only
     # per-frame statuses only (IMU-only and stream events carry no processing time)

@@ -227,6 +227,7 @@ class VioNode(Node):
         self._last_rx: dict[str, float] = {}
         self._stopped: set[str] = set()  # streams reported stopped (quiet until they return)
         self._started = time.monotonic()
+        self._worker_cpu_s = float('nan')  # the worker thread's CPU time, set when it ends
         self._arrival: dict[int, float] = {}
         self._last_gyro: np.ndarray | None = None
         self._last_frame_ns: int | None = None  # stream position of the last processed frame
@@ -969,7 +970,7 @@ class VioNode(Node):
         cpu = {
             'wall_s': round(time.monotonic() - self._started, 1),
             'process_s': round(time.process_time(), 1),
-            'worker_s': round(getattr(self, '_worker_cpu_s', float('nan')), 1),
+            'worker_s': round(self._worker_cpu_s, 1),
         }
         text = (
             f'summary: counts {json.dumps(dict(self.counts))}, '
