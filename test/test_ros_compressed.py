@@ -68,10 +68,11 @@ def compressed_bags(sim_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> 
     return {c: compress_bag(sim_bag, root / f'{c}_bag', c) for c in ('png', 'jpeg')}
 
 
-def _lockstep_run(bag: Path, calibration: Path, tmp_path: Path) -> Any:
+def _lockstep_run(bag: Path, calibration: Path, tmp_path: Path, listener: Listener) -> Any:
     node = NodeProcess(tmp_path / 'node.log', calibration=calibration)
     try:
         assert node.wait_for('waiting for /imu0', 40.0), node.text()
+        listener.wait_matched()  # it hears only what the node publishes after matching
         replay = subprocess.run(
             [*PY, 'replay', str(bag), '--rate', '0', '--lockstep', '--wait', '20'],
             capture_output=True, text=True, timeout=150, check=False,
@@ -93,7 +94,7 @@ def test_a_replayed_compressed_bag_gives_the_raw_image_trajectory(
     tmp_path: Path,
 ) -> None:
     bag = compressed_bags[codec]
-    node_text, replay_text = _lockstep_run(bag, sim_bag / 'calibration.yaml', tmp_path)
+    node_text, replay_text = _lockstep_run(bag, sim_bag / 'calibration.yaml', tmp_path, listener)
     assert 'no /cam0/image_raw in the bag; the image topic is /cam0/image_raw/compressed' in (
         replay_text
     )

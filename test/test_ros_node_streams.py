@@ -59,11 +59,12 @@ class Peer:
         self.debug: list[Image] = []
         self.path: list[PathMsg] = []
         sub = self.node.create_subscription
-        sub(Odometry, '/vio/odometry', self.odom.append, sensor_qos(True, 1000))
+        self.odom_sub = sub(Odometry, '/vio/odometry', self.odom.append, sensor_qos(True, 1000))
         sub(Odometry, '/vio/odometry_imu', self.imu_odom.append, sensor_qos(True, 1000))
         sub(Image, '/vio/debug_image', self.debug.append, sensor_qos(True, 10))
         sub(PathMsg, '/vio/path', self.path.append, sensor_qos(True, 100))
-        sub(String, '/vio/status', self._on_status, 1000)
+        self.status_sub = sub(String, '/vio/status', self._on_status, 1000)
+        self.publishers = publishers
         self.reset = self.node.create_client(Trigger, '/vio/reset')
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -74,10 +75,15 @@ class Peer:
         (self.events if 'event' in status else self.status).append(status)
 
     def wait_matched(self, timeout_s: float = 15.0) -> None:
+        """Until the node's subscriptions match our publishers and its outputs our
+        subscriptions (neither side keeps messages for a peer it has not matched yet)."""
         deadline = time.monotonic() + timeout_s
-        pubs = (self.imu, self.left, self.right)
+        pubs = (self.imu, self.left, self.right) if self.publishers else ()
         while any(p.get_subscription_count() == 0 for p in pubs):
             assert time.monotonic() < deadline, 'vio_node did not subscribe'
+            time.sleep(0.05)
+        while any(s.get_publisher_count() == 0 for s in (self.odom_sub, self.status_sub)):
+            assert time.monotonic() < deadline, 'vio_node did not advertise its outputs'
             time.sleep(0.05)
 
     def send_imu(self, stamp_ns: int, gyro: Any = (0.0, 0.0, 0.0)) -> None:
@@ -191,6 +197,9 @@ def test_a_best_effort_camera_is_accepted_and_a_missing_stream_named(
             assert node.wait_for('/cam0/image_raw: a best-effort publisher appeared')
             assert node.wait_for('re-subscribing best effort')
             assert node.wait_for('/imu0: a best-effort publisher appeared')
+            # Best effort keeps nothing for a subscription not yet matched: the one frame
+            # must wait for the node's re-created subscriptions (CI's load: seconds).
+            peer.wait_matched()
             for k in range(500):  # IMU only: the camera stays silent after one frame
                 peer.send_imu(T0 + k * 5 * MS)
                 if k == 0:

@@ -49,6 +49,17 @@ def test_left_and_right_pair_in_any_arrival_order_within_the_tolerance() -> None
     assert pairer.add('right', 152 * MS, IMG) is None  # 2 ms apart: no pair
 
 
+def test_one_camera_a_second_ahead_of_the_other_still_pairs_every_frame() -> None:
+    # DDS does not order across topics: a 20-frame burst of one side can arrive whole first.
+    pairer = StereoPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
+    for k in range(20):
+        assert pairer.add('right', k * 50 * MS, IMG) is None
+    frames = [pairer.add('left', k * 50 * MS, IMG) for k in range(20)]
+    assert [f.stamp_ns for f in frames if f is not None] == [k * 50 * MS for k in range(20)]
+    assert sum(pairer.counts.values()) == 0
+    assert pairer.pending == 0
+
+
 def test_images_that_can_no_longer_pair_are_dropped_and_counted() -> None:
     pairer = StereoPairer(tolerance_ns=MS, max_pending=2)
     pairer.add('left', 0, IMG)  # its right image never comes

@@ -211,9 +211,7 @@ class VioNode(Node):
         self.lock = threading.Condition()
         tol_ns = int(float(self.p['stereo_sync_tolerance_s']) * 1e9)
         jump_ns = int(float(self.p['time_jump_back_s']) * 1e9)
-        self.pairer = StereoPairer(
-            tolerance_ns=tol_ns, max_pending=8, jump_back_ns=jump_ns, counts=self.drops
-        )
+        self.pairer = StereoPairer(tolerance_ns=tol_ns, jump_back_ns=jump_ns, counts=self.drops)
         self.sequencer = Sequencer(
             imu_timeout_s=float(self.p['imu_timeout_s']),
             image_delay_s=float(self.p['image_delay_s']),

@@ -36,19 +36,24 @@ class StereoPairer:
 
     Attributes:
         tolerance_ns: Largest left/right stamp difference of a pair [ns].
-        max_pending: Unpaired images kept per side; older ones are dropped and counted.
-        jump_back_ns: Pending images this much newer than an arriving one belong to a previous
-            pass over a looped bag and are dropped (counted) [ns].
+        max_pending: Unpaired images kept per side; older ones are dropped and counted. DDS
+            does not order messages across topics: one camera's burst may arrive whole before
+            the other's (seen with rclpy's EventsExecutor), so this holds 1.6 s at 20 Hz.
+        jump_back_ns: An image this much older than the newest of its own camera starts a
+            new pass over a looped bag: pending images newer than it by as much belong to the
+            previous pass and are dropped (counted) [ns]. The other camera being ahead is no
+            jump.
         counts: Drop counters (``unpaired_left``, ``unpaired_right``, ``duplicate_image``).
     """
 
     tolerance_ns: int = 1_000_000
-    max_pending: int = 8
+    max_pending: int = 32
     jump_back_ns: int = 500_000_000
     counts: Counter[str] = field(default_factory=Counter)
     _pending: dict[str, dict[int, NDArray[np.uint8]]] = field(
         default_factory=lambda: {'left': {}, 'right': {}}
     )
+    _newest: dict[str, int] = field(default_factory=dict)
 
     def add(self, side: str, stamp_ns: int, image: NDArray[np.uint8]) -> StereoFrame | None:
         """Add one image; returns the stereo frame it completes, or None.
@@ -66,10 +71,14 @@ class StereoPairer:
             raise ValueError(msg)
         other = 'right' if side == 'left' else 'left'
         mine, theirs = self._pending[side], self._pending[other]
-        for name, pending in self._pending.items():  # images of a previous pass (bag loop)
-            for s in [s for s in pending if s > stamp_ns + self.jump_back_ns]:
-                del pending[s]
-                self.counts[f'unpaired_{name}'] += 1
+        newest = self._newest.get(side)
+        if newest is not None and stamp_ns < newest - self.jump_back_ns:
+            for name, pending in self._pending.items():  # a previous pass (bag loop)
+                for s in [s for s in pending if s > stamp_ns + self.jump_back_ns]:
+                    del pending[s]
+                    self.counts[f'unpaired_{name}'] += 1
+            newest = None
+        self._newest[side] = stamp_ns if newest is None else max(newest, stamp_ns)
         if stamp_ns in mine:
             self.counts['duplicate_image'] += 1
             return None
@@ -96,6 +105,7 @@ class StereoPairer:
         """Forget every pending image (not counted: used on resets)."""
         for pending in self._pending.values():
             pending.clear()
+        self._newest.clear()
 
     @property
     def pending(self) -> int:
