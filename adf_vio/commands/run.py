@@ -30,6 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help='read and track up to N items ahead in a worker thread (the same results; '
         'default 0: one thread, which used less CPU and less wall time on a 2-core machine)',
     )
+    parser.add_argument(
+        '--track-process',
+        action='store_true',
+        help='read and track in a second process while the filter runs (the same results)',
+    )
     # --serial (the former opt-out of tracking ahead) is the default now: kept as --track-ahead 0
     parser.add_argument(
         '--serial', dest='track_ahead', action='store_const', const=0, help=argparse.SUPPRESS
@@ -69,7 +74,13 @@ def run(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, update=args.update)
     ds = open_dataset(args.source, calibration=args.calibration)
     log.info('running %s (prediction %s, update %s)', args.source, opts.prediction, opts.update)
-    result = run_dataset(ds, opts, progress=not args.no_progress, track_ahead=args.track_ahead)
+    result = run_dataset(
+        ds,
+        opts,
+        progress=not args.no_progress,
+        track_ahead=args.track_ahead,
+        track_process=args.track_process,
+    )
     write_tum(args.out, result.trajectory)
     summary = result.summary()
     summary.update(

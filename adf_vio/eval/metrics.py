@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
+from scipy.special import chdtri  # chi2.ppf(p, k) = chdtri(k, 1 - p), without scipy.stats
 
 from adf_vio.errors import ConfigError, DataError
 from adf_vio.eval.align import Alignment, align
@@ -311,13 +311,13 @@ def nees(errors: FloatArray, covariances: FloatArray) -> NeesResult:
     z = np.linalg.solve(L, e[..., None])[..., 0]
     values = np.sum(z**2, axis=1)
     n, d = e.shape
-    lo, hi = chi2.ppf([0.025, 0.975], n * d) / n
+    lo, hi = chdtri(n * d, 1.0 - np.array([0.025, 0.975])) / n
     return NeesResult(
         values=values,
         mean=float(np.mean(values)),
         dof=int(d),
         band=(float(lo), float(hi)),
-        fraction_in_95=float(np.mean(values <= chi2.ppf(0.95, d))),
+        fraction_in_95=float(np.mean(values <= chdtri(d, 0.05))),
     )
 
 

@@ -141,15 +141,23 @@ def odometry_msgs_to_trajectory(msgs: Sequence[Any]) -> Trajectory:
     Messages must be in increasing stamp order; the twist's linear velocity (child frame, as
     ROS defines it) is rotated into the world frame.
     """
-    stamps = np.array([stamp_to_ns(m.header.stamp) for m in msgs], dtype=np.int64)
-    pos = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
-                    for m in msgs], dtype=np.float64)  # fmt: skip
-    quat = np.array([[m.pose.pose.orientation.w, m.pose.pose.orientation.x,
-                      m.pose.pose.orientation.y, m.pose.pose.orientation.z]
-                     for m in msgs], dtype=np.float64)  # fmt: skip
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    v_body = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z]
-                       for m in msgs], dtype=np.float64)  # fmt: skip
+    return _odometry_rows_to_trajectory([_odometry_row(m) for m in msgs])
+
+
+#: One Odometry message as (stamp [ns], position xyz, orientation wxyz, body velocity xyz).
+OdometryRow = tuple[int, tuple[float, ...]]
+
+
+def _odometry_row(m: Any) -> OdometryRow:
+    p, q, v = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear
+    return stamp_to_ns(m.header.stamp), (p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z)
+
+
+def _odometry_rows_to_trajectory(rows: Sequence[OdometryRow]) -> Trajectory:
+    stamps = np.array([s for s, _ in rows], dtype=np.int64)
+    values = np.array([r for _, r in rows], dtype=np.float64).reshape(-1, 10)
+    pos, quat, v_body = values[:, :3], values[:, 3:7], values[:, 7:]
+    quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     vel = np.array([_rot_wxyz(q) @ v for q, v in zip(quat, v_body, strict=True)]).reshape(-1, 3)
     return Trajectory(stamps_ns=stamps, positions=pos, orientations_wxyz=quat, velocities=vel)
 
@@ -219,7 +227,7 @@ class BagDataset(Dataset):
                 stereo=min(int(info[left_topic].msgcount), int(info[right_topic].msgcount)),
             )
             self._duration_s = reader.duration * 1e-9 if reader.message_count else 0.0
-            gt_msgs: list[Any] = []
+            gt_rows: list[OdometryRow] = []
             gt_ok = groundtruth_topic in have and have[groundtruth_topic] == ODOMETRY_TYPE
             if groundtruth_topic in have and not gt_ok:
                 _log.warning(
@@ -228,14 +236,14 @@ class BagDataset(Dataset):
                 )  # fmt: skip
             if gt_ok:
                 conns = [c for c in reader.connections if c.topic == groundtruth_topic]
-                gt_msgs = self._read_groundtruth(reader, conns, path)
+                gt_rows = self._read_groundtruth(reader, conns, path)
         finally:
             reader.close()
         sidecar = path.parent / f'{path.stem if path.is_file() else path.name}.calibration.yaml'
         candidates = [path, sidecar, path.parent] if path.is_dir() else [sidecar, path.parent]
         cal = resolve_calibration(calibration, candidates, path)
         super().__init__(path, path.stem if path.is_file() else path.name, cal)
-        self._gt = self._gt_from_msgs(gt_msgs, path)
+        self._gt = self._gt_from_rows(gt_rows, path)
         self._opened()
 
     @staticmethod
@@ -248,28 +256,28 @@ class BagDataset(Dataset):
         return topic
 
     @staticmethod
-    def _read_groundtruth(reader: Any, conns: list[Any], path: Path) -> list[Any]:
-        out = []
+    def _read_groundtruth(reader: Any, conns: list[Any], path: Path) -> list[OdometryRow]:
+        out = []  # rows, not messages: 12000 Odometry messages held 47 MB at their peak
         try:
             for conn, _, raw in reader.messages(connections=conns):
-                out.append(reader.deserialize(raw, conn.msgtype))
+                out.append(_odometry_row(reader.deserialize(raw, conn.msgtype)))
         except Exception as err:  # corrupt bag data
             msg = f'{path}: bag is corrupt or truncated (reading ground truth: {err})'
             raise DataError(msg) from None
         return out
 
-    def _gt_from_msgs(self, msgs: list[Any], path: Path) -> Trajectory | None:
-        kept: list[Any] = []
-        for m in msgs:
-            s = stamp_to_ns(m.header.stamp)
-            if kept and s <= stamp_to_ns(kept[-1].header.stamp):
+    def _gt_from_rows(self, rows: list[OdometryRow], path: Path) -> Trajectory | None:
+        kept: list[OdometryRow] = []
+        for row in rows:
+            if kept and row[0] <= kept[-1][0]:
                 self.defects.add(
                     'out_of_order_stamp',
-                    f'{path}:{self.groundtruth_topic}: stamp {s} not after the previous; skipped',
+                    f'{path}:{self.groundtruth_topic}: stamp {row[0]} not after the previous; '
+                    'skipped',
                 )
                 continue
-            kept.append(m)
-        return odometry_msgs_to_trajectory(kept) if kept else None
+            kept.append(row)
+        return _odometry_rows_to_trajectory(kept) if kept else None
 
     @property
     def counts(self) -> Counts:

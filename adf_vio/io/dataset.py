@@ -22,7 +22,7 @@ from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from adf_vio.errors import DataError
 from adf_vio.io.calibration import (
@@ -132,6 +132,7 @@ class Dataset(ABC):
         name: A short name (the folder or bag name without ``mav0``).
         calibration: Stereo + IMU calibration.
         defects: Defects found so far (at open, plus those of the latest :meth:`stream`).
+        open_args: The arguments ``open_dataset`` opened it with, or None.
     """
 
     def __init__(self, path: Path, name: str, calibration: Calibration) -> None:
@@ -140,6 +141,7 @@ class Dataset(ABC):
         self.calibration = calibration
         self.defects = DefectReport(str(path))
         self._open_defects: DefectReport | None = None
+        self.open_args: tuple[tuple[Any, ...], dict[str, Any]] | None = None
 
     @property
     @abstractmethod

@@ -7,6 +7,7 @@ share (so the readers import it, and it imports none of them).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from adf_vio.errors import DataError
 from adf_vio.io.asl import AslDataset, find_mav0
@@ -59,7 +60,29 @@ def open_dataset(
         DataError: The path is missing, empty or not a dataset, a bag is corrupt or lacks the
             topics, or a required file is missing or invalid.
     """
-    p = Path(path)
+    kwargs: dict[str, Any] = {
+        'imu_topic': imu_topic,
+        'left_topic': left_topic,
+        'right_topic': right_topic,
+        'groundtruth_topic': groundtruth_topic,
+        'calibration': calibration,
+        'pair_tolerance_ns': pair_tolerance_ns,
+    }
+    dataset = _open(Path(path), **kwargs)
+    dataset.open_args = ((str(path),), kwargs)  # what a second process opens it with
+    return dataset
+
+
+def _open(
+    p: Path,
+    *,
+    imu_topic: str,
+    left_topic: str,
+    right_topic: str,
+    groundtruth_topic: str,
+    calibration: Calibration | str | Path | None,
+    pair_tolerance_ns: int,
+) -> Dataset:
     if not p.exists():
         msg = f'{p}: no such file or folder'
         raise DataError(msg)

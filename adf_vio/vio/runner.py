@@ -8,12 +8,13 @@ does it for an opened dataset (``adf_vio.io.open_dataset``) or a simulated seque
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import resource
 import sys
 import time
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +26,7 @@ from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.pipeline import tracked_stream
+from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
 
 log = logging.getLogger(__name__)
 
@@ -46,12 +48,13 @@ class RunResult:
         stage_ms: Per-stage mean time per frame [ms] (frontend, predict, update, total).
         wall_s: Wall time of the run [s]. data_s: Time span of the data [s].
         cpu_s: CPU time of this process during the run [s] (the fair speed measure on a
-            loaded machine).
+            loaded machine), plus the tracking process's when there was one.
         realtime_factor: data_s / wall_s (> 1 is faster than real time).
         resets: (stamp_ns, reason) of every reset.
         status_counts: Frames per status.
         frames: Stereo frames fed. imu_samples: IMU samples fed.
-        peak_rss_mb: Peak resident memory of the process at the end [MB].
+        peak_rss_mb: Peak resident memory of the process at the end [MB] (with a tracking
+            process: the sum of the two processes' peaks).
         gravity_body: Mean accelerometer direction of the start-up window (unit, body).
     """
 
@@ -156,6 +159,7 @@ def run_stream(
     progress: bool = True,
     source: str = 'stream',
     track_ahead: int = 0,
+    tracked: Iterator[tuple[ImuSample | StereoFrame, Output | DataError | None]] | None = None,
 ) -> RunResult:
     """Feed a time-ordered stream into the estimator and collect the frame outputs.
 
@@ -174,6 +178,8 @@ def run_stream(
             filter runs (:func:`adf_vio.vio.pipeline.tracked_stream`; the same results);
             0 (the default): everything in the calling thread, which measured less CPU and
             less wall time on 2 cores (the two threads contend for the GIL).
+        tracked: A stream that feeds the estimator itself and yields ``(item, result)``
+            (:func:`~adf_vio.vio.process_pipeline.process_stream`); ``items`` is then unused.
 
     Returns:
         The :class:`RunResult`.
@@ -189,7 +195,7 @@ def run_stream(
     t0 = time.perf_counter()
     c0 = time.process_time()
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
-    stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else None
+    stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else tracked
     try:
         for it, res in stream if stream is not None else _serial(estimator, items):
             stamp = it.stamp_ns
@@ -210,7 +216,7 @@ def run_stream(
                     col.add(res)
             bar.update(1)
     finally:
-        if stream is not None:
+        if isinstance(stream, Generator):
             stream.close()
         bar.close()
     wall = time.perf_counter() - t0
@@ -248,9 +254,11 @@ def run_stream(
 def run_dataset(
     dataset: Any,
     options: Options,
+    *,
     progress: bool = True,
     estimator: Estimator | None = None,
     track_ahead: int = 0,
+    track_process: bool = False,
 ) -> RunResult:
     """Run the estimator over a dataset (``open_dataset``) or a simulated sequence.
 
@@ -261,6 +269,9 @@ def run_dataset(
         progress: Show a progress bar.
         estimator: Use this estimator instead of a new one.
         track_ahead: As :func:`run_stream` (0: no worker thread).
+        track_process: Read and track in a second process
+            (:func:`~adf_vio.vio.process_pipeline.process_stream`; the same results) when the
+            dataset came from ``open_dataset`` (else the calling thread does it).
 
     Returns:
         The :class:`RunResult`.
@@ -271,6 +282,23 @@ def run_dataset(
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
     source = str(getattr(dataset, 'path', getattr(dataset, 'name', 'dataset')))
+    if track_process and can_track_in_process(dataset):
+        usage: dict[str, float] = {}
+        tracked = process_stream(est, dataset, usage=usage)
+        res = run_stream(est, (), total=total, progress=progress, source=source, tracked=tracked)
+        # the two processes together: CPU adds up, and so (at most) do the peaks of memory
+        cpu = res.cpu_s + usage.get('cpu_s', 0.0)
+        extra = {
+            **res.extra,
+            'worker_cpu_s': round(usage.get('cpu_s', 0.0), 3),
+            'worker_peak_rss_mb': round(usage.get('peak_rss_mb', 0.0), 1),
+        }
+        return dataclasses.replace(
+            res,
+            cpu_s=cpu,
+            peak_rss_mb=res.peak_rss_mb + usage.get('peak_rss_mb', 0.0),
+            extra=extra,
+        )
     return run_stream(
         est,
         dataset.stream(),

@@ -1,0 +1,234 @@
+"""Track in a second process: read the source and run the front end there while the filter works.
+
+:func:`process_stream` is :func:`~adf_vio.vio.pipeline.tracked_stream` with a process instead of
+a thread. The front end (image decoding, CLAHE, Lucas-Kanade, the numpy around it) then runs on
+the second core without sharing the interpreter lock with the filter, which the thread does
+(on 2 cores the thread was slower than one thread). The worker opens the dataset itself from
+the arguments it was opened with (``Dataset.open_args``), so no image crosses between the
+processes; what comes back is the IMU samples and each frame's features, in batches of one
+frame interval.
+
+Results are the same as the serial loop's, item for item: the front end does not depend on
+the filter, and the worker tracks every frame in order with the same options. When the
+estimator resets (which resets the front end in the serial loop), the parent starts a new
+epoch: the worker resets its front end and tracks again every item after the reset frame
+(it keeps the items it has sent but the parent may not have used yet), and the parent drops
+whatever of the old epoch was still queued (``test_vio_process_pipeline.py`` checks both).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing as mp
+import queue
+from collections import deque
+from collections.abc import Generator, Iterator
+from typing import Any
+
+import numpy as np
+
+from adf_vio.errors import DataError
+from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.vio.estimator import Estimator, Output
+
+__all__ = ['can_track_in_process', 'process_stream']
+
+Item = ImuSample | StereoFrame
+#: One entry of a batch: (item index, the IMU sample or the frame's stamp, the tracked result).
+Entry = tuple[int, ImuSample | int, Any]
+
+_END = 'end'
+_BATCH = 'batch'
+_SENT = 'sent'
+_NO_IMAGE = np.zeros((0, 0), np.uint8)
+
+
+def can_track_in_process(dataset: Any) -> bool:
+    """Whether ``dataset`` can be reopened by the worker (it came from ``open_dataset``)."""
+    return getattr(dataset, 'open_args', None) is not None
+
+
+def _usage() -> tuple[float, float]:
+    """This process's CPU time [s] and peak resident memory [MB] so far."""
+    import resource
+
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime, u.ru_maxrss / 1024.0
+
+
+def _worker(
+    *,
+    open_args: tuple[tuple[Any, ...], dict[str, Any]],
+    options: Any,
+    calibration: Any,
+    batches: Any,
+    control: Any,
+    depth: int,
+    log_level: int,
+) -> None:
+    """The worker process: read, track, send batches; on a reset message track again."""
+    import logging
+    import time
+
+    from adf_vio.io import open_dataset
+    from adf_vio.vio.estimator import limit_blas_threads
+    from adf_vio.vio.frontend import FrontEnd
+
+    logging.basicConfig(level=log_level, format='%(levelname)s %(name)s: %(message)s')
+    if options.blas_threads > 0:
+        limit_blas_threads(options.blas_threads)
+    if options.opencv_threads > 0:
+        import cv2
+
+        cv2.setNumThreads(options.opencv_threads)
+    args, kwargs = open_args
+    epoch = 0
+    try:
+        dataset = open_dataset(*args, **kwargs)
+        frontend = FrontEnd(calibration, options.frontend)
+        source: Iterator[tuple[int, Item]] = enumerate(dataset.stream())
+    except DataError as exc:
+        batches.put((_END, epoch, [], exc, (None, _usage())))
+        control.recv()
+        return
+    pending: deque[tuple[int, Item]] = deque()  # items to track again after a reset
+    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4)  # sent, maybe unused
+
+    def track(frame: StereoFrame) -> Any:
+        t0 = time.perf_counter()
+        try:
+            feats = frontend.process(frame)
+        except DataError as exc:
+            return exc
+        return feats, (time.perf_counter() - t0) * 1e3
+
+    def send(message: tuple[Any, ...]) -> Any:
+        """Put a message; what the parent asked meanwhile (a reset, None: stop), or _SENT."""
+        while not control.poll():
+            try:
+                batches.put(message, timeout=0.05)
+                return _SENT
+            except queue.Full:
+                continue
+        return control.recv()
+
+    while True:
+        raw: list[tuple[int, Item]] = []
+        error: DataError | None = None
+        try:  # one frame interval: the IMU samples up to a frame and the frame
+            while not raw or not isinstance(raw[-1][1], StereoFrame):
+                raw.append(pending.popleft() if pending else next(source))
+        except StopIteration:
+            pass
+        except DataError as exc:  # the source failed: after the items before it
+            error = exc
+        entries: list[Entry] = [
+            (i, it, None) if isinstance(it, ImuSample) else (i, it.stamp_ns, track(it))
+            for i, it in raw
+        ]
+        history.append(raw)
+        end = error is not None or not raw or not isinstance(raw[-1][1], StereoFrame)
+        extra = (dataset.defects, _usage()) if end else None
+        reply = send((_END if end else _BATCH, epoch, entries, error, extra))
+        if reply is _SENT and end:  # the end is sent: a reset may still come, or the stop
+            reply = control.recv()
+        if reply is None:
+            return
+        if reply is _SENT:
+            continue
+        epoch, after = reply  # a reset after item `after`: track what follows it again
+        again = [x for batch in history for x in batch if x[0] > after]
+        pending = deque(again + list(pending))
+        history.clear()
+        frontend.reset()
+
+
+def process_stream(
+    estimator: Estimator, dataset: Any, depth: int = 8, usage: dict[str, float] | None = None
+) -> Generator[tuple[Item, Output | DataError | None], None, None]:
+    """Feed ``dataset``'s stream into ``estimator``, its front end running in a second process.
+
+    Args:
+        estimator: The estimator; its calibration and ``options.frontend`` build the worker's
+            front end (its own front end is not used).
+        dataset: A dataset opened by ``open_dataset`` (see :func:`can_track_in_process`).
+        depth: Frame intervals (a frame and the IMU samples before it) tracked ahead at most.
+        usage: Filled at the end with the worker's ``cpu_s`` and ``peak_rss_mb``.
+
+    Yields:
+        ``(item, result)`` for every item in order, as :func:`tracked_stream`; a frame comes
+        as a :class:`StereoFrame` without its images (they stay in the worker).
+
+    Raises:
+        DataError: What the source raised, after the items before it.
+    """
+    ctx = mp.get_context('spawn')  # no fork of a process holding OpenCV's and BLAS's threads
+    batches = ctx.Queue(maxsize=depth)
+    control, worker_end = ctx.Pipe()
+    proc = ctx.Process(
+        target=_worker,
+        kwargs={
+            'open_args': dataset.open_args,
+            'options': estimator.options,
+            'calibration': estimator.calibration,
+            'batches': batches,
+            'control': worker_end,
+            'depth': depth,
+            'log_level': logging.getLogger().getEffectiveLevel(),
+        },
+        name='adf_vio_track_process',
+        daemon=True,
+    )
+    proc.start()
+    estimator.frontend_reset_deferred = True
+    epoch = 0
+    try:
+        while True:
+            try:
+                kind, got_epoch, entries, error, extra = batches.get(timeout=1.0)
+            except queue.Empty:
+                if not proc.is_alive():
+                    msg = f'{dataset.path}: the tracking process ended (exit code {proc.exitcode})'
+                    raise DataError(msg) from None
+                continue
+            if got_epoch != epoch:
+                continue  # tracked before the last reset: the worker sends it again
+            reset = False
+            for index, item, res in entries:
+                if isinstance(item, ImuSample):
+                    estimator.feed_imu(item)
+                    out: tuple[Item, Output | DataError | None] = (item, None)
+                elif isinstance(res, DataError):
+                    out = (StereoFrame(item, _NO_IMAGE, _NO_IMAGE), res)
+                else:
+                    result = estimator.feed_features(item, res[0], frontend_ms=res[1])
+                    out = (StereoFrame(item, _NO_IMAGE, _NO_IMAGE), result)
+                if estimator.frontend_reset_pending:  # the rest of the batch is tracked again
+                    estimator.frontend_reset_pending = False
+                    epoch += 1
+                    control.send((epoch, index))
+                    reset = True
+                yield out
+                if reset:
+                    break
+            if reset:
+                continue
+            if kind == _END:
+                defects, (cpu_s, rss_mb) = extra
+                if defects is not None:
+                    dataset.defects = defects  # counted (and logged) in the worker
+                if usage is not None:
+                    usage.update(cpu_s=cpu_s, peak_rss_mb=rss_mb)
+                if error is not None:
+                    raise error
+                return
+    finally:
+        estimator.frontend_reset_deferred = False
+        with contextlib.suppress(BrokenPipeError, OSError):
+            control.send(None)
+        proc.join(timeout=5.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=5.0)
+        batches.cancel_join_thread()

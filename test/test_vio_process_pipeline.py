@@ -1,0 +1,80 @@
+"""Tracking in a second process gives the serial loop's results, resets and bad frames too."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
+
+from adf_vio.errors import DataError
+from adf_vio.io import open_dataset
+from adf_vio.io.bag import BagWriter
+from adf_vio.io.types import StereoFrame
+from adf_vio.vio.options import Options
+from adf_vio.vio.process_pipeline import can_track_in_process
+from adf_vio.vio.runner import RunResult, run_dataset
+
+
+def _assert_same(a: RunResult, b: RunResult) -> None:
+    assert a.resets == b.resets
+    assert a.statuses == b.statuses
+    assert (a.frames, a.imu_samples) == (b.frames, b.imu_samples)
+    assert a.extra['skipped_frames'] == b.extra['skipped_frames']
+    ta, tb = a.trajectory, b.trajectory
+    assert np.array_equal(ta.stamps_ns, tb.stamps_ns)
+    assert np.array_equal(ta.positions, tb.positions)
+    assert np.array_equal(ta.orientations_wxyz, tb.orientations_wxyz)
+    assert np.array_equal(a.covariances, b.covariances)
+    assert np.array_equal(a.n_tracks, b.n_tracks)
+
+
+def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path) -> None:
+    ds = open_dataset(sim_bag)
+    assert can_track_in_process(ds)
+    serial = run_dataset(ds, Options(), progress=False)
+    other = open_dataset(sim_bag)
+    process = run_dataset(other, Options(), progress=False, track_process=True)
+    _assert_same(process, serial)
+    assert len(serial.trajectory) >= 17
+    # the worker's CPU and memory are counted with the parent's
+    assert process.extra['worker_cpu_s'] > 0.0
+    assert process.peak_rss_mb > process.extra['worker_peak_rss_mb'] > 0.0
+    assert other.defects.counts == ds.defects.counts
+
+
+def test_the_process_run_equals_the_serial_run_through_a_reset_and_a_bad_frame(
+    euroc_micro: Path, tmp_path: Path
+) -> None:
+    # The thread test's stream (a frame 8 rows short, a 0.6 s IMU gap), written to a bag.
+    ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
+    bag = tmp_path / 'gap_bag'
+    with BagWriter(bag, calibration=ds.calibration) as w:
+        for it in items:
+            if isinstance(it, StereoFrame):
+                w.write_stereo(it)
+            else:
+                w.write_imu(it)
+    serial = run_dataset(open_dataset(bag), Options(), progress=False)
+    process = run_dataset(open_dataset(bag), Options(), progress=False, track_process=True)
+    assert len(serial.resets) == 1
+    assert 'IMU gap' in serial.resets[0][1]
+    assert serial.extra['skipped_frames'] == 1
+    # the frames the worker had tracked past the reset were tracked again after it
+    _assert_same(process, serial)
+    assert len(serial.trajectory) > 60
+
+
+def test_a_source_that_fails_in_the_worker_raises_there_after_the_items_before_it(
+    sim_bag: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    bag = tmp_path / 'bag'
+    shutil.copytree(sim_bag, bag)
+    ds = open_dataset(bag)
+    for db in bag.glob('*.db3'):  # the worker opens it after this: the data is gone
+        db.write_bytes(db.read_bytes()[:4096])
+    with pytest.raises(DataError, match=str(bag)):
+        run_dataset(ds, Options(), progress=False, track_process=True)
