@@ -10,6 +10,7 @@ ROW = {
     'sequence': 'MH_01_easy',
     'kind': 'bag',
     'prediction': 'ukf',
+    'mode': 'serial',
     'stage_ms': {'frontend': 5.04, 'predict': 1.26, 'update': 2.51},
     'realtime_factor': 5.123,
     'realtime_factor_cpu': 4.2,
@@ -19,12 +20,14 @@ ROW = {
 
 
 def test_table_has_one_row_per_run_with_stages_factors_memory_and_ate() -> None:
-    text = table([ROW, {**ROW, 'kind': 'asl', 'ate_rmse_m': None}])
+    text = table([ROW, {**ROW, 'kind': 'asl', 'mode': 'process', 'ate_rmse_m': None}])
     lines = text.strip().splitlines()
     assert len(lines) == 4
     assert lines[2] == (
-        '| MH_01_easy | bag | ukf | 5.0 | 1.3 | 2.5 | 5.12x | 4.20x | 161 | 0.0096 |'
+        '| MH_01_easy | bag | ukf | one process | 5.0 | 1.3 | 2.5 | 5.12x | 4.20x | 161 '
+        '| 0.0096 |'
     )
+    assert '| asl | ukf | second process |' in lines[3]
     assert lines[3].endswith('| n/a |')
 
 

@@ -3,13 +3,15 @@
 Each configuration runs as its own ``adf-vio run`` process (peak RSS per run), one at a time,
 and the table gives, per frame, the front end (wall time; with ``--track-ahead`` its worker
 thread's), the prediction (the IMU samples since the last frame) and the update [ms], then
-the real-time factor on the wall clock and on the process CPU time (data duration / CPU
-seconds, the fair figure on a shared machine), the peak RSS and the RMS ATE. The machine's
+the real-time factor on the wall clock and on the CPU time (data duration / CPU seconds, the
+fair figure on a shared machine), the peak RSS and the RMS ATE. Each runs in one process
+(``serial``) and with ``--track-process`` (``process``: reading and front end in a second
+process; CPU and RSS are then the two processes' sums). The machine's
 load average is printed before and after: timings are only comparable within one run of this
 command. ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
-        [--readme README.md]
+        [--modes serial process] [--readme README.md]
 
 ``SEQ_DIR`` is a folder written by ``adf-vio simulate`` (``mav0/`` and ``<name>_bag/``) or an
 ASL folder; with ``--readme`` the table replaces the block between ``<!-- speed-table:start
@@ -32,6 +34,12 @@ PEER = (
     'Python S-MSCKF port on a 40 s ASL sequence of this machine: 1.09x real time '
     '(`adf-vio run --prediction ukf` before this work: 1.71x there)'
 )
+
+#: Benchmark mode -> (table label, adf-vio run flags).
+MODES: dict[str, tuple[str, list[str]]] = {
+    'serial': ('one process', []),
+    'process': ('second process', ['--track-process']),
+}
 
 MARK_START = '<!-- speed-table:start -->'
 MARK_END = '<!-- speed-table:end -->'
@@ -63,17 +71,18 @@ def run_one(source: Path, prediction: str, extra: list[str]) -> dict[str, Any]:
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of the runs."""
     head = (
-        '| sequence | source | prediction | front end [ms/frame] | prediction [ms/frame] '
-        '| update [ms/frame] | real-time factor wall | real-time factor CPU | peak RSS [MB] '
-        '| RMS ATE [m] |\n'
-        '|:---|:---|:---|---:|---:|---:|---:|---:|---:|---:|\n'
+        '| sequence | source | prediction | tracking | front end [ms/frame] '
+        '| prediction [ms/frame] | update [ms/frame] | real-time factor wall '
+        '| real-time factor CPU | peak RSS [MB] | RMS ATE [m] |\n'
+        '|:---|:---|:---|:---|---:|---:|---:|---:|---:|---:|---:|\n'
     )
     lines = []
     for r in rows:
         st = r['stage_ms']
         ate = r.get('ate_rmse_m')
         lines.append(
-            f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {st.get("frontend", 0):.1f} '
+            f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {MODES[r["mode"]][0]} '
+            f'| {st.get("frontend", 0):.1f} '
             f'| {st.get("predict", 0):.1f} | {st.get("update", 0):.1f} '
             f'| {r["realtime_factor"]:.2f}x | {r["realtime_factor_cpu"]:.2f}x '
             f'| {r["peak_rss_mb"]:.0f} | {"n/a" if ate is None else f"{ate:.4f}"} |'
@@ -104,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--track-ahead', type=int, default=0, metavar='N', help='adf-vio run --track-ahead N'
     )
+    parser.add_argument(
+        '--modes', nargs='+', default=['serial', 'process'], choices=list(MODES),
+        help='one process, and/or reading and tracking in a second one (--track-process)',
+    )  # fmt: skip
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
     args = parser.parse_args(argv)
@@ -116,13 +129,15 @@ def main(argv: list[str] | None = None) -> int:
         if not found:
             print(f'{seq}: no bag or ASL folder found; skipped', file=sys.stderr)
         for kind, src in found:
-            for pred in args.predictions:
-                summary = run_one(src, pred, extra)
-                summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred})
+            for pred, mode in [(p, m) for p in args.predictions for m in args.modes]:
+                summary = run_one(src, pred, extra + MODES[mode][1])
+                summary.update(
+                    {'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode}
+                )
                 rows.append(summary)
                 st = summary['stage_ms']
                 print(
-                    f'{seq.name} {kind} {pred}: front end {st.get("frontend", 0):.1f}, '
+                    f'{seq.name} {kind} {pred} {mode}: front end {st.get("frontend", 0):.1f}, '
                     f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
                     f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
                     f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
