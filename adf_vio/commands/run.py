@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--track-process',
         action='store_true',
-        help='read and track in a second process while the filter runs (the same results)',
+        help='read and track in a second process while the filter runs (the same results; '
+        'from bags about 1.2x the speed at the same CPU, for about twice the memory)',
     )
     # --serial (the former opt-out of tracking ahead) is the default now: kept as --track-ahead 0
     parser.add_argument(

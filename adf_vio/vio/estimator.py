@@ -33,6 +33,7 @@ from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
 from adf_vio.vio.state import BA_, BW_, D_IMU, P_, Q_, TA_, V_, FilterState
+from adf_vio.vio.threads import limit_blas_threads
 from adf_vio.vio.update import (
     Rig,
     SequentialEkf,
@@ -131,21 +132,6 @@ class _Imu:
 class _Init:
     gyro: list[Array] = field(default_factory=list)
     accel: list[Array] = field(default_factory=list)
-
-
-def limit_blas_threads(n: int) -> bool:
-    """Limit the process's BLAS thread pools to ``n`` threads (threadpoolctl).
-
-    Returns:
-        False (with a debug log) when threadpoolctl is not installed.
-    """
-    try:
-        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
-    except ImportError:
-        log.debug('threadpoolctl not installed: BLAS threads left as they are')
-        return False
-    threadpool_limits(limits=n, user_api='blas')
-    return True
 
 
 class Estimator:

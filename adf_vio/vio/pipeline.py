@@ -16,19 +16,17 @@ from __future__ import annotations
 import itertools
 import queue
 import threading
-import time
 from collections.abc import Generator, Iterable, Iterator
 from typing import Any
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator, Output
+from adf_vio.vio.track_worker import Tracked, track_frame
 
 __all__ = ['tracked_stream']
 
 Item = ImuSample | StereoFrame
-#: What the worker made of a frame: its features and the front-end time [ms], or the error.
-Tracked = tuple[Any, float] | DataError
 
 _END = object()
 
@@ -113,12 +111,7 @@ def tracked_stream(
     fe = estimator.frontend
 
     def track(frame: StereoFrame) -> Tracked:
-        t0 = time.perf_counter()
-        try:
-            feats = fe.process(frame)
-        except DataError as exc:
-            return exc
-        return feats, (time.perf_counter() - t0) * 1e3
+        return track_frame(fe, frame)
 
     source = iter(items)
     worker = _Worker(track, source, depth)

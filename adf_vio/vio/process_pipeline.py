@@ -22,8 +22,7 @@ import contextlib
 import logging
 import multiprocessing as mp
 import queue
-from collections import deque
-from collections.abc import Generator, Iterator
+from collections.abc import Generator
 from typing import Any
 
 import numpy as np
@@ -31,117 +30,17 @@ import numpy as np
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator, Output
+from adf_vio.vio.track_worker import END, worker_main
 
 __all__ = ['can_track_in_process', 'process_stream']
 
 Item = ImuSample | StereoFrame
-#: One entry of a batch: (item index, the IMU sample or the frame's stamp, the tracked result).
-Entry = tuple[int, ImuSample | int, Any]
-
-_END = 'end'
-_BATCH = 'batch'
-_SENT = 'sent'
 _NO_IMAGE = np.zeros((0, 0), np.uint8)
 
 
 def can_track_in_process(dataset: Any) -> bool:
     """Whether ``dataset`` can be reopened by the worker (it came from ``open_dataset``)."""
     return getattr(dataset, 'open_args', None) is not None
-
-
-def _usage() -> tuple[float, float]:
-    """This process's CPU time [s] and peak resident memory [MB] so far."""
-    import resource
-
-    u = resource.getrusage(resource.RUSAGE_SELF)
-    return u.ru_utime + u.ru_stime, u.ru_maxrss / 1024.0
-
-
-def _worker(
-    *,
-    open_args: tuple[tuple[Any, ...], dict[str, Any]],
-    options: Any,
-    calibration: Any,
-    batches: Any,
-    control: Any,
-    depth: int,
-    log_level: int,
-) -> None:
-    """The worker process: read, track, send batches; on a reset message track again."""
-    import logging
-    import time
-
-    from adf_vio.io import open_dataset
-    from adf_vio.vio.estimator import limit_blas_threads
-    from adf_vio.vio.frontend import FrontEnd
-
-    logging.basicConfig(level=log_level, format='%(levelname)s %(name)s: %(message)s')
-    if options.blas_threads > 0:
-        limit_blas_threads(options.blas_threads)
-    if options.opencv_threads > 0:
-        import cv2
-
-        cv2.setNumThreads(options.opencv_threads)
-    args, kwargs = open_args
-    epoch = 0
-    try:
-        dataset = open_dataset(*args, **kwargs)
-        frontend = FrontEnd(calibration, options.frontend)
-        source: Iterator[tuple[int, Item]] = enumerate(dataset.stream())
-    except DataError as exc:
-        batches.put((_END, epoch, [], exc, (None, _usage())))
-        control.recv()
-        return
-    pending: deque[tuple[int, Item]] = deque()  # items to track again after a reset
-    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4)  # sent, maybe unused
-
-    def track(frame: StereoFrame) -> Any:
-        t0 = time.perf_counter()
-        try:
-            feats = frontend.process(frame)
-        except DataError as exc:
-            return exc
-        return feats, (time.perf_counter() - t0) * 1e3
-
-    def send(message: tuple[Any, ...]) -> Any:
-        """Put a message; what the parent asked meanwhile (a reset, None: stop), or _SENT."""
-        while not control.poll():
-            try:
-                batches.put(message, timeout=0.05)
-                return _SENT
-            except queue.Full:
-                continue
-        return control.recv()
-
-    while True:
-        raw: list[tuple[int, Item]] = []
-        error: DataError | None = None
-        try:  # one frame interval: the IMU samples up to a frame and the frame
-            while not raw or not isinstance(raw[-1][1], StereoFrame):
-                raw.append(pending.popleft() if pending else next(source))
-        except StopIteration:
-            pass
-        except DataError as exc:  # the source failed: after the items before it
-            error = exc
-        entries: list[Entry] = [
-            (i, it, None) if isinstance(it, ImuSample) else (i, it.stamp_ns, track(it))
-            for i, it in raw
-        ]
-        history.append(raw)
-        end = error is not None or not raw or not isinstance(raw[-1][1], StereoFrame)
-        extra = (dataset.defects, _usage()) if end else None
-        reply = send((_END if end else _BATCH, epoch, entries, error, extra))
-        if reply is _SENT and end:  # the end is sent: a reset may still come, or the stop
-            reply = control.recv()
-        if reply is None:
-            return
-        if reply is _SENT:
-            continue
-        epoch, after = reply  # a reset after item `after`: track what follows it again
-        again = [x for batch in history for x in batch if x[0] > after]
-        pending = deque(again + list(pending))
-        history.clear()
-        frontend.reset()
 
 
 def process_stream(
@@ -167,7 +66,7 @@ def process_stream(
     batches = ctx.Queue(maxsize=depth)
     control, worker_end = ctx.Pipe()
     proc = ctx.Process(
-        target=_worker,
+        target=worker_main,
         kwargs={
             'open_args': dataset.open_args,
             'options': estimator.options,
@@ -214,7 +113,7 @@ def process_stream(
                     break
             if reset:
                 continue
-            if kind == _END:
+            if kind == END:
                 defects, (cpu_s, rss_mb) = extra
                 if defects is not None:
                     dataset.defects = defects  # counted (and logged) in the worker

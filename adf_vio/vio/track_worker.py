@@ -1,0 +1,135 @@
+"""The worker process of :mod:`adf_vio.vio.process_pipeline`, and the tracking of one frame.
+
+Kept apart from the estimator so that the spawned worker imports only what it runs: the
+dataset readers and the front end (not the filter, nor scipy's linear algebra).
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from collections import deque
+from collections.abc import Iterator
+from typing import Any
+
+from adf_vio.errors import DataError
+from adf_vio.io.types import ImuSample, StereoFrame
+
+Item = ImuSample | StereoFrame
+#: What tracking made of a frame: its features and the front-end time [ms], or the error.
+Tracked = tuple[Any, float] | DataError
+#: One entry of a batch: (item index, the IMU sample or the frame's stamp, the tracked result).
+Entry = tuple[int, ImuSample | int, Any]
+
+END = 'end'
+BATCH = 'batch'
+_SENT = 'sent'
+
+
+def track_frame(frontend: Any, frame: StereoFrame) -> Tracked:
+    """``frontend.process(frame)`` and its wall time [ms], or the DataError that rejected it."""
+    t0 = time.perf_counter()
+    try:
+        feats = frontend.process(frame)
+    except DataError as exc:
+        return exc
+    return feats, (time.perf_counter() - t0) * 1e3
+
+
+def usage() -> tuple[float, float]:
+    """This process's CPU time [s] and peak resident memory [MB] so far."""
+    import resource
+
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime, u.ru_maxrss / 1024.0
+
+
+def worker_main(
+    *,
+    open_args: tuple[tuple[Any, ...], dict[str, Any]],
+    options: Any,
+    calibration: Any,
+    batches: Any,
+    control: Any,
+    depth: int,
+    log_level: int,
+) -> None:
+    """The worker process: read, track, send batches; on a reset message track again."""
+    import logging
+    import signal
+
+    from adf_vio.io import open_dataset
+    from adf_vio.vio.frontend import FrontEnd
+    from adf_vio.vio.threads import limit_blas_threads
+
+    # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=log_level, format='%(levelname)s %(name)s: %(message)s')
+    if options.blas_threads > 0:
+        limit_blas_threads(options.blas_threads)
+    if options.opencv_threads > 0:
+        import cv2
+
+        cv2.setNumThreads(options.opencv_threads)
+
+    def receive() -> Any:
+        """The parent's next request: a reset ``(epoch, item index)``, or None: stop."""
+        try:
+            return control.recv()
+        except (EOFError, OSError):  # the parent is gone
+            return None
+
+    args, kwargs = open_args
+    epoch = 0
+    try:
+        dataset = open_dataset(*args, **kwargs)
+        frontend = FrontEnd(calibration, options.frontend)
+        source: Iterator[tuple[int, Item]] = enumerate(dataset.stream())
+    except DataError as exc:
+        batches.put((END, epoch, [], exc, (None, usage())))
+        receive()
+        return
+    pending: deque[tuple[int, Item]] = deque()  # items to track again after a reset
+    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4)  # sent, maybe unused
+
+    def send(message: tuple[Any, ...]) -> Any:
+        """Put a message; what the parent asked meanwhile (see receive), or _SENT."""
+        while not control.poll():
+            try:
+                batches.put(message, timeout=0.05)
+                return _SENT
+            except queue.Full:
+                continue
+        return receive()
+
+    while True:
+        raw: list[tuple[int, Item]] = []
+        error: DataError | None = None
+        try:  # one frame interval: the IMU samples up to a frame and the frame
+            while not raw or not isinstance(raw[-1][1], StereoFrame):
+                raw.append(pending.popleft() if pending else next(source))
+        except StopIteration:
+            pass
+        except DataError as exc:  # the source failed: after the items before it
+            error = exc
+        entries: list[Entry] = [
+            (i, it, None)
+            if isinstance(it, ImuSample)
+            else (i, it.stamp_ns, track_frame(frontend, it))
+            for i, it in raw
+        ]
+        history.append(raw)
+        end = error is not None or not raw or not isinstance(raw[-1][1], StereoFrame)
+        extra = (dataset.defects, usage()) if end else None
+        reply = send((END if end else BATCH, epoch, entries, error, extra))
+        if reply is _SENT and end:  # the end is sent: a reset may still come, or the stop
+            reply = receive()
+        if reply is None:
+            return
+        if reply is _SENT:
+            continue
+        epoch, after = reply  # a reset after item `after`: track what follows it again
+        again = [x for batch in history for x in batch if x[0] > after]
+        pending = deque(again + list(pending))
+        history.clear()
+        frontend.reset()
