@@ -272,6 +272,7 @@ class VioNode(Node):
 
         self.create_service(Trigger, 'vio/reset', self._on_reset)
         self.create_timer(0.2, self._housekeeping)
+        self._diagnose_ticks = 0
         self.create_timer(float(self.p['wait_warning_s']), self._diagnose)
         self._running = True
         self.worker = threading.Thread(target=self._work, name='vio_worker', daemon=True)
@@ -930,7 +931,11 @@ class VioNode(Node):
         wait = float(self.p['wait_warning_s'])
         log = self.get_logger()
         waiting = [k for k in self.topics if k not in self._last_rx]
-        if waiting:
+        # Said at 1, 2, 4, 8 ... times the period (then every 64): a topic that never comes
+        # should not fill the log.
+        self._diagnose_ticks += 1
+        ticks = self._diagnose_ticks
+        if waiting and (ticks & (ticks - 1) == 0 or ticks % 64 == 0):
             for key in waiting:
                 topic, msg_type = self.topics[key]
                 qos = 'reliable' if self.reliable[key] else 'best effort'
@@ -988,6 +993,10 @@ def make_executor(kind: str) -> Any:
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:  # an rclpy older than Jazzy 7.1
+            rclpy.logging.get_logger('vio_node').warning(
+                'executor events: rclpy.experimental.EventsExecutor is not in this rclpy; '
+                'using the SingleThreadedExecutor'
+            )
             return rclpy.executors.SingleThreadedExecutor()
         return EventsExecutor()
     msg = f'parameter executor must be events or single, got {kind!r}'
