@@ -24,8 +24,7 @@ def test_table_has_one_row_per_run_with_stages_factors_memory_and_ate() -> None:
     lines = text.strip().splitlines()
     assert len(lines) == 4
     assert lines[2] == (
-        '| MH_01_easy | bag | ukf | one process | 5.0 | 1.3 | 2.5 | 5.12x | 4.20x | 161 '
-        '| 0.0096 |'
+        '| MH_01_easy | bag | ukf | one process | 5.0 | 1.3 | 2.5 | 5.12x | 4.20x | 161 | 0.0096 |'
     )
     assert '| asl | ukf | second process |' in lines[3]
     assert lines[3].endswith('| n/a |')
