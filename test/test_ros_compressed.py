@@ -125,6 +125,7 @@ def test_live_compressed_images_through_rclpy(ros_domain: int, tmp_path: Path) -
         while any(p.get_subscription_count() == 0 for p in [lst.imu, *lst.cams]):
             assert time.monotonic() < deadline, node.text()
             time.sleep(0.05)
+        lst.wait_matched()  # and the node's outputs to the listener
         from adf_vio.io.types import ImuSample
 
         for k in range(200):

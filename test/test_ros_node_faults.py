@@ -171,6 +171,7 @@ def test_a_replay_killed_and_restarted_mid_bag_resets_once_then_tracks_again(
     replay_log = tmp_path / 'replay.log'
     try:
         assert node.wait_for('waiting for /imu0'), node.text()
+        listener.wait_matched()
         first = _replay(bag_a, replay_log, '--wait', '30')
         tracking_late = lambda: any(  # noqa: E731
             s['state'] == 'tracking' and flight.seconds(s['stamp_ns']) >= 0.8
@@ -215,6 +216,7 @@ def test_a_camera_silent_for_3_s_propagates_on_imu_then_tracks_while_the_imu_hal
     replay_log = tmp_path / 'replay.log'
     try:
         assert node.wait_for('waiting for /imu0'), node.text()
+        listener.wait_matched()
         assert _finish(_replay(bag_b, replay_log, '--wait', '30')) == 0, replay_log.read_text()
         assert _wait(lambda: _newest(listener) >= flight.t0 + 6_400_000_000)
         time.sleep(0.5)
