@@ -282,6 +282,9 @@ def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_na
     assert max(len(p.poses) for p in peer.path) == 5
     last_pose = peer.path[-1].poses[-1].pose.position
     assert last_pose.x == peer.odom[-1].pose.pose.position.x
+    # the path is the last 5 outputs, oldest first (each Path was sent with its Odometry)
+    path_stamps = [convert.stamp_to_ns(p.header.stamp) for p in peer.path[-1].poses]
+    assert path_stamps == [convert.stamp_to_ns(m.header.stamp) for m in peer.odom[-5:]]
     assert peer.debug
     assert peer.debug[-1].encoding == 'bgr8'
     assert (peer.debug[-1].width, peer.debug[-1].height) == (W, H)

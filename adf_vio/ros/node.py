@@ -26,7 +26,7 @@ import json
 import sys
 import threading
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
@@ -245,7 +245,10 @@ class VioNode(Node):
             if self.p['publish_debug_image']
             else None
         )
-        self._poses: deque[Any] = deque(maxlen=max(1, int(self.p['path_max_length'])))
+        # The path's last poses: stamps, positions, orientations (w x y z); the newest last.
+        cap = max(1, int(self.p['path_max_length']))
+        self._path = (np.zeros(cap, np.int64), np.zeros((cap, 3)), np.zeros((cap, 4)))
+        self._path_len = 0
         self.tf_pub = None
         self._setup_tf()
 
@@ -783,10 +786,15 @@ class VioNode(Node):
     def _publish_path(self, odom: Odometry) -> None:
         # Serialised by hand: rclpy takes ~100 ms for a Path of 2000 poses, this ~2 ms.
         stamp, position, q = convert.odometry_to_arrays(odom)
-        self._poses.append((stamp, position, q))
-        stamps = np.array([s for s, _, _ in self._poses], dtype=np.int64)
-        positions = np.array([p for _, p, _ in self._poses])
-        orientations = np.array([o for _, _, o in self._poses])
+        n = self._path_len
+        if n == len(self._path[0]):  # full: drop the oldest
+            for a in self._path:
+                a[:-1] = a[1:]
+            n -= 1
+        for a, v in zip(self._path, (stamp, position, q), strict=True):
+            a[n] = v
+        self._path_len = n = n + 1
+        stamps, positions, orientations = (a[:n] for a in self._path)
         frame = str(self.p['odom_frame'])
         self.path_pub.publish(convert.path_cdr(stamp, frame, stamps, positions, orientations))
 
