@@ -102,16 +102,20 @@ def worker_main(
                 continue
         return receive()
 
+    source_end = False
+    error: DataError | None = None  # the source failed: raised after the items before it
     while True:
-        raw: list[tuple[int, Item]] = []
-        error: DataError | None = None
-        try:  # one frame interval: the IMU samples up to a frame and the frame
-            while not raw or not isinstance(raw[-1][1], StereoFrame):
-                raw.append(pending.popleft() if pending else next(source))
-        except StopIteration:
-            pass
-        except DataError as exc:  # the source failed: after the items before it
-            error = exc
+        raw: list[tuple[int, Item]] = []  # one frame interval: IMU samples and their frame
+        while (not raw or not isinstance(raw[-1][1], StereoFrame)) and (pending or not source_end):
+            if pending:
+                raw.append(pending.popleft())
+                continue
+            try:
+                raw.append(next(source))
+            except StopIteration:
+                source_end = True
+            except DataError as exc:
+                source_end, error = True, exc
         entries: list[Entry] = [
             (i, it, None)
             if isinstance(it, ImuSample)
@@ -119,7 +123,7 @@ def worker_main(
             for i, it in raw
         ]
         history.append(raw)
-        end = error is not None or not raw or not isinstance(raw[-1][1], StereoFrame)
+        end = source_end and not pending and not (raw and isinstance(raw[-1][1], StereoFrame))
         extra = (dataset.defects, usage()) if end else None
         reply = send((END if end else BATCH, epoch, entries, error, extra))
         if reply is _SENT and end:  # the end is sent: a reset may still come, or the stop
