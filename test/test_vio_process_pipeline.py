@@ -78,3 +78,26 @@ def test_a_source_that_fails_in_the_worker_raises_there_after_the_items_before_i
         db.write_bytes(db.read_bytes()[:4096])
     with pytest.raises(DataError, match=str(bag)):
         run_dataset(ds, Options(), progress=False, track_process=True)
+
+
+def test_a_worker_that_dies_is_reported_not_waited_for(sim_bag: Path) -> None:
+    import multiprocessing
+    import os
+    import signal
+
+    from adf_vio.vio.estimator import Estimator
+    from adf_vio.vio.process_pipeline import process_stream
+
+    ds = open_dataset(sim_bag)
+
+    def run_and_kill_the_worker() -> None:
+        stream = process_stream(Estimator(Options(), ds.calibration), ds, depth=2)
+        for k, _ in enumerate(stream):
+            if k == 20:
+                (worker,) = multiprocessing.active_children()
+                assert worker.pid is not None
+                os.kill(worker.pid, signal.SIGKILL)
+
+    with pytest.raises(DataError, match=r'the tracking process ended \(exit code -9\)'):
+        run_and_kill_the_worker()
+    assert not multiprocessing.active_children()
