@@ -319,15 +319,17 @@ def test_a_slow_consumer_drops_frames_from_a_bounded_queue_and_counts_them(
         peer.send_imu(T0 + 200 * 5 * MS)
         assert _wait(
             lambda: bool(peer.status) and peer.status[-1]['stamp_ns'] == T0 + 19 * 50 * MS
-        )
+        ), node.text()[-3000:]
         time.sleep(0.5)
     finally:
         code = node.stop()
-    assert code == 0, node.text()
+    text = node.text()
+    summary = text[text.rfind('summary:') :]  # what the node counted, if an assert fails
+    assert code == 0, text
     assert all(s['pending']['frames'] <= 2 for s in peer.status)
     last = peer.status[-1]
     overflow = last['drops']['frame_overflow']
     assert overflow > 0
-    assert last['counts']['frames_in'] == 20
-    assert last['counts']['frames_processed'] + overflow == 20
-    assert len(peer.status) == 20 - overflow
+    assert last['counts']['frames_in'] == 20, summary
+    assert last['counts']['frames_processed'] + overflow == 20, summary
+    assert len(peer.status) == 20 - overflow, summary

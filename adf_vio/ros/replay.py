@@ -158,7 +158,9 @@ class Replayer:
                 )
                 self.o = dataclasses.replace(self.o, **{side: alt})
         self.connections = [c for c in self.reader.connections if c.topic in self.pubs]
-        self.clock_pub = node.create_publisher(Clock, '/clock', 10) if options.clock else None
+        # One /clock per message: as deep as the IMU's queue, so a slow reliable subscriber
+        # does not lose clock messages that a depth of 10 would overwrite.
+        self.clock_pub = node.create_publisher(Clock, '/clock', 1000) if options.clock else None
         self._clock_cls = Clock
         self.is_ros1 = not getattr(self.reader, 'is2', True)
         self.has_imu = IMU_TYPE in self.types.values()
@@ -190,8 +192,18 @@ class Replayer:
         sensors = [t for t, typ in self.types.items() if typ in (IMU_TYPE, *IMAGE_TYPES)]
         needed = sensors or list(self.pubs)  # other topics (ground truth) are optional
 
+        optional = [(t, p) for t, p in self.pubs.items() if t not in needed]
+        if self.clock_pub is not None:
+            optional.append(('/clock', self.clock_pub))
+
         def unmatched() -> list[str]:
             out = [t for t in needed if self.pubs[t].get_subscription_count() == 0]
+            # a subscriber already seen on an optional topic (ground truth, /clock) is waited
+            # for too, so that it does not miss the first messages
+            out += [
+                t for t, pub in optional
+                if self.node.count_subscribers(t) > pub.get_subscription_count()
+            ]  # fmt: skip
             if self.o.lockstep and not self.node.get_publishers_info_by_topic(self.o.status_topic):
                 out.append(f'{self.o.status_topic} (publisher)')
             return out
