@@ -13,7 +13,7 @@ from adf_vio.io import open_dataset
 from adf_vio.io.bag import BagWriter
 from adf_vio.io.types import StereoFrame
 from adf_vio.vio.options import Options
-from adf_vio.vio.process_pipeline import can_track_in_process
+from adf_vio.vio.process_pipeline import WORKER_NAME, can_track_in_process
 from adf_vio.vio.runner import RunResult, run_dataset
 
 
@@ -90,14 +90,17 @@ def test_a_worker_that_dies_is_reported_not_waited_for(sim_bag: Path) -> None:
 
     ds = open_dataset(sim_bag)
 
+    def workers() -> list[multiprocessing.Process]:  # other tests may leave other children
+        return [p for p in multiprocessing.active_children() if p.name == WORKER_NAME]
+
     def run_and_kill_the_worker() -> None:
         stream = process_stream(Estimator(Options(), ds.calibration), ds, depth=2)
         for k, _ in enumerate(stream):
             if k == 20:
-                (worker,) = multiprocessing.active_children()
+                (worker,) = workers()
                 assert worker.pid is not None
                 os.kill(worker.pid, signal.SIGKILL)
 
     with pytest.raises(DataError, match=r'the tracking process ended \(exit code -9\)'):
         run_and_kill_the_worker()
-    assert not multiprocessing.active_children()
+    assert not workers()

@@ -32,7 +32,10 @@ from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator, Output
 from adf_vio.vio.track_worker import END, worker_main
 
-__all__ = ['can_track_in_process', 'process_stream']
+__all__ = ['WORKER_NAME', 'can_track_in_process', 'process_stream']
+
+#: The worker process's name (``multiprocessing.Process.name``).
+WORKER_NAME = 'adf_vio_track_process'
 
 Item = ImuSample | StereoFrame
 _NO_IMAGE = np.zeros((0, 0), np.uint8)
@@ -76,7 +79,7 @@ def process_stream(
             'depth': depth,
             'log_level': logging.getLogger().getEffectiveLevel(),
         },
-        name='adf_vio_track_process',
+        name=WORKER_NAME,
         daemon=True,
     )
     proc.start()
