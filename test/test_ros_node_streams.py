@@ -330,6 +330,9 @@ def test_a_slow_consumer_drops_frames_from_a_bounded_queue_and_counts_them(
     last = peer.status[-1]
     overflow = last['drops']['frame_overflow']
     assert overflow > 0
+    # DDS orders nothing across topics: when the burst's IMU samples are handled before its
+    # frames, samples past a frame may already have left, and that frame is late (counted).
+    dropped = overflow + last['drops'].get('frame_late', 0)
     assert last['counts']['frames_in'] == 20, summary
-    assert last['counts']['frames_processed'] + overflow == 20, summary
-    assert len(peer.status) == 20 - overflow, summary
+    assert last['counts']['frames_processed'] + dropped == 20, summary
+    assert len(peer.status) == 20 - dropped, summary
