@@ -30,14 +30,13 @@ import numpy as np
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.track_worker import END, worker_main
+from adf_vio.vio.track_worker import END, Item, worker_main
 
 __all__ = ['WORKER_NAME', 'can_track_in_process', 'process_stream']
 
 #: The worker process's name (``multiprocessing.Process.name``).
 WORKER_NAME = 'adf_vio_track_process'
 
-Item = ImuSample | StereoFrame
 _NO_IMAGE = np.zeros((0, 0), np.uint8)
 
 
@@ -101,11 +100,12 @@ def process_stream(
                 if isinstance(item, ImuSample):
                     estimator.feed_imu(item)
                     out: tuple[Item, Output | DataError | None] = (item, None)
-                elif isinstance(res, DataError):
-                    out = (StereoFrame(item, _NO_IMAGE, _NO_IMAGE), res)
                 else:
-                    result = estimator.feed_features(item, res[0], frontend_ms=res[1])
-                    out = (StereoFrame(item, _NO_IMAGE, _NO_IMAGE), result)
+                    frame = StereoFrame(item, _NO_IMAGE, _NO_IMAGE)
+                    if isinstance(res, DataError):
+                        out = (frame, res)
+                    else:
+                        out = (frame, estimator.feed_features(item, res[0], frontend_ms=res[1]))
                 if estimator.frontend_reset_pending:  # the rest of the batch is tracked again
                     estimator.frontend_reset_pending = False
                     epoch += 1
