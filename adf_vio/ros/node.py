@@ -274,6 +274,8 @@ class VioNode(Node):
         self._setup_camera_info()
 
         self.create_service(Trigger, 'vio/reset', self._on_reset)
+        self._trim = heap_trimmer()
+        self._housekeeping_ticks = 0
         self.create_timer(0.2, self._housekeeping)
         self._diagnose_ticks = 0
         self.create_timer(float(self.p['wait_warning_s']), self._diagnose)
@@ -901,6 +903,9 @@ class VioNode(Node):
         (self.get_logger().error if error else self.get_logger().warning)(text)
 
     def _housekeeping(self) -> None:
+        self._housekeeping_ticks += 1
+        if self._trim is not None and self._housekeeping_ticks % 5 == 0:
+            self._trim(0)  # once a second: freed image buffers go back to the OS
         self._find_compressed()
         for key in sorted(self._switch):
             self._switch.discard(key)
@@ -1031,32 +1036,34 @@ def spin(node: VioNode, kind: str) -> None:
         executor.remove_node(node)
 
 
-def return_image_memory(threshold_bytes: int = 256 * 1024) -> bool:
-    """Let freed image buffers go back to the OS (glibc only; returns whether it applied).
+def heap_trimmer() -> Any:
+    """glibc's ``malloc_trim`` (gives the heap's free pages back to the OS), or None elsewhere.
 
-    glibc serves allocations above a threshold with ``mmap`` and returns them on ``free``, but
-    it raises that threshold each time such a block is freed (up to 32 MB), after which the
-    0.36 MB image buffers come from the heap and a queue that filled once keeps its pages: in
-    a 10 min soak the node's RSS stepped up 188 -> 208 MB (+11 %) after stretches of frames
-    queued. A fixed threshold below one image keeps RSS at what is in use.
+    glibc keeps freed blocks for reuse, so a queue of images that filled once would keep its
+    pages: in a 10 min soak the node's RSS stepped up 188 -> 208 MB (+11 %) after stretches of
+    frames queued. The node trims once a second (``_housekeeping``), so its RSS follows what
+    is in use. A fixed ``M_MMAP_THRESHOLD`` below one image did the same, but then each of
+    OpenCV's large temporary buffers was a fresh ``mmap``: 2600 page faults and about 6 ms of
+    CPU per frame more (measured: the four LK calls and two CLAHE of a frame, 10.8 -> 17.2 ms
+    CPU), which the node paid in latency.
     """
     import ctypes
     import ctypes.util
 
     name = ctypes.util.find_library('c')
     if name is None:
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(name)
-        m_mmap_threshold = -3  # <malloc.h>
-        return bool(libc.mallopt(m_mmap_threshold, threshold_bytes))
+        trim = ctypes.CDLL(name).malloc_trim
     except (OSError, AttributeError):  # not glibc
-        return False
+        return None
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return trim
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error."""
-    return_image_memory()
     profile = ensure_dds_profile()
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
     if profile:
