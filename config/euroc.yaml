@@ -284,3 +284,9 @@ frontend:
   # and the tracks continue under new ids; False: it is tracked like any other frame (zero flow),
   # e.g. for noise-free renders at rest. Default: true.
   drop_frozen: true
+  # Stereo frames whose images are checked and equalised ahead, in one more thread, where a
+  # stream is read (`adf-vio run` and its tracking process; not vio_node, whose frames arrive
+  # as messages); 0: in the tracking thread. The results are the same: CLAHE releases the GIL
+  # (60 s bags, idle machine: 1.08x the speed in one process and with --track-process).
+  # Default: 2.
+  equalize_ahead: 2

@@ -143,3 +143,4 @@ vio_node:
       clahe_clip_limit: 2.0
       low_texture_std: 3.0
       drop_frozen: true
+      equalize_ahead: 2

@@ -34,7 +34,11 @@ continue after it get new ids, so a consumer can treat a missing id as an ended 
 from __future__ import annotations
 
 import logging
+import threading
 import time
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,7 +54,14 @@ logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ['FrameFeatures', 'FrontEnd', 'FrontEndOptions', 'draw_tracks']
+__all__ = [
+    'FrameFeatures',
+    'FrontEnd',
+    'FrontEndOptions',
+    'PreparedFrame',
+    'draw_tracks',
+    'prepare_ahead',
+]
 
 _EQUALIZE = ('none', 'hist', 'clahe')
 
@@ -131,6 +142,11 @@ class FrontEndOptions:
         drop_frozen: A left image identical to the previous one (a frozen or duplicated
             stream) gives no features and the tracks continue under new ids; False: it is
             tracked like any other frame (zero flow), e.g. for noise-free renders at rest.
+        equalize_ahead: Stereo frames whose images are checked and equalised ahead, in one
+            more thread, where a stream is read (:func:`prepare_ahead`: ``adf-vio run`` and
+            its tracking process; not vio_node, whose frames arrive as messages); 0: in the
+            tracking thread. The results are the same: CLAHE releases the GIL (60 s bags, idle
+            machine: 1.08x the speed in one process and with ``--track-process``).
     """
 
     max_features: int = 180
@@ -171,6 +187,7 @@ class FrontEndOptions:
     clahe_clip_limit: float = 2.0
     low_texture_std: float = 3.0
     drop_frozen: bool = True
+    equalize_ahead: int = 2
 
     def __post_init__(self) -> None:
         """Validate the options.
@@ -211,6 +228,7 @@ class FrontEndOptions:
             ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
             ('equalize', self.equalize in _EQUALIZE),
             ('clahe_clip_limit', self.clahe_clip_limit > 0),
+            ('equalize_ahead', self.equalize_ahead >= 0),
         )
         for name, ok in checks:
             if not ok:
@@ -259,6 +277,23 @@ def _empty_features(stamp_ns: int, stats: dict[str, float]) -> FrameFeatures:
     )
 
 
+@dataclass(frozen=True)
+class PreparedFrame(StereoFrame):
+    """A stereo frame checked and equalised ahead of tracking (:meth:`FrontEnd.prepare`).
+
+    Attributes:
+        left, right: The checked mono8 images (``right`` as given when stereo is off).
+        left_eq, right_eq: The equalised images the front end tracks on (``right_eq`` None
+            when stereo is off).
+        equalize: The equalisation that made them (method, clip limit): a front end with
+            other settings ignores them and equalises the images again.
+    """
+
+    left_eq: NDArray[np.uint8] | None = None
+    right_eq: NDArray[np.uint8] | None = None
+    equalize: tuple[str, float] = ('none', 0.0)
+
+
 class FrontEnd:
     """KLT + stereo front end; feed it stereo frames in time order.
 
@@ -287,11 +322,8 @@ class FrontEnd:
             o.stereo_lk_max_iterations,
             o.lk_epsilon,
         )
-        self._clahe = (
-            cv2.createCLAHE(clipLimit=o.clahe_clip_limit, tileGridSize=(8, 8))
-            if o.equalize == 'clahe'
-            else None
-        )
+        self._equalize_key = (o.equalize, float(o.clahe_clip_limit))
+        self._local = threading.local()  # one CLAHE object per thread (prepare may run ahead)
         self._next_id = 0
         self._warned: set[str] = set()
         self.reset()
@@ -342,11 +374,35 @@ class FrontEnd:
             logger.warning(msg)
 
     def _equalize(self, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
-        if self._clahe is not None:
-            return np.asarray(self._clahe.apply(img), dtype=np.uint8)
-        if self.options.equalize == 'hist':
+        o = self.options
+        if o.equalize == 'clahe':
+            clahe = getattr(self._local, 'clahe', None)
+            if clahe is None:
+                clahe = cv2.createCLAHE(clipLimit=o.clahe_clip_limit, tileGridSize=(8, 8))
+                self._local.clahe = clahe
+            return np.asarray(clahe.apply(img), dtype=np.uint8)
+        if o.equalize == 'hist':
             return np.asarray(cv2.equalizeHist(img), dtype=np.uint8)
         return img
+
+    def prepare(self, frame: StereoFrame) -> PreparedFrame:
+        """Check and equalise a frame's images for :meth:`process` (from any thread).
+
+        Raises:
+            DataError: As :meth:`process` would for these images.
+        """
+        stamp = int(frame.stamp_ns)
+        left = self._check_image(frame.left, 'left', self._size0, stamp)
+        stereo = self.options.stereo
+        right = self._check_image(frame.right, 'right', self._size1, stamp) if stereo else None
+        return PreparedFrame(
+            stamp_ns=stamp,
+            left=left,
+            right=right if right is not None else frame.right,
+            left_eq=self._equalize(left),
+            right_eq=self._equalize(right) if right is not None else None,
+            equalize=self._equalize_key,
+        )
 
     def _lk(
         self,
@@ -410,10 +466,15 @@ class FrontEnd:
         t0 = time.perf_counter()
         o = self.options
         stamp = int(frame.stamp_ns)
-        left_raw = self._check_image(frame.left, 'left', self._size0, stamp)
-        right_raw = (
-            self._check_image(frame.right, 'right', self._size1, stamp) if o.stereo else None
-        )
+        left_eq = right_eq = None
+        if isinstance(frame, PreparedFrame) and frame.equalize == self._equalize_key:
+            left_raw, left_eq = frame.left, frame.left_eq
+            right_raw, right_eq = (frame.right, frame.right_eq) if o.stereo else (None, None)
+        else:
+            left_raw = self._check_image(frame.left, 'left', self._size0, stamp)
+            right_raw = (
+                self._check_image(frame.right, 'right', self._size1, stamp) if o.stereo else None
+            )
         stats: dict[str, float] = dict.fromkeys(
             (
                 'n_features', 'n_tracked', 'n_new', 'n_stereo', 'n_lost_flow', 'n_lost_fb',
@@ -445,7 +506,7 @@ class FrontEnd:
             return _empty_features(stamp, stats)
         self._prev_raw = left_raw
 
-        pyr = self._equalize(left_raw)
+        pyr = left_eq if left_eq is not None else self._equalize(left_raw)
         ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
         norm = self._norm
         n_prev = int(ids.shape[0])
@@ -515,7 +576,7 @@ class FrontEnd:
         t3 = time.perf_counter()
         stats['detect_ms'] = (t3 - t2) * 1e3
         if right_raw is not None and ids.shape[0] > 0 and not low_texture:
-            right_pyr = self._equalize(right_raw)
+            right_pyr = right_eq if right_eq is not None else self._equalize(right_raw)
             depth, fails = self._stereo(
                 pyr,
                 right_pyr,
@@ -812,6 +873,66 @@ class FrontEnd:
         fails = np.where(matched, 0, fails + 1)
         # a track that failed forgets its depth: next time it searches all the hypotheses
         return np.where(matched | todo, new_depth, depth), fails
+
+
+def prepare_ahead(
+    frontend: FrontEnd, items: Iterable[Any], depth: int | None = None
+) -> Iterator[Any]:
+    """``items`` with each stereo frame made a :class:`PreparedFrame` up to ``depth`` ahead.
+
+    The frames are prepared (:meth:`FrontEnd.prepare`: checked and equalised) in one worker
+    thread while the caller tracks the frames before them; IMU samples and anything else pass
+    as they are, in order. A frame that ``prepare`` rejects passes unchanged (``process`` then
+    raises its DataError in its turn), and an error of the source is raised after the items
+    read before it. ``depth`` 0 (default: ``equalize_ahead``) or no equalisation: ``items``
+    unchanged.
+    """
+    depth = frontend.options.equalize_ahead if depth is None else depth
+    if depth <= 0 or frontend.options.equalize == 'none':
+        yield from items
+        return
+
+    def prepare(frame: StereoFrame) -> StereoFrame:
+        try:
+            return frontend.prepare(frame)
+        except DataError:
+            return frame
+
+    source = iter(items)
+    pool = ThreadPoolExecutor(1, thread_name_prefix='adf_vio_equalize')
+    buffer: deque[Any] = deque()
+    n_ahead = 0
+    error: Exception | None = None
+    try:
+        while True:
+            while error is None and n_ahead < depth and len(buffer) < 64 * depth:
+                try:
+                    item = next(source)
+                except StopIteration:
+                    error = StopIteration()
+                    break
+                except Exception as exc:  # the source failed: after the items before it
+                    error = exc
+                    break
+                if isinstance(item, StereoFrame):
+                    buffer.append(pool.submit(prepare, item))
+                    n_ahead += 1
+                else:
+                    buffer.append(item)
+            if not buffer:
+                break
+            item = buffer.popleft()
+            if isinstance(item, Future):
+                n_ahead -= 1
+                item = item.result()
+            yield item
+        if error is not None and not isinstance(error, StopIteration):
+            raise error
+    finally:
+        for item in buffer:
+            if isinstance(item, Future):
+                item.cancel()
+        pool.shutdown(wait=True)
 
 
 def draw_tracks(

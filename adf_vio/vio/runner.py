@@ -24,6 +24,7 @@ import numpy.typing as npt
 from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
+from adf_vio.vio.frontend import prepare_ahead
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.pipeline import tracked_stream
 from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
@@ -196,8 +197,10 @@ def run_stream(
     c0 = time.process_time()
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
     stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else tracked
+    if stream is None:
+        stream = _serial(estimator, prepare_ahead(estimator.frontend, items))
     try:
-        for it, res in stream if stream is not None else _serial(estimator, items):
+        for it, res in stream:
             stamp = it.stamp_ns
             first = stamp if first is None else first
             last = stamp

@@ -59,7 +59,7 @@ def worker_main(
     import signal
 
     from adf_vio.io import open_dataset
-    from adf_vio.vio.frontend import FrontEnd
+    from adf_vio.vio.frontend import FrontEnd, prepare_ahead
     from adf_vio.vio.threads import limit_blas_threads
 
     # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
@@ -84,7 +84,7 @@ def worker_main(
     try:
         dataset = open_dataset(*args, **kwargs)
         frontend = FrontEnd(calibration, options.frontend)
-        source: Iterator[tuple[int, Item]] = enumerate(dataset.stream())
+        source: Iterator[tuple[int, Item]] = enumerate(prepare_ahead(frontend, dataset.stream()))
     except DataError as exc:
         batches.put((END, epoch, [], exc, (None, usage())))
         receive()

@@ -1,0 +1,103 @@
+"""Equalising ahead in one more thread gives the tracking thread's results, in order."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
+
+from adf_vio.errors import DataError
+from adf_vio.io import open_dataset
+from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.vio.estimator import Estimator
+from adf_vio.vio.frontend import FrontEnd, FrontEndOptions, PreparedFrame, prepare_ahead
+from adf_vio.vio.options import Options
+from adf_vio.vio.runner import RunResult, run_stream
+
+
+def _run(calibration: Any, items: list[Any], ahead: int) -> RunResult:
+    options = Options(frontend=FrontEndOptions(equalize_ahead=ahead))
+    est = Estimator(options, calibration)
+    seen: list[type] = []
+    process = est.frontend.process
+
+    def recorded(frame: StereoFrame) -> Any:
+        seen.append(type(frame))
+        return process(frame)
+
+    est.frontend.process = recorded  # type: ignore[method-assign]
+    res = run_stream(est, items, progress=False)
+    n_frames = sum(isinstance(it, StereoFrame) for it in items)
+    assert len(seen) == n_frames
+    if ahead:  # every good frame came prepared (the bad one as it was)
+        assert seen.count(PreparedFrame) >= n_frames - 1
+    else:
+        assert PreparedFrame not in seen
+    return res
+
+
+def _assert_same(a: RunResult, b: RunResult) -> None:
+    assert a.statuses == b.statuses
+    assert a.resets == b.resets
+    assert a.extra['skipped_frames'] == b.extra['skipped_frames']
+    assert np.array_equal(a.trajectory.stamps_ns, b.trajectory.stamps_ns)
+    assert np.array_equal(a.trajectory.positions, b.trajectory.positions)
+    assert np.array_equal(a.trajectory.orientations_wxyz, b.trajectory.orientations_wxyz)
+    assert np.array_equal(a.covariances, b.covariances)
+    assert np.array_equal(a.n_tracks, b.n_tracks)
+
+
+def test_equalising_ahead_equals_the_tracking_thread_on_a_bag(sim_bag: Path) -> None:
+    ds = open_dataset(sim_bag)
+    items = list(ds.stream())
+    ahead, inline = _run(ds.calibration, items, 2), _run(ds.calibration, items, 0)
+    assert len(ahead.trajectory) > 10
+    _assert_same(ahead, inline)
+
+
+def test_equalising_ahead_equals_it_through_a_reset_and_a_bad_frame(euroc_micro: Path) -> None:
+    ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
+    ahead, inline = _run(ds.calibration, items, 3), _run(ds.calibration, items, 0)
+    assert len(inline.resets) == 1
+    assert inline.extra['skipped_frames'] == 1
+    _assert_same(ahead, inline)
+
+
+def test_prepare_ahead_keeps_the_order_and_raises_the_source_error_in_its_turn(
+    sim_bag: Path,
+) -> None:
+    ds = open_dataset(sim_bag)
+    items = list(ds.stream())[:80]
+    frames = [i for i, it in enumerate(items) if isinstance(it, StereoFrame)]
+    bad = frames[1]
+    items[bad] = dataclasses.replace(items[bad], left=items[bad].left[:-4])
+    fe = FrontEnd(ds.calibration)
+
+    def failing() -> Iterator[Any]:
+        yield from items
+        raise DataError('bag.db3: truncated')
+
+    got: list[Any] = []
+    with pytest.raises(DataError, match='truncated'):
+        got.extend(prepare_ahead(fe, failing(), depth=3))
+    assert len(got) == len(items)  # every item before the error, then the error
+    for it, ref in zip(got, items, strict=True):
+        assert it.stamp_ns == ref.stamp_ns
+        if isinstance(ref, ImuSample):
+            assert it is ref
+    assert got[bad] is items[bad]  # rejected by prepare: passed as it was
+    with pytest.raises(DataError, match='shape'):
+        fe.process(got[bad])
+    good = got[frames[0]]
+    assert isinstance(good, PreparedFrame)
+    assert np.array_equal(good.left_eq, fe.prepare(items[frames[0]]).left_eq)
+    # a front end with other equalisation ignores the prepared images
+    plain = FrontEnd(ds.calibration, FrontEndOptions(equalize='none'))
+    a = plain.process(good)
+    b = FrontEnd(ds.calibration, FrontEndOptions(equalize='none')).process(items[frames[0]])
+    assert np.array_equal(a.left_px, b.left_px)
