@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from adf_vio.io import AslWriter, open_dataset
     from adf_vio.io.types import StereoFrame
     from adf_vio.sim import make_sequence
+    from adf_vio.vio.frontend import FrontEndOptions
     from adf_vio.vio.options import Options
     from adf_vio.vio.runner import groundtruth_of, run_dataset
 
@@ -47,7 +48,14 @@ def run(args: argparse.Namespace) -> int:
             writer.write_groundtruth(seq.groundtruth())
         t_sim = time.perf_counter() - t0
         ds = open_dataset(folder)
-        opts = Options(prediction=args.prediction, update=args.update)
+        # The render is noise-free: where the flight starts slowly, consecutive frames can be
+        # equal to the bit, which a real camera's noise never is; track them as images (zero
+        # flow), not as a frozen camera driver (the default, with its warning).
+        opts = Options(
+            prediction=args.prediction,
+            update=args.update,
+            frontend=FrontEndOptions(drop_frozen=False),
+        )
         result = run_dataset(ds, opts, progress=True)
         gt = groundtruth_of(ds)
         if gt is None or len(result.trajectory) < 3:
