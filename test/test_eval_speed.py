@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from adf_vio.eval.speed import MARK_END, MARK_START, replace_block, sources, table
+from adf_vio.eval.speed import MARK_END, MARK_START, median_runs, replace_block, sources, table
 
 ROW = {
     'sequence': 'MH_01_easy',
@@ -28,6 +28,26 @@ def test_table_has_one_row_per_run_with_stages_factors_memory_and_ate() -> None:
     )
     assert '| asl | ukf | second process |' in lines[3]
     assert lines[3].endswith('| n/a |')
+
+
+def test_repeated_rounds_give_each_configuration_its_median_run_and_range() -> None:
+    asl = {**ROW, 'kind': 'asl'}
+    factors = [(4.0, 3.1), (5.0, 3.5), (4.5, 2.9)]  # (bag, asl) per round
+    rounds = [
+        [
+            {**ROW, 'realtime_factor': b, 'peak_rss_mb': 100 + k},
+            {**asl, 'realtime_factor': a, 'peak_rss_mb': 200 + k},
+        ]
+        for k, (b, a) in enumerate(factors)
+    ]
+    bag_row, asl_row = median_runs(rounds)
+    assert bag_row['realtime_factor'] == 4.5
+    assert bag_row['peak_rss_mb'] == 102  # the median run's own figures, not a mix
+    assert bag_row['realtime_factor_range'] == (4.0, 5.0)
+    assert asl_row['realtime_factor'] == 3.1
+    assert asl_row['peak_rss_mb'] == 200
+    assert '| 4.50x (4.00-5.00) |' in table([bag_row])
+    assert 'realtime_factor_range' not in median_runs([[ROW]])[0]
 
 
 def test_readme_block_is_replaced_between_the_markers_or_appended() -> None:

@@ -8,10 +8,12 @@ fair figure on a shared machine), the peak RSS and the RMS ATE. Each runs in one
 (``serial``) and with ``--track-process`` (``process``: reading and front end in a second
 process; CPU and RSS are then the two processes' sums). The machine's
 load average is printed before and after: timings are only comparable within one run of this
-command. ::
+command. With ``--repeat N`` the whole sweep runs N times, one round after the other (a
+slow spell of the machine then falls on every configuration alike), and each row is the run
+with the median wall real-time factor, the range of the N beside it. ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
-        [--modes serial process] [--readme README.md]
+        [--modes serial process] [--repeat N] [--readme README.md]
 
 ``SEQ_DIR`` is a folder written by ``adf-vio simulate`` (``mav0/`` and ``<name>_bag/``) or an
 ASL folder; with ``--readme`` the table replaces the block between ``<!-- speed-table:start
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -80,14 +83,35 @@ def table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         st = r['stage_ms']
         ate = r.get('ate_rmse_m')
+        spread = r.get('realtime_factor_range')
+        wall = f'{r["realtime_factor"]:.2f}x'
+        if spread is not None:
+            wall += f' ({spread[0]:.2f}-{spread[1]:.2f})'
         lines.append(
             f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {MODES[r["mode"]][0]} '
             f'| {st.get("frontend", 0):.1f} '
             f'| {st.get("predict", 0):.1f} | {st.get("update", 0):.1f} '
-            f'| {r["realtime_factor"]:.2f}x | {r["realtime_factor_cpu"]:.2f}x '
+            f'| {wall} | {r["realtime_factor_cpu"]:.2f}x '
             f'| {r["peak_rss_mb"]:.0f} | {"n/a" if ate is None else f"{ate:.4f}"} |'
         )
     return head + '\n'.join(lines) + '\n'
+
+
+def median_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per configuration, the run with the median wall real-time factor of the rounds.
+
+    ``runs[k]`` are the configurations' summaries of round k, in the same order; with more
+    than one round each row also gets ``realtime_factor_range`` (min, max).
+    """
+    rows = []
+    for same in zip(*runs, strict=True):
+        factor = statistics.median_low(r['realtime_factor'] for r in same)
+        row = dict(next(r for r in same if r['realtime_factor'] == factor))
+        if len(same) > 1:
+            values = [r['realtime_factor'] for r in same]
+            row['realtime_factor_range'] = (min(values), max(values))
+        rows.append(row)
+    return rows
 
 
 def replace_block(text: str, block: str) -> str:
@@ -117,44 +141,60 @@ def main(argv: list[str] | None = None) -> int:
         '--modes', nargs='+', default=['serial', 'process'], choices=list(MODES),
         help='one process, and/or reading and tracking in a second one (--track-process)',
     )  # fmt: skip
+    parser.add_argument(
+        '--repeat', type=int, default=1, metavar='N',
+        help='run the whole sweep N times; each row is the median run (default 1)',
+    )  # fmt: skip
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
     args = parser.parse_args(argv)
     extra = ['--track-ahead', str(args.track_ahead)] if args.track_ahead else []
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
-    rows: list[dict[str, Any]] = []
+    if args.repeat < 1:
+        parser.error(f'--repeat must be at least 1, got {args.repeat}')
+    configs: list[tuple[Path, str, Path, str, str]] = []
     for seq in args.sequences:
         found = sources(seq, args.kinds)
         if not found:
             print(f'{seq}: no bag or ASL folder found; skipped', file=sys.stderr)
         for kind, src in found:
-            for pred, mode in [(p, m) for p in args.predictions for m in args.modes]:
-                summary = run_one(src, pred, extra + MODES[mode][1])
-                summary.update(
-                    {'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode}
-                )
-                rows.append(summary)
-                st = summary['stage_ms']
-                print(
-                    f'{seq.name} {kind} {pred} {mode}: front end {st.get("frontend", 0):.1f}, '
-                    f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
-                    f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
-                    f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
-                    f'{summary["peak_rss_mb"]:.0f} MB, ATE {summary.get("ate_rmse_m")}; '
-                    f'load {_load()}',
-                    flush=True,
-                )
+            configs += [(seq, kind, src, p, m) for p in args.predictions for m in args.modes]
+    rounds: list[list[dict[str, Any]]] = []
+    for k in range(args.repeat):
+        runs = []
+        for seq, kind, src, pred, mode in configs:
+            summary = run_one(src, pred, extra + MODES[mode][1])
+            summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
+            runs.append(summary)
+            st = summary['stage_ms']
+            label = f'round {k + 1}/{args.repeat} ' if args.repeat > 1 else ''
+            print(
+                f'{label}{seq.name} {kind} {pred} {mode}: front end {st.get("frontend", 0):.1f}, '
+                f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
+                f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
+                f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
+                f'{summary["peak_rss_mb"]:.0f} MB, ATE {summary.get("ate_rmse_m")}; '
+                f'load {_load()}',
+                flush=True,
+            )
+        rounds.append(runs)
+    rows = median_runs(rounds)
     load_after = _load()
     text = table(rows)
+    median = (
+        f'The median of {args.repeat} rounds (wall real-time factor, its range in brackets). '
+        if args.repeat > 1
+        else ''
+    )
     block = (
-        f'{text}\n{os.cpu_count()} CPUs, load average {load_before} before and {load_after} '
-        f'after (1, 5, 15 min; other jobs slow every figure down: compare within one table). '
-        f'For comparison: {PEER}.\n'
+        f'{text}\n{median}{os.cpu_count()} CPUs, load average {load_before} before and '
+        f'{load_after} after (1, 5, 15 min; other jobs slow every figure down: compare within '
+        f'one table). For comparison: {PEER}.\n'
     )
     print(block)
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=2) + '\n')
+        args.json.write_text(json.dumps(rounds if args.repeat > 1 else rows, indent=2) + '\n')
     if args.readme:
         args.readme.write_text(replace_block(args.readme.read_text(), block))
         print(f'table written into {args.readme}')
