@@ -285,13 +285,13 @@ class PreparedFrame(StereoFrame):
         left, right: The checked mono8 images (``right`` as given when stereo is off).
         left_eq, right_eq: The equalised images the front end tracks on (``right_eq`` None
             when stereo is off).
-        equalize: The equalisation that made them (method, clip limit): a front end with
-            other settings ignores them and equalises the images again.
+        equalize: What made them (equalisation, clip limit, stereo, image sizes): a front
+            end with other settings ignores them, and checks and equalises the images again.
     """
 
     left_eq: NDArray[np.uint8] | None = None
     right_eq: NDArray[np.uint8] | None = None
-    equalize: tuple[str, float] = ('none', 0.0)
+    equalize: tuple[Any, ...] = ()
 
 
 class FrontEnd:
@@ -322,7 +322,13 @@ class FrontEnd:
             o.stereo_lk_max_iterations,
             o.lk_epsilon,
         )
-        self._equalize_key = (o.equalize, float(o.clahe_clip_limit))
+        self._equalize_key = (
+            o.equalize,
+            float(o.clahe_clip_limit),
+            o.stereo,
+            self._size0,
+            self._size1,
+        )
         self._local = threading.local()  # one CLAHE object per thread (prepare may run ahead)
         self._next_id = 0
         self._warned: set[str] = set()
