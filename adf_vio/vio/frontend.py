@@ -881,18 +881,20 @@ class FrontEnd:
         return np.where(matched | todo, new_depth, depth), fails
 
 
-def prepare_ahead(
-    frontend: FrontEnd, items: Iterable[Any], depth: int | None = None
-) -> Iterator[Any]:
+def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:
     """``items`` with each stereo frame made a :class:`PreparedFrame` up to ``depth`` ahead.
 
     The frames are prepared (:meth:`FrontEnd.prepare`: checked and equalised) in one worker
     thread while the caller tracks the frames before them; IMU samples and anything else pass
     as they are, in order. A frame that ``prepare`` rejects passes unchanged (``process`` then
     raises its DataError in its turn), and an error of the source is raised after the items
-    read before it. ``depth`` 0 (default: ``equalize_ahead``) or no equalisation: ``items``
-    unchanged.
+    read before it. ``items`` pass unchanged, in the calling thread, with ``depth`` 0 (default:
+    ``equalize_ahead``), without equalisation, or for another kind of front end (e.g. the
+    simulator's projections, which take no images).
     """
+    if not isinstance(frontend, FrontEnd):
+        yield from items
+        return
     depth = frontend.options.equalize_ahead if depth is None else depth
     if depth <= 0 or frontend.options.equalize == 'none':
         yield from items
