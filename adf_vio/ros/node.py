@@ -1016,17 +1016,19 @@ def make_executor(kind: str) -> Any:
     raise ConfigError(msg)
 
 
-def spin(node: VioNode, kind: str) -> None:
-    """Run ``node``'s callbacks until the context shuts down (SIGINT).
+def spin(node: VioNode, kind: str, stop: threading.Event | None = None) -> None:
+    """Run ``node``'s callbacks until ``stop`` is set (SIGINT, SIGTERM) or the context ends.
 
     In short ``spin_once`` steps: ``EventsExecutor.spin()`` keeps the GIL while it waits and
     would starve the estimator's worker thread; ``spin_once`` releases it (measured). After
-    a subscription was re-created (``node.entities_changed``) the node is re-added.
+    a subscription was re-created (``node.entities_changed``) the node is re-added. The node
+    leaves the executor before this returns, also on an error: an ``EventsExecutor``
+    destroyed with the node's callbacks still in it aborts the process.
     """
     executor = make_executor(kind)
-    executor.add_node(node)
     try:
-        while node.context.ok():
+        executor.add_node(node)
+        while node.context.ok() and not (stop is not None and stop.is_set()):
             executor.spin_once(timeout_sec=0.1)
             if node.entities_changed:
                 node.entities_changed = False
@@ -1063,9 +1065,30 @@ def heap_trimmer() -> Any:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error."""
+    """Run the node until SIGINT; returns 0 on a clean shutdown, 1 on a configuration error.
+
+    SIGINT and SIGTERM only set a flag that the spin loop reads (rclpy's own handler is not
+    installed): rclpy's handler shut the context down under the starting node or the
+    spinning executor, and a Ctrl-C at the wrong moment then ended in an RCLError or in an
+    abort ("Destroying callback manager with callbacks remaining"). The node now stops in
+    order: leave the executor, stop the worker, destroy the node, shut rclpy down.
+    """
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     profile = ensure_dds_profile()
-    rclpy.init(args=list(argv) if argv is not None else sys.argv)
+    rclpy.init(
+        args=list(argv) if argv is not None else sys.argv,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     if profile:
         rclpy.logging.get_logger('vio_node').info(
             f'Fast DDS profile {profile} (16 MB SHM segment)'
@@ -1074,15 +1097,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = 0
     try:
         node = VioNode()
-        spin(node, str(node.p['executor']))
+        spin(node, str(node.p['executor']), stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except AdfVioError as exc:
         rclpy.logging.get_logger('vio_node').error(str(exc))
         code = 1
     except Exception:
-        # Ctrl-C while starting: rclpy's signal handler shut the context down under the node
-        # being built (RCLError 'context is not valid'); that is an interruption, not a crash.
+        # The context was shut down under the node being built (RCLError 'context is not
+        # valid'), by an external shutdown: an interruption, not a crash.
         if rclpy.ok():
             raise
         print('[INFO] [vio_node]: interrupted while starting', file=sys.stderr, flush=True)
