@@ -148,11 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f'--repeat must be at least 1, got {args.repeat}')
     extra = ['--track-ahead', str(args.track_ahead)] if args.track_ahead else []
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
-    if args.repeat < 1:
-        parser.error(f'--repeat must be at least 1, got {args.repeat}')
     configs: list[tuple[Path, str, Path, str, str]] = []
     for seq in args.sequences:
         found = sources(seq, args.kinds)

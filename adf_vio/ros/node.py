@@ -1050,13 +1050,9 @@ def heap_trimmer() -> Any:
     CPU), which the node paid in latency.
     """
     import ctypes
-    import ctypes.util
 
-    name = ctypes.util.find_library('c')
-    if name is None:
-        return None
-    try:
-        trim = ctypes.CDLL(name).malloc_trim
+    try:  # the process's own symbols: libc is among them (no ldconfig run to find it)
+        trim = ctypes.CDLL(None).malloc_trim
     except (OSError, AttributeError):  # not glibc
         return None
     trim.argtypes = [ctypes.c_size_t]

@@ -289,7 +289,7 @@ class PreparedFrame(StereoFrame):
             end with other settings ignores them, and checks and equalises the images again.
     """
 
-    left_eq: NDArray[np.uint8] | None = None
+    left_eq: NDArray[np.uint8]
     right_eq: NDArray[np.uint8] | None = None
     equalize: tuple[Any, ...] = ()
 
@@ -472,15 +472,10 @@ class FrontEnd:
         t0 = time.perf_counter()
         o = self.options
         stamp = int(frame.stamp_ns)
-        left_eq = right_eq = None
-        if isinstance(frame, PreparedFrame) and frame.equalize == self._equalize_key:
-            left_raw, left_eq = frame.left, frame.left_eq
-            right_raw, right_eq = (frame.right, frame.right_eq) if o.stereo else (None, None)
-        else:
-            left_raw = self._check_image(frame.left, 'left', self._size0, stamp)
-            right_raw = (
-                self._check_image(frame.right, 'right', self._size1, stamp) if o.stereo else None
-            )
+        if not (isinstance(frame, PreparedFrame) and frame.equalize == self._equalize_key):
+            frame = self.prepare(frame)
+        left_raw, pyr = frame.left, frame.left_eq
+        right_pyr = frame.right_eq  # None without stereo
         stats: dict[str, float] = dict.fromkeys(
             (
                 'n_features', 'n_tracked', 'n_new', 'n_stereo', 'n_lost_flow', 'n_lost_fb',
@@ -512,7 +507,6 @@ class FrontEnd:
             return _empty_features(stamp, stats)
         self._prev_raw = left_raw
 
-        pyr = left_eq if left_eq is not None else self._equalize(left_raw)
         ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
         norm = self._norm
         n_prev = int(ids.shape[0])
@@ -581,8 +575,7 @@ class FrontEnd:
         # 4. stereo matching
         t3 = time.perf_counter()
         stats['detect_ms'] = (t3 - t2) * 1e3
-        if right_raw is not None and ids.shape[0] > 0 and not low_texture:
-            right_pyr = right_eq if right_eq is not None else self._equalize(right_raw)
+        if right_pyr is not None and ids.shape[0] > 0 and not low_texture:
             depth, fails = self._stereo(
                 pyr,
                 right_pyr,
@@ -892,11 +885,11 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     ``equalize_ahead``), without equalisation, or for another kind of front end (e.g. the
     simulator's projections, which take no images).
     """
-    if not isinstance(frontend, FrontEnd):
+    if not isinstance(frontend, FrontEnd) or frontend.options.equalize == 'none':
         yield from items
         return
     depth = frontend.options.equalize_ahead if depth is None else depth
-    if depth <= 0 or frontend.options.equalize == 'none':
+    if depth <= 0:
         yield from items
         return
 
@@ -910,17 +903,18 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     pool = ThreadPoolExecutor(1, thread_name_prefix='adf_vio_equalize')
     buffer: deque[Any] = deque()
     n_ahead = 0
+    ended = False
     error: Exception | None = None
     try:
         while True:
-            while error is None and n_ahead < depth and len(buffer) < 64 * depth:
+            while not ended and n_ahead < depth and len(buffer) < 64 * depth:
                 try:
                     item = next(source)
                 except StopIteration:
-                    error = StopIteration()
+                    ended = True
                     break
                 except Exception as exc:  # the source failed: after the items before it
-                    error = exc
+                    ended, error = True, exc
                     break
                 if isinstance(item, StereoFrame):
                     buffer.append(pool.submit(prepare, item))
@@ -934,7 +928,7 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
                 n_ahead -= 1
                 item = item.result()
             yield item
-        if error is not None and not isinstance(error, StopIteration):
+        if error is not None:
             raise error
     finally:
         for item in buffer:
