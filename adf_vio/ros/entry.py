@@ -9,14 +9,19 @@ found).
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from types import FrameType
 
 
 def _interrupted(_signum: int, _frame: FrameType | None) -> None:
+    # Exit at once: an exception raised here surfaces wherever the import is, and inside a C
+    # extension's import (numpy's, a CI run) it came out as an ImportError with a traceback.
+    # Nothing needs cleaning up yet: rclpy is not initialised before main runs.
     print('interrupted while starting', file=sys.stderr, flush=True)
-    raise SystemExit(130)
+    sys.stdout.flush()
+    os._exit(130)
 
 
 def vio_node() -> int:
