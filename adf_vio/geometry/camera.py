@@ -135,6 +135,27 @@ class PinholeRadtan:
 
     # --- distortion on the normalized plane -------------------------------------------------
 
+    def _distort(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The distorted (x_d, y_d) of 1-D x, y, and r^2 (the shared part of the Jacobian)."""
+        k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + k2 * r2)
+        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return xd, yd, r2
+
+    def _distort_jacobian(
+        self, x: FloatArray, y: FloatArray, r2: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """d(x_d, y_d)/d(x, y) of 1-D x, y as its entries ``(j00, j01 = j10, j11)``."""
+        k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
+        radial = 1.0 + r2 * (k1 + k2 * r2)
+        dradial_dr2 = k1 + 2.0 * k2 * r2
+        j00 = radial + 2.0 * x * x * dradial_dr2 + 2.0 * p1 * y + 6.0 * p2 * x
+        j01 = 2.0 * x * y * dradial_dr2 + 2.0 * p1 * x + 2.0 * p2 * y
+        j11 = radial + 2.0 * y * y * dradial_dr2 + 6.0 * p1 * y + 2.0 * p2 * x
+        return j00, j01, j11
+
     def distort_normalized(self, normalized: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Apply the distortion on the normalized plane.
 
@@ -148,17 +169,13 @@ class PinholeRadtan:
         xy = _as_points(normalized, 2, 'normalized')
         x = xy[:, 0]
         y = xy[:, 1]
-        k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
-        r2 = x * x + y * y
-        radial = 1.0 + r2 * (k1 + k2 * r2)
-        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        dradial_dr2 = k1 + 2.0 * k2 * r2
+        xd, yd, r2 = self._distort(x, y)
+        j00, j01, j11 = self._distort_jacobian(x, y, r2)
         J = np.empty((xy.shape[0], 2, 2))
-        J[:, 0, 0] = radial + 2.0 * x * x * dradial_dr2 + 2.0 * p1 * y + 6.0 * p2 * x
-        J[:, 0, 1] = 2.0 * x * y * dradial_dr2 + 2.0 * p1 * x + 2.0 * p2 * y
-        J[:, 1, 0] = 2.0 * x * y * dradial_dr2 + 2.0 * p1 * x + 2.0 * p2 * y
-        J[:, 1, 1] = radial + 2.0 * y * y * dradial_dr2 + 6.0 * p1 * y + 2.0 * p2 * x
+        J[:, 0, 0] = j00
+        J[:, 0, 1] = j01
+        J[:, 1, 0] = j01
+        J[:, 1, 1] = j11
         return np.stack([xd, yd], axis=1), J
 
     def normalized_to_pixels(self, normalized: FloatArray) -> FloatArray:
@@ -170,8 +187,9 @@ class PinholeRadtan:
         Returns:
             Distorted pixels (u, v), shape (N, 2) [px].
         """
-        xyd, _ = self.distort_normalized(normalized)
-        return np.stack([self.fu * xyd[:, 0] + self.cu, self.fv * xyd[:, 1] + self.cv], axis=1)
+        xy = _as_points(normalized, 2, 'normalized')
+        xd, yd, _ = self._distort(xy[:, 0], xy[:, 1])
+        return np.stack([self.fu * xd + self.cu, self.fv * yd + self.cv], axis=1)
 
     # --- projection ----------------------------------------------------------------------------
 
@@ -184,7 +202,10 @@ class PinholeRadtan:
         Returns:
             Distorted pixels, shape (N, 2) [px] (inf/NaN where z == 0).
         """
-        return self.project_with_jacobian(points_C)[0]
+        pts = _as_points(points_C, 3, 'points_C')
+        with np.errstate(divide='ignore', invalid='ignore'):
+            inv_z = 1.0 / pts[:, 2]
+            return self.normalized_to_pixels(pts[:, :2] * inv_z[:, None])
 
     def project_with_jacobian(self, points_C: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Project camera-frame points to distorted pixels, with the analytic Jacobian.
@@ -268,22 +289,23 @@ class PinholeRadtan:
                 pix[finite].reshape(-1, 1, 2), self.K, self.distortion, None, None, None, crit
             )
             xy[finite] = np.asarray(start, dtype=np.float64).reshape(-1, 2)
-        res = np.full(pix.shape[0], np.inf)
-        for _ in range(iterations):
-            xyd, J = self.distort_normalized(xy)
-            r = xyd - target
-            res = np.abs(r).max(axis=1)
-            if not np.any(res > tol):
-                break
-            det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-            with np.errstate(divide='ignore', invalid='ignore'):
-                dx = (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
-                dy = (-J[:, 1, 0] * r[:, 0] + J[:, 0, 0] * r[:, 1]) / det
-            xy[:, 0] -= dx
-            xy[:, 1] -= dy
-        else:
-            xyd, _ = self.distort_normalized(xy)
-            res = np.abs(xyd - target).max(axis=1)
+        x, y = xy[:, 0].copy(), xy[:, 1].copy()
+        tx, ty = target[:, 0], target[:, 1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            for _ in range(iterations):
+                xd, yd, r2 = self._distort(x, y)
+                rx, ry = xd - tx, yd - ty
+                res = np.maximum(np.abs(rx), np.abs(ry))
+                if not np.any(res > tol):
+                    break
+                j00, j01, j11 = self._distort_jacobian(x, y, r2)
+                det = j00 * j11 - j01 * j01
+                x -= (j11 * rx - j01 * ry) / det
+                y -= (-j01 * rx + j00 * ry) / det
+            else:
+                xd, yd, _ = self._distort(x, y)
+                res = np.maximum(np.abs(xd - tx), np.abs(yd - ty))
+        xy = np.stack([x, y], axis=1)
         bad = ~(res <= max(tol, 1e-9))
         xy[bad] = np.nan
         return xy

@@ -731,7 +731,8 @@ class FrontEnd:
         r = max(1, round(o.min_distance_px / scale))
         for x, y in (px + 0.5) / scale - 0.5:
             cv2.circle(mask, (round(float(x)), round(float(y))), r, 0, -1)
-        corners: Any = cv2.goodFeaturesToTrack(
+        # the quality of each corner is its cornerMinEigenVal score (the floor's measure)
+        corners, quality = cv2.goodFeaturesToTrackWithQuality(
             small,
             maxCorners=4 * n_want,
             qualityLevel=o.quality_level,
@@ -739,13 +740,11 @@ class FrontEnd:
             mask=mask,
             blockSize=o.block_size,
         )
-        if corners is None:
+        if corners is None or len(corners) == 0:
             return np.zeros((0, 2), dtype=np.float32)
         cand: NDArray[np.float32] = np.asarray(corners, dtype=np.float32).reshape(-1, 2)
         if o.min_corner_eigenvalue > 0:
-            eig = cv2.cornerMinEigenVal(small, o.block_size)
-            ij = np.round(cand).astype(np.int64)
-            cand = cand[eig[ij[:, 1], ij[:, 0]] >= o.min_corner_eigenvalue]
+            cand = cand[np.asarray(quality).reshape(-1) >= o.min_corner_eigenvalue]
         cand = ((cand + 0.5) * scale - 0.5).astype(np.float32)
         if cand.shape[0] <= n_want:
             return cand
