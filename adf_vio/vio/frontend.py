@@ -485,9 +485,9 @@ class FrontEnd:
             ),
             0.0,
         )  # fmt: skip
-        small = left_raw[::4, ::4]
-        stats['image_mean'] = float(small.mean())
-        stats['image_std'] = float(small.std())
+        mean, std = cv2.meanStdDev(np.ascontiguousarray(left_raw[::4, ::4]))
+        stats['image_mean'] = float(mean[0, 0])
+        stats['image_std'] = float(std[0, 0])
         low_texture = stats['image_std'] < o.low_texture_std
         stats['low_texture'] = float(low_texture)
 
@@ -729,8 +729,9 @@ class FrontEnd:
         b = max(1, int(np.ceil(o.border_px / scale)))
         mask[b : h - b, b : w - b] = 255
         r = max(1, round(o.min_distance_px / scale))
-        for x, y in (px + 0.5) / scale - 0.5:
-            cv2.circle(mask, (round(float(x)), round(float(y))), r, 0, -1)
+        # np.rint rounds half to even, as round() did: the same centres
+        for c in np.rint((px + 0.5) / scale - 0.5).astype(np.int64).tolist():
+            cv2.circle(mask, c, r, 0, -1)
         # the quality of each corner is its cornerMinEigenVal score (the floor's measure)
         corners, quality = cv2.goodFeaturesToTrackWithQuality(
             small,
