@@ -10,6 +10,7 @@ import pytest
 from adf_vio.errors import ConfigError
 from adf_vio.vio.options import (
     Options,
+    format_changed_options,
     format_options,
     load_options,
     options_from_flat,
@@ -75,3 +76,17 @@ def test_flat_dotted_keys_round_trip_and_reject_unknown_keys() -> None:
     with pytest.raises(ConfigError, match=r"unknown key 'visual\.nope'"):
         options_from_flat({'visual.nope': 1})
     assert 'trail.size: 20' in format_options(base)
+
+
+def test_the_run_log_lists_only_the_options_that_differ_from_the_defaults() -> None:
+    n = len(options_to_flat(Options()))
+    assert format_changed_options(Options()) == (
+        f'configuration: the built-in defaults ({n} options; -v lists them)'
+    )
+    changed = options_from_flat({'visual.pixel_sigma': 2.5, 'prediction': 'ekf'}, Options())
+    lines = format_changed_options(changed).splitlines()
+    assert lines[0] == f'configuration: 2 of {n} options differ from the defaults (-v lists all):'
+    assert sorted(lines[1:]) == [
+        '  prediction: ekf (default ukf)',
+        '  visual.pixel_sigma: 2.5 (default 1.5)',
+    ]

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import logging
 import shutil
-from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 from typing import TextIO
@@ -22,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adf_vio.errors import DataError
+from adf_vio.io.ahead import map_ahead
 from adf_vio.io.calibration import load_calibration_dir, save_sensor_yamls
 from adf_vio.io.dataset import (
     DEFAULT_PAIR_TOLERANCE_NS,
@@ -301,26 +300,22 @@ class AslDataset(Dataset):
         i, n = 0, len(stamps)
         # the PNGs of the next frames are decoded in a thread (cv2.imread releases the GIL)
         # while the caller works; the defects are still counted here, in order
-        pool = ThreadPoolExecutor(1, thread_name_prefix='adf_vio_png')
-        ahead: deque[Future[tuple[NDArray[np.uint8] | str, ...]]] = deque()
-        frames = iter(self._frames)
+        decoded = map_ahead(
+            lambda f: self._decode_pair(f[1], f[2]),
+            self._frames,
+            PREFETCH_FRAMES,
+            name='adf_vio_png',
+        )
         try:
-            for stamp, left, right in self._frames:
-                while len(ahead) < PREFETCH_FRAMES:
-                    nxt = next(frames, None)
-                    if nxt is None:
-                        break
-                    ahead.append(pool.submit(self._decode_pair, nxt[1], nxt[2]))
+            for (stamp, left, right), pair in zip(self._frames, decoded, strict=True):
                 while i < n and stamps[i] <= stamp:
                     yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
                     i += 1
-                frame = self._frame(stamp, left, right, ahead.popleft().result())
+                frame = self._frame(stamp, left, right, pair)
                 if frame is not None:
                     yield frame
         finally:
-            for fut in ahead:
-                fut.cancel()
-            pool.shutdown(wait=True)
+            decoded.close()
         while i < n:
             yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
             i += 1

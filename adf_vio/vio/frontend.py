@@ -36,9 +36,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +46,7 @@ from numpy.typing import NDArray
 
 from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
+from adf_vio.io.ahead import map_ahead
 from adf_vio.io.types import Calibration, StereoFrame
 
 logger = logging.getLogger(__name__)
@@ -899,42 +898,14 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
         except DataError:
             return frame
 
-    source = iter(items)
-    pool = ThreadPoolExecutor(1, thread_name_prefix='adf_vio_equalize')
-    buffer: deque[Any] = deque()
-    n_ahead = 0
-    ended = False
-    error: Exception | None = None
-    try:
-        while True:
-            while not ended and n_ahead < depth and len(buffer) < 64 * depth:
-                try:
-                    item = next(source)
-                except StopIteration:
-                    ended = True
-                    break
-                except Exception as exc:  # the source failed: after the items before it
-                    ended, error = True, exc
-                    break
-                if isinstance(item, StereoFrame):
-                    buffer.append(pool.submit(prepare, item))
-                    n_ahead += 1
-                else:
-                    buffer.append(item)
-            if not buffer:
-                break
-            item = buffer.popleft()
-            if isinstance(item, Future):
-                n_ahead -= 1
-                item = item.result()
-            yield item
-        if error is not None:
-            raise error
-    finally:
-        for item in buffer:
-            if isinstance(item, Future):
-                item.cancel()
-        pool.shutdown(wait=True)
+    yield from map_ahead(
+        prepare,
+        items,
+        depth,
+        when=lambda item: isinstance(item, StereoFrame),
+        max_buffer=64 * depth,
+        name='adf_vio_equalize',
+    )
 
 
 def draw_tracks(

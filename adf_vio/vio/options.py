@@ -409,3 +409,17 @@ def options_from_flat(flat: dict[str, Scalar], base: Options | None = None) -> O
 def format_options(opts: Options) -> str:
     """The effective configuration, one ``key: value`` per line."""
     return '\n'.join(f'{k}: {v}' for k, v in options_to_flat(opts).items())
+
+
+def format_changed_options(opts: Options) -> str:
+    """The options that differ from the built-in defaults, one ``key: value`` per line.
+
+    Each line gives the default in brackets; a header line says how many there are.
+    """
+    flat = options_to_flat(opts)
+    default = options_to_flat(Options())
+    changed = [f'  {k}: {v} (default {default[k]})' for k, v in flat.items() if v != default[k]]
+    if not changed:
+        return f'configuration: the built-in defaults ({len(flat)} options; -v lists them)'
+    head = f'configuration: {len(changed)} of {len(flat)} options differ from the defaults'
+    return '\n'.join([head + ' (-v lists all):', *changed])

@@ -25,7 +25,7 @@ from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
 from adf_vio.vio.frontend import prepare_ahead
-from adf_vio.vio.options import Options, format_options
+from adf_vio.vio.options import Options, format_changed_options
 from adf_vio.vio.pipeline import tracked_stream
 from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
 
@@ -268,7 +268,8 @@ def run_dataset(
     Args:
         dataset: Has ``calibration`` and ``stream()``; ``counts.total`` for the progress bar
             if present.
-        options: Estimator options (the effective configuration is logged at INFO).
+        options: Estimator options (those that differ from the defaults are logged at INFO,
+            all of them at DEBUG).
         progress: Show a progress bar.
         estimator: Use this estimator instead of a new one.
         track_ahead: As :func:`run_stream` (0: no worker thread).
@@ -280,7 +281,7 @@ def run_dataset(
         The :class:`RunResult`.
     """
     calib: Calibration = dataset.calibration
-    log.info('effective configuration:\n%s', format_options(options))
+    log.info('%s', format_changed_options(options))  # all of them at DEBUG (Estimator)
     est = Estimator(options, calib) if estimator is None else estimator
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
