@@ -8,7 +8,7 @@ the GIL), and yields the results in the stream's order.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
@@ -23,7 +23,7 @@ def map_ahead(
     when: Callable[[Any], bool] | None = None,
     max_buffer: int | None = None,
     name: str = 'adf_vio_ahead',
-) -> Iterator[Any]:
+) -> Generator[Any, None, None]:
     """``fn(item)`` of each item (``when(item)``; others pass as they are), in order.
 
     Up to ``depth`` items are mapped ahead in one worker thread. An error of ``fn`` is raised
