@@ -11,7 +11,7 @@ from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
 from adf_vio.errors import DataError
 from adf_vio.io import open_dataset
 from adf_vio.io.bag import BagWriter
-from adf_vio.io.types import StereoFrame
+from adf_vio.io.types import StereoFrame, Trajectory
 from adf_vio.vio.options import Options
 from adf_vio.vio.process_pipeline import WORKER_NAME, can_track_in_process
 from adf_vio.vio.runner import RunResult, run_dataset
@@ -104,3 +104,35 @@ def test_a_worker_that_dies_is_reported_not_waited_for(sim_bag: Path) -> None:
     with pytest.raises(DataError, match=r'the tracking process ended \(exit code -9\)'):
         run_and_kill_the_worker()
     assert not workers()
+
+
+def test_the_worker_opens_without_ground_truth_and_the_report_keeps_its_defects(
+    sim_bag: Path, tmp_path: Path
+) -> None:
+    # A bag whose ground truth repeats its poses: open counts 'out_of_order_stamp' defects on
+    # the ground-truth topic; the tracking process opens the bag without reading them.
+    src = open_dataset(sim_bag)
+    items = list(src.stream())
+    stamps = np.array([it.stamp_ns for it in items if isinstance(it, StereoFrame)][:5])
+    gt = Trajectory(stamps, np.zeros((5, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (5, 1)))
+    bag = tmp_path / 'gt_bag'
+    with BagWriter(bag, calibration=src.calibration) as w:
+        for it in items:
+            if isinstance(it, StereoFrame):
+                w.write_stereo(it)
+            else:
+                w.write_imu(it)
+        w.write_groundtruth(gt)
+        w.write_groundtruth(gt)
+    ds = open_dataset(bag)
+    assert ds.groundtruth is not None
+    assert len(ds.groundtruth) == 5
+    assert ds.defects.counts == {'out_of_order_stamp': 5}
+    bare = open_dataset(bag, groundtruth=False)
+    assert bare.groundtruth is None
+    assert not bare.defects
+    serial = run_dataset(ds, Options(), progress=False)
+    other = open_dataset(bag)
+    process = run_dataset(other, Options(), progress=False, track_process=True)
+    _assert_same(process, serial)
+    assert other.defects.counts == ds.defects.counts == {'out_of_order_stamp': 5}

@@ -204,6 +204,7 @@ class AslDataset(Dataset):
         *,
         calibration: Calibration | str | Path | None = None,
         pair_tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS,
+        groundtruth: bool = True,
     ) -> None:
         """Index ``mav0``: parse the CSVs, check the image files, pair the frames.
 
@@ -211,6 +212,7 @@ class AslDataset(Dataset):
             mav0: The ``mav0`` folder.
             calibration: Overrides the sensor.yaml files when given.
             pair_tolerance_ns: Largest left/right stamp difference of a pair [ns].
+            groundtruth: Read ``state_groundtruth_estimate0`` (False: none).
 
         Raises:
             DataError: A required CSV or sensor.yaml is missing or invalid, or no stereo pair
@@ -239,7 +241,9 @@ class AslDataset(Dataset):
             raise DataError(msg)
         gt_csv = mav0 / 'state_groundtruth_estimate0' / 'data.csv'
         self._groundtruth = (
-            read_euroc_state_csv(gt_csv, self.defects) if gt_csv.is_file() else None
+            read_euroc_state_csv(gt_csv, self.defects)
+            if groundtruth and gt_csv.is_file()
+            else None
         )
         self._opened()
 

@@ -185,11 +185,11 @@ class BagDataset(Dataset):
         imu_topic: str = DEFAULT_IMU_TOPIC,
         left_topic: str = DEFAULT_LEFT_TOPIC,
         right_topic: str = DEFAULT_RIGHT_TOPIC,
-        groundtruth_topic: str = DEFAULT_GROUNDTRUTH_TOPIC,
+        groundtruth_topic: str | None = DEFAULT_GROUNDTRUTH_TOPIC,
         calibration: Calibration | str | Path | None = None,
         pair_tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS,
     ) -> None:
-        """Open the bag, check its topics and read the ground truth (if any).
+        """Open the bag, check its topics and read the ground truth (if any; None: none).
 
         Raises:
             DataError: The bag cannot be opened, or lacks a topic or has it with another type

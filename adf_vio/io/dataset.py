@@ -166,6 +166,17 @@ class Dataset(ABC):
         """Subclasses call this at the end of ``__init__``: defects so far belong to open."""
         self._open_defects = copy.deepcopy(self.defects)
 
+    @property
+    def open_defects(self) -> DefectReport | None:
+        """A copy of the defects counted while opening (None if the reader never said)."""
+        return None if self._open_defects is None else copy.deepcopy(self._open_defects)
+
+    def use_open_defects(self, report: DefectReport) -> None:
+        """Take ``report`` as the open-time defects (a second process's copy of a dataset
+        opened elsewhere, e.g. without its ground truth: the report stays the first one's)."""
+        self._open_defects = copy.deepcopy(report)
+        self.defects = copy.deepcopy(report)
+
     def stream(self) -> Iterator[Item]:
         """Yield IMU samples and stereo frames in stamp order (IMU first at equal stamps).
 

@@ -37,6 +37,7 @@ def open_dataset(
     groundtruth_topic: str = DEFAULT_GROUNDTRUTH_TOPIC,
     calibration: Calibration | str | Path | None = None,
     pair_tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS,
+    groundtruth: bool = True,
 ) -> Dataset:
     """Open an ASL folder, a ROS 2 bag folder (sqlite3 or mcap) or a ROS 1 ``.bag``.
 
@@ -52,6 +53,8 @@ def open_dataset(
             or sensor.yaml folders in the bag folder and next to it, else uses the packaged
             EuRoC calibration (with a warning).
         pair_tolerance_ns: Largest left/right stamp difference of a stereo pair [ns].
+        groundtruth: Read the ground truth (False: ``groundtruth`` is None; the tracking
+            process of ``adf-vio run --track-process`` needs none).
 
     Returns:
         The opened :class:`Dataset` (its index read and checked, no image decoded yet).
@@ -68,7 +71,7 @@ def open_dataset(
         'calibration': calibration,
         'pair_tolerance_ns': pair_tolerance_ns,
     }
-    dataset = _open(Path(path), **kwargs)
+    dataset = _open(Path(path), groundtruth=groundtruth, **kwargs)
     dataset.open_args = ((str(path),), kwargs)  # what a second process opens it with
     return dataset
 
@@ -82,6 +85,7 @@ def _open(
     groundtruth_topic: str,
     calibration: Calibration | str | Path | None,
     pair_tolerance_ns: int,
+    groundtruth: bool,
 ) -> Dataset:
     if not p.exists():
         msg = f'{p}: no such file or folder'
@@ -97,7 +101,7 @@ def _open(
             return BagDataset(
                 p,
                 **topics,
-                groundtruth_topic=groundtruth_topic,
+                groundtruth_topic=groundtruth_topic if groundtruth else None,
                 calibration=calibration,
                 pair_tolerance_ns=pair_tolerance_ns,
             )
@@ -112,12 +116,17 @@ def _open(
         raise DataError(msg)
     mav0 = find_mav0(p)
     if mav0 is not None:
-        return AslDataset(mav0, calibration=calibration, pair_tolerance_ns=pair_tolerance_ns)
+        return AslDataset(
+            mav0,
+            calibration=calibration,
+            pair_tolerance_ns=pair_tolerance_ns,
+            groundtruth=groundtruth,
+        )
     if (p / 'metadata.yaml').is_file():
         return BagDataset(
             p,
             **topics,
-            groundtruth_topic=groundtruth_topic,
+            groundtruth_topic=groundtruth_topic if groundtruth else None,
             calibration=calibration,
             pair_tolerance_ns=pair_tolerance_ns,
         )

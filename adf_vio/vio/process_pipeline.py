@@ -71,6 +71,7 @@ def process_stream(
         target=worker_main,
         kwargs={
             'open_args': dataset.open_args,
+            'open_defects': dataset.open_defects,
             'options': estimator.options,
             'calibration': estimator.calibration,
             'batches': batches,

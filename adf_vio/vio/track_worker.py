@@ -47,6 +47,7 @@ def usage() -> tuple[float, float]:
 def worker_main(
     *,
     open_args: tuple[tuple[Any, ...], dict[str, Any]],
+    open_defects: Any = None,
     options: Any,
     calibration: Any,
     batches: Any,
@@ -82,7 +83,11 @@ def worker_main(
     args, kwargs = open_args
     epoch = 0
     try:
-        dataset = open_dataset(*args, **kwargs)
+        # no ground truth (0.3 s of a 60 s bag's start); the parent's open-time defects
+        # (ground truth included) are the report's start, as they are in the parent
+        dataset = open_dataset(*args, **kwargs, groundtruth=False)
+        if open_defects is not None:
+            dataset.use_open_defects(open_defects)
         frontend = FrontEnd(calibration, options.frontend)
         source: Iterator[tuple[int, Item]] = enumerate(prepare_ahead(frontend, dataset.stream()))
     except DataError as exc:
