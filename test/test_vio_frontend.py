@@ -15,7 +15,7 @@ from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
 from adf_vio.io.calibration import load_calibration_dir
 from adf_vio.io.types import Calibration, CameraCalibration, ImuCalibration, StereoFrame
-from adf_vio.vio.frontend import FrameFeatures, FrontEnd, FrontEndOptions, draw_tracks
+from adf_vio.vio.frontend import FrameFeatures, FrontEnd, FrontEndOptions, _corners, draw_tracks
 
 F = 450.0
 W, H = 752, 480
@@ -485,3 +485,23 @@ def test_equalisation_options_track_a_dark_image(equalize: str) -> None:
     assert len(a) > 100
     assert b.stats['n_tracked'] >= 0.8 * len(a)
     assert b.stats['n_stereo'] >= 0.5 * len(b)
+
+
+def test_corner_scores_equal_a_second_min_eigenvalue_pass_on_an_opencv_without_them() -> None:
+    img = cv2.pyrDown(_texture(11)[:H, :W])
+    mask = np.full(img.shape, 255, dtype=np.uint8)
+    cv2.circle(mask, (100, 100), 40, 0, -1)
+    kw = {
+        'max_corners': 400,
+        'quality_level': 0.001,
+        'min_distance': 10.0,
+        'mask': mask,
+        'block_size': 3,
+    }
+    fast, q_fast = _corners(img, **kw, with_quality=True)
+    slow, q_slow = _corners(img, **kw, with_quality=False)
+    assert fast.shape[0] > 100
+    np.testing.assert_array_equal(fast, slow)
+    np.testing.assert_array_equal(q_fast, q_slow)
+    # the mask is honoured: no corner inside the cleared disk
+    assert np.all(np.hypot(fast[:, 0] - 100, fast[:, 1] - 100) > 39)

@@ -731,20 +731,19 @@ class FrontEnd:
         # np.rint rounds half to even, as round() did: the same centres
         for c in np.rint((px + 0.5) / scale - 0.5).astype(np.int64).tolist():
             cv2.circle(mask, c, r, 0, -1)
-        # the quality of each corner is its cornerMinEigenVal score (the floor's measure)
-        corners, quality = cv2.goodFeaturesToTrackWithQuality(
+        cand: NDArray[np.float32]
+        cand, quality = _corners(
             small,
-            maxCorners=4 * n_want,
-            qualityLevel=o.quality_level,
-            minDistance=o.min_distance_px / scale,
+            max_corners=4 * n_want,
+            quality_level=o.quality_level,
+            min_distance=o.min_distance_px / scale,
             mask=mask,
-            blockSize=o.block_size,
+            block_size=o.block_size,
         )
-        if corners is None or len(corners) == 0:
-            return np.zeros((0, 2), dtype=np.float32)
-        cand: NDArray[np.float32] = np.asarray(corners, dtype=np.float32).reshape(-1, 2)
         if o.min_corner_eigenvalue > 0:
-            cand = cand[np.asarray(quality).reshape(-1) >= o.min_corner_eigenvalue]
+            cand = cand[quality >= o.min_corner_eigenvalue]
+        if cand.shape[0] == 0:
+            return cand
         cand = ((cand + 0.5) * scale - 0.5).astype(np.float32)
         if cand.shape[0] <= n_want:
             return cand
@@ -871,6 +870,54 @@ class FrontEnd:
         fails = np.where(matched, 0, fails + 1)
         # a track that failed forgets its depth: next time it searches all the hypotheses
         return np.where(matched | todo, new_depth, depth), fails
+
+
+def _corners(
+    img: NDArray[np.uint8],
+    *,
+    max_corners: int,
+    quality_level: float,
+    min_distance: float,
+    mask: NDArray[np.uint8],
+    block_size: int,
+    with_quality: bool | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Shi-Tomasi corners (N, 2) and their ``cv2.cornerMinEigenVal`` scores (N,).
+
+    ``cv2.goodFeaturesToTrackWithQuality`` returns the scores it ranked by; an OpenCV without
+    it (``with_quality`` False) scores the corners with a second ``cornerMinEigenVal`` over
+    the image: the same numbers (test_vio_frontend.py), at 0.2 ms more per detection.
+    """
+    if with_quality is None:
+        with_quality = hasattr(cv2, 'goodFeaturesToTrackWithQuality')
+    found: Any
+    quality: Any = None
+    if with_quality:
+        found, quality = cv2.goodFeaturesToTrackWithQuality(
+            img,
+            maxCorners=max_corners,
+            qualityLevel=quality_level,
+            minDistance=min_distance,
+            mask=mask,
+            blockSize=block_size,
+        )
+    else:
+        found = cv2.goodFeaturesToTrack(
+            img,
+            maxCorners=max_corners,
+            qualityLevel=quality_level,
+            minDistance=min_distance,
+            mask=mask,
+            blockSize=block_size,
+        )
+    if found is None or len(found) == 0:
+        return np.zeros((0, 2), dtype=np.float32), np.zeros(0, dtype=np.float32)
+    corners = np.asarray(found, dtype=np.float32).reshape(-1, 2)
+    if with_quality:
+        return corners, np.asarray(quality, dtype=np.float32).reshape(-1)
+    eig = cv2.cornerMinEigenVal(img, block_size)
+    ij = np.round(corners).astype(np.int64)
+    return corners, np.asarray(eig[ij[:, 1], ij[:, 0]], dtype=np.float32)
 
 
 def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:
