@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,6 +31,20 @@ def _assert_same(a: RunResult, b: RunResult) -> None:
     assert np.array_equal(a.n_tracks, b.n_tracks)
 
 
+def _write_bag(
+    bag: Path, calibration: Any, items: list[Any], groundtruth: tuple[Trajectory, ...] = ()
+) -> Path:
+    with BagWriter(bag, calibration=calibration) as w:
+        for it in items:
+            if isinstance(it, StereoFrame):
+                w.write_stereo(it)
+            else:
+                w.write_imu(it)
+        for gt in groundtruth:
+            w.write_groundtruth(gt)
+    return bag
+
+
 def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path) -> None:
     ds = open_dataset(sim_bag)
     assert can_track_in_process(ds)
@@ -49,13 +64,7 @@ def test_the_process_run_equals_the_serial_run_through_a_reset_and_a_bad_frame(
 ) -> None:
     # The thread test's stream (a frame 8 rows short, a 0.6 s IMU gap), written to a bag.
     ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
-    bag = tmp_path / 'gap_bag'
-    with BagWriter(bag, calibration=ds.calibration) as w:
-        for it in items:
-            if isinstance(it, StereoFrame):
-                w.write_stereo(it)
-            else:
-                w.write_imu(it)
+    bag = _write_bag(tmp_path / 'gap_bag', ds.calibration, items)
     serial = run_dataset(open_dataset(bag), Options(), progress=False)
     process = run_dataset(open_dataset(bag), Options(), progress=False, track_process=True)
     assert len(serial.resets) == 1
@@ -115,15 +124,7 @@ def test_the_worker_opens_without_ground_truth_and_the_report_keeps_its_defects(
     items = list(src.stream())
     stamps = np.array([it.stamp_ns for it in items if isinstance(it, StereoFrame)][:5])
     gt = Trajectory(stamps, np.zeros((5, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (5, 1)))
-    bag = tmp_path / 'gt_bag'
-    with BagWriter(bag, calibration=src.calibration) as w:
-        for it in items:
-            if isinstance(it, StereoFrame):
-                w.write_stereo(it)
-            else:
-                w.write_imu(it)
-        w.write_groundtruth(gt)
-        w.write_groundtruth(gt)
+    bag = _write_bag(tmp_path / 'gt_bag', src.calibration, items, (gt, gt))
     ds = open_dataset(bag)
     assert ds.groundtruth is not None
     assert len(ds.groundtruth) == 5

@@ -890,26 +890,16 @@ def _corners(
     """
     if with_quality is None:
         with_quality = hasattr(cv2, 'goodFeaturesToTrackWithQuality')
-    found: Any
-    quality: Any = None
-    if with_quality:
-        found, quality = cv2.goodFeaturesToTrackWithQuality(
-            img,
-            maxCorners=max_corners,
-            qualityLevel=quality_level,
-            minDistance=min_distance,
-            mask=mask,
-            blockSize=block_size,
-        )
-    else:
-        found = cv2.goodFeaturesToTrack(
-            img,
-            maxCorners=max_corners,
-            qualityLevel=quality_level,
-            minDistance=min_distance,
-            mask=mask,
-            blockSize=block_size,
-        )
+    detect: Any = cv2.goodFeaturesToTrackWithQuality if with_quality else cv2.goodFeaturesToTrack
+    out = detect(
+        img,
+        maxCorners=max_corners,
+        qualityLevel=quality_level,
+        minDistance=min_distance,
+        mask=mask,
+        blockSize=block_size,
+    )
+    found, quality = out if with_quality else (out, None)
     if found is None or len(found) == 0:
         return np.zeros((0, 2), dtype=np.float32), np.zeros(0, dtype=np.float32)
     corners = np.asarray(found, dtype=np.float32).reshape(-1, 2)
