@@ -1,10 +1,23 @@
-"""The speed benchmark's table, README block and source discovery (no timed runs here)."""
+"""The speed benchmark: its table, README block, sources and baseline (no timing asserted)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-from adf_vio.eval.speed import MARK_END, MARK_START, median_runs, replace_block, sources, table
+import pytest
+
+from adf_vio.eval.speed import (
+    MARK_END,
+    MARK_START,
+    main,
+    median_runs,
+    replace_block,
+    sources,
+    table,
+)
+
+REPO = Path(__file__).resolve().parents[1]
 
 ROW = {
     'sequence': 'MH_01_easy',
@@ -65,3 +78,43 @@ def test_sources_finds_the_bag_and_the_asl_folder_of_a_simulated_sequence(
     (tmp_path / 'X_bag').mkdir()
     assert sources(tmp_path, ['bag', 'asl']) == [('bag', tmp_path / 'X_bag'), ('asl', tmp_path)]
     assert sources(tmp_path / 'none', ['bag', 'asl']) == []
+
+
+def test_a_baseline_adds_its_wall_factor_and_the_ratio_to_each_row() -> None:
+    text = table([{**ROW, 'baseline_realtime_factor': 4.0}, ROW])
+    lines = text.strip().splitlines()
+    assert '| real-time factor wall | baseline wall | ratio | real-time factor CPU |' in lines[0]
+    assert lines[1].count('|') == lines[2].count('|') == lines[3].count('|')
+    assert '| 5.12x | 4.00x | 1.28 | 4.20x |' in lines[2]
+    assert '| 5.12x | n/a | n/a | 4.20x |' in lines[3]
+    assert 'baseline' not in table([ROW])
+
+
+def test_baseline_must_be_a_source_checkout(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([str(tmp_path), '--baseline', str(tmp_path)])
+    assert exc.value.code == 2
+    assert 'not a source checkout (no adf_vio/cli.py)' in capsys.readouterr().err
+
+
+def test_the_sweep_runs_each_configuration_against_the_baseline_checkout(
+    sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    # this checkout as its own baseline: one bag configuration, run by both
+    out = tmp_path / 'runs.json'
+    args = [str(sim_bag.parent), '--kinds', 'bag', '--predictions', 'ukf', '--modes', 'serial']
+    assert main([*args, '--baseline', str(REPO), '--json', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert '| baseline wall | ratio |' in printed
+    data = json.loads(out.read_text())
+    assert len(data['runs']) == 1
+    assert len(data['baseline_rounds'][0]) == 1
+    assert data['runs'][0]['poses'] == data['baseline_rounds'][0][0]['poses'] > 0
+    # a baseline whose run fails: one line naming it, exit 1
+    fake = tmp_path / 'fake'
+    (fake / 'adf_vio').mkdir(parents=True)
+    (fake / 'adf_vio' / '__init__.py').write_text('')
+    (fake / 'adf_vio' / 'cli.py').write_text('raise SystemExit(3)\n')
+    assert main([*args, '--baseline', str(fake)]) == 1
+    err = capsys.readouterr().err
+    assert f'adf-vio run failed (exit 3) in {fake}' in err

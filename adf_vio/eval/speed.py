@@ -10,10 +10,14 @@ process; CPU and RSS are then the two processes' sums). The machine's
 load average is printed before and after: timings are only comparable within one run of this
 command. With ``--repeat N`` the whole sweep runs N times, one round after the other (a
 slow spell of the machine then falls on every configuration alike), and each row is the run
-with the median wall real-time factor, the range of the N beside it. ::
+with the median wall real-time factor, the range of the N beside it. With ``--baseline
+CHECKOUT`` (a source checkout of another version, e.g. ``git worktree add ../base REV``)
+each run is followed by the same run of that version, and each row gets the baseline's
+median wall real-time factor and the ratio (a slow spell of the machine then falls on both
+versions alike, which two tables made an hour apart do not give). ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
-        [--modes serial process] [--repeat N] [--readme README.md]
+        [--modes serial process] [--repeat N] [--baseline CHECKOUT] [--readme README.md]
 
 ``SEQ_DIR`` is a folder written by ``adf-vio simulate`` (``mav0/`` and ``<name>_bag/``) or an
 ASL folder; with ``--readme`` the table replaces the block between ``<!-- speed-table:start
@@ -59,25 +63,50 @@ def sources(seq_dir: Path, kinds: list[str]) -> list[tuple[str, Path]]:
     return out
 
 
-def run_one(source: Path, prediction: str, extra: list[str]) -> dict[str, Any]:
-    """One ``adf-vio run`` in a fresh process; its ``--stats`` summary."""
+class RunFailedError(Exception):
+    """An ``adf-vio run`` of the sweep exited non-zero (its command in the message)."""
+
+
+def run_one(
+    source: Path, prediction: str, extra: list[str], checkout: Path | None = None
+) -> dict[str, Any]:
+    """One ``adf-vio run`` in a fresh process; its ``--stats`` summary.
+
+    Args:
+        source: The bag or ASL folder.
+        prediction: ``ekf`` or ``ukf``.
+        extra: More ``adf-vio run`` arguments.
+        checkout: Run the ``adf_vio`` of this source checkout (its root, run from there with
+            the same interpreter) instead of the installed one.
+
+    Raises:
+        RunFailedError: The run exited non-zero.
+    """
     with tempfile.TemporaryDirectory(prefix='adf_vio_speed_') as tmp:
         stats = Path(tmp) / 'stats.json'
-        cmd = [sys.executable, '-m', 'adf_vio.cli', '-q', 'run', str(source)]
+        cmd = [sys.executable, '-m', 'adf_vio.cli', '-q', 'run', str(source.resolve())]
         cmd += ['--prediction', prediction, '--out', str(Path(tmp) / 'traj.tum')]
         cmd += ['--stats', str(stats), '--no-progress', *extra]
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        done = subprocess.run(cmd, stdout=subprocess.DEVNULL, cwd=checkout, check=False)
+        if done.returncode != 0:
+            where = f' in {checkout}' if checkout is not None else ''
+            msg = f'adf-vio run failed (exit {done.returncode}){where}: {" ".join(cmd)}'
+            raise RunFailedError(msg)
         summary: dict[str, Any] = json.loads(stats.read_text())
     return summary
 
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of the runs."""
+    baseline = any('baseline_realtime_factor' in r for r in rows)
     head = (
         '| sequence | source | prediction | tracking | front end [ms/frame] '
         '| prediction [ms/frame] | update [ms/frame] | real-time factor wall '
-        '| real-time factor CPU | peak RSS [MB] | RMS ATE [m] |\n'
-        '|:---|:---|:---|:---|---:|---:|---:|---:|---:|---:|---:|\n'
+        + ('| baseline wall | ratio ' if baseline else '')
+        + '| real-time factor CPU | peak RSS [MB] | RMS ATE [m] |\n'
+        '|:---|:---|:---|:---|---:|---:|---:|---:|'
+        + ('---:|---:|' if baseline else '')
+        + '---:|---:|---:|\n'
     )
     lines = []
     for r in rows:
@@ -87,6 +116,12 @@ def table(rows: list[dict[str, Any]]) -> str:
         wall = f'{r["realtime_factor"]:.2f}x'
         if spread is not None:
             wall += f' ({spread[0]:.2f}-{spread[1]:.2f})'
+        if baseline:
+            base = r.get('baseline_realtime_factor')
+            if base is None:
+                wall += ' | n/a | n/a'
+            else:
+                wall += f' | {base:.2f}x | {r["realtime_factor"] / base:.2f}'
         lines.append(
             f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {MODES[r["mode"]][0]} '
             f'| {st.get("frontend", 0):.1f} '
@@ -145,11 +180,28 @@ def main(argv: list[str] | None = None) -> int:
         '--repeat', type=int, default=1, metavar='N',
         help='run the whole sweep N times; each row is the median run (default 1)',
     )  # fmt: skip
+    parser.add_argument(
+        '--baseline', type=Path, metavar='CHECKOUT',
+        help='a source checkout of another version (e.g. git worktree add ../base REV): each '
+        "run is followed by the same run of that version's adf_vio, and each row gets the "
+        "baseline's median wall real-time factor and the ratio (interleaved runs: a slow "
+        'spell of the machine falls on both)',
+    )  # fmt: skip
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error(f'--repeat must be at least 1, got {args.repeat}')
+    if args.baseline is not None and not (args.baseline / 'adf_vio' / 'cli.py').is_file():
+        parser.error(f'--baseline {args.baseline}: not a source checkout (no adf_vio/cli.py)')
+    try:
+        return _sweep(args)
+    except RunFailedError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+
+
+def _sweep(args: argparse.Namespace) -> int:
     extra = ['--track-ahead', str(args.track_ahead)] if args.track_ahead else []
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
@@ -161,12 +213,16 @@ def main(argv: list[str] | None = None) -> int:
         for kind, src in found:
             configs += [(seq, kind, src, p, m) for p in args.predictions for m in args.modes]
     rounds: list[list[dict[str, Any]]] = []
+    base_rounds: list[list[dict[str, Any]]] = []
     for k in range(args.repeat):
         runs = []
+        base_runs = []
         for seq, kind, src, pred, mode in configs:
             summary = run_one(src, pred, extra + MODES[mode][1])
             summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
             runs.append(summary)
+            if args.baseline is not None:
+                base_runs.append(run_one(src, pred, extra + MODES[mode][1], args.baseline))
             st = summary['stage_ms']
             label = f'round {k + 1}/{args.repeat} ' if args.repeat > 1 else ''
             print(
@@ -174,12 +230,22 @@ def main(argv: list[str] | None = None) -> int:
                 f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
                 f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
                 f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
-                f'{summary["peak_rss_mb"]:.0f} MB, ATE {summary.get("ate_rmse_m")}; '
-                f'load {_load()}',
+                f'{summary["peak_rss_mb"]:.0f} MB, ATE {summary.get("ate_rmse_m")}'
+                + (
+                    f'; baseline {base_runs[-1]["realtime_factor"]:.2f}x wall, '
+                    f'{base_runs[-1]["realtime_factor_cpu"]:.2f}x CPU'
+                    if base_runs
+                    else ''
+                )
+                + f'; load {_load()}',
                 flush=True,
             )
         rounds.append(runs)
+        base_rounds.append(base_runs)
     rows = median_runs(rounds)
+    if args.baseline is not None:
+        for row, base in zip(rows, median_runs(base_rounds), strict=True):
+            row['baseline_realtime_factor'] = base['realtime_factor']
     load_after = _load()
     text = table(rows)
     median = (
@@ -187,6 +253,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.repeat > 1
         else ''
     )
+    if args.baseline is not None:
+        median += (
+            f'Baseline: {args.baseline}, each of its runs right after the same run of this '
+            "version (ratio: this version's wall real-time factor over the baseline's). "
+        )
     block = (
         f'{text}\n{median}{os.cpu_count()} CPUs, load average {load_before} before and '
         f'{load_after} after (1, 5, 15 min; other jobs slow every figure down: compare within '
@@ -194,7 +265,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(block)
     if args.json:
-        args.json.write_text(json.dumps(rounds if args.repeat > 1 else rows, indent=2) + '\n')
+        dump: Any = rounds if args.repeat > 1 else rows
+        if args.baseline is not None:
+            dump = {'runs': dump, 'baseline_rounds': base_rounds}
+        args.json.write_text(json.dumps(dump, indent=2) + '\n')
     if args.readme:
         args.readme.write_text(replace_block(args.readme.read_text(), block))
         print(f'table written into {args.readme}')
