@@ -218,11 +218,12 @@ def _sweep(args: argparse.Namespace) -> int:
         runs = []
         base_runs = []
         for seq, kind, src, pred, mode in configs:
-            summary = run_one(src, pred, extra + MODES[mode][1])
+            flags = extra + MODES[mode][1]
+            summary = run_one(src, pred, flags)
             summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
             runs.append(summary)
             if args.baseline is not None:
-                base_runs.append(run_one(src, pred, extra + MODES[mode][1], args.baseline))
+                base_runs.append(run_one(src, pred, flags, args.baseline))
             st = summary['stage_ms']
             label = f'round {k + 1}/{args.repeat} ' if args.repeat > 1 else ''
             print(

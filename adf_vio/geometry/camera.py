@@ -135,21 +135,26 @@ class PinholeRadtan:
 
     # --- distortion on the normalized plane -------------------------------------------------
 
-    def _distort(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The distorted (x_d, y_d) of 1-D x, y, and r^2 (the shared part of the Jacobian)."""
+    def _distort(
+        self, x: FloatArray, y: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray]]:
+        """The distorted (x_d, y_d) of 1-D x, y, and (r^2, radial factor) for the Jacobian."""
         k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + k2 * r2)
         xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
         yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        return xd, yd, r2
+        return xd, yd, (r2, radial)
 
     def _distort_jacobian(
-        self, x: FloatArray, y: FloatArray, r2: FloatArray
+        self, x: FloatArray, y: FloatArray, radial_terms: tuple[FloatArray, FloatArray]
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """d(x_d, y_d)/d(x, y) of 1-D x, y as its entries ``(j00, j01 = j10, j11)``."""
+        """d(x_d, y_d)/d(x, y) of 1-D x, y as its entries ``(j00, j01 = j10, j11)``.
+
+        ``radial_terms``: what :meth:`_distort` returned for the same x, y.
+        """
         k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
-        radial = 1.0 + r2 * (k1 + k2 * r2)
+        r2, radial = radial_terms
         dradial_dr2 = k1 + 2.0 * k2 * r2
         j00 = radial + 2.0 * x * x * dradial_dr2 + 2.0 * p1 * y + 6.0 * p2 * x
         j01 = 2.0 * x * y * dradial_dr2 + 2.0 * p1 * x + 2.0 * p2 * y
@@ -169,8 +174,8 @@ class PinholeRadtan:
         xy = _as_points(normalized, 2, 'normalized')
         x = xy[:, 0]
         y = xy[:, 1]
-        xd, yd, r2 = self._distort(x, y)
-        j00, j01, j11 = self._distort_jacobian(x, y, r2)
+        xd, yd, terms = self._distort(x, y)
+        j00, j01, j11 = self._distort_jacobian(x, y, terms)
         J = np.empty((xy.shape[0], 2, 2))
         J[:, 0, 0] = j00
         J[:, 0, 1] = j01
@@ -293,12 +298,12 @@ class PinholeRadtan:
         tx, ty = target[:, 0], target[:, 1]
         with np.errstate(divide='ignore', invalid='ignore'):
             for _ in range(iterations):
-                xd, yd, r2 = self._distort(x, y)
+                xd, yd, terms = self._distort(x, y)
                 rx, ry = xd - tx, yd - ty
                 res = np.maximum(np.abs(rx), np.abs(ry))
                 if not np.any(res > tol):
                     break
-                j00, j01, j11 = self._distort_jacobian(x, y, r2)
+                j00, j01, j11 = self._distort_jacobian(x, y, terms)
                 det = j00 * j11 - j01 * j01
                 x -= (j11 * rx - j01 * ry) / det
                 y -= (-j01 * rx + j00 * ry) / det

@@ -94,6 +94,7 @@ def _open(
         msg = f'{p}: pair_tolerance_ns must be >= 0, got {pair_tolerance_ns}'
         raise DataError(msg)
     topics = {'imu_topic': imu_topic, 'left_topic': left_topic, 'right_topic': right_topic}
+    gt_topic = groundtruth_topic if groundtruth else None
     if p.is_file():
         if p.suffix in ('.db3', '.mcap') and (p.parent / 'metadata.yaml').is_file():
             p = p.parent
@@ -101,7 +102,7 @@ def _open(
             return BagDataset(
                 p,
                 **topics,
-                groundtruth_topic=groundtruth_topic if groundtruth else None,
+                groundtruth_topic=gt_topic,
                 calibration=calibration,
                 pair_tolerance_ns=pair_tolerance_ns,
             )
@@ -126,7 +127,7 @@ def _open(
         return BagDataset(
             p,
             **topics,
-            groundtruth_topic=groundtruth_topic if groundtruth else None,
+            groundtruth_topic=gt_topic,
             calibration=calibration,
             pair_tolerance_ns=pair_tolerance_ns,
         )

@@ -921,17 +921,17 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     ``equalize_ahead``), without equalisation, or for another kind of front end (e.g. the
     simulator's projections, which take no images).
     """
-    if not isinstance(frontend, FrontEnd) or frontend.options.equalize == 'none':
+    equalizes = isinstance(frontend, FrontEnd) and frontend.options.equalize != 'none'
+    if depth is None:
+        depth = frontend.options.equalize_ahead if equalizes else 0
+    if not equalizes or depth <= 0:
         yield from items
         return
-    depth = frontend.options.equalize_ahead if depth is None else depth
-    if depth <= 0:
-        yield from items
-        return
+    fe: FrontEnd = frontend
 
     def prepare(frame: StereoFrame) -> StereoFrame:
         try:
-            return frontend.prepare(frame)
+            return fe.prepare(frame)
         except DataError:
             return frame
 
