@@ -33,7 +33,7 @@ from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
 from adf_vio.vio.state import BA_, BW_, D_IMU, P_, Q_, TA_, V_, FilterState
-from adf_vio.vio.threads import limit_blas_threads
+from adf_vio.vio.threads import apply_thread_options
 from adf_vio.vio.update import (
     Rig,
     SequentialEkf,
@@ -149,12 +149,7 @@ class Estimator:
     ) -> None:
         self.options = options
         self.calibration = calibration
-        if options.blas_threads > 0:
-            limit_blas_threads(options.blas_threads)
-        if options.opencv_threads > 0:
-            import cv2
-
-            cv2.setNumThreads(options.opencv_threads)
+        apply_thread_options(options)
         self.rig = Rig.from_calibration(calibration)
         self._frontend = frontend
         imu = calibration.imu

@@ -1,8 +1,9 @@
-"""Thread limits of the numeric libraries (light: the tracking worker process uses it too)."""
+"""Thread settings of the process (light: the tracking worker process uses it too)."""
 
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 log = logging.getLogger(__name__)
 
@@ -20,3 +21,14 @@ def limit_blas_threads(n: int) -> bool:
         return False
     threadpool_limits(limits=n, user_api='blas')
     return True
+
+
+def apply_thread_options(options: Any) -> None:
+    """Apply ``blas_threads`` and ``opencv_threads`` of :class:`~adf_vio.vio.options.Options`
+    to the process (0: leave each as it is)."""
+    if options.blas_threads > 0:
+        limit_blas_threads(options.blas_threads)
+    if options.opencv_threads > 0:
+        import cv2
+
+        cv2.setNumThreads(options.opencv_threads)

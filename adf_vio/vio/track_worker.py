@@ -61,17 +61,12 @@ def worker_main(
 
     from adf_vio.io import open_dataset
     from adf_vio.vio.frontend import FrontEnd, prepare_ahead
-    from adf_vio.vio.threads import limit_blas_threads
+    from adf_vio.vio.threads import apply_thread_options
 
     # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=log_level, format='%(levelname)s %(name)s: %(message)s')
-    if options.blas_threads > 0:
-        limit_blas_threads(options.blas_threads)
-    if options.opencv_threads > 0:
-        import cv2
-
-        cv2.setNumThreads(options.opencv_threads)
+    apply_thread_options(options)
 
     def receive() -> Any:
         """The parent's next request: a reset ``(epoch, item index)``, or None: stop."""
