@@ -30,6 +30,8 @@ vio_node:
     stereo_sync_tolerance_s: 0.005
     imu_timeout_s: 0.5
     image_delay_s: 0.1
+    imu_release_fraction: 0.8
+    imu_reorder_s: 0.01
     max_pending_frames: 30
     max_pending_imu: 4000
     wait_warning_s: 5.0

@@ -95,6 +95,72 @@ def test_a_frame_waits_for_imu_up_to_its_stamp_and_ties_put_imu_first() -> None:
     assert seq.pending == (1, 0)  # 30 ms waits: a frame for it may still come
 
 
+def _flow(seq: Sequencer, frames_ms: list[int], imu_ms: list[int]) -> list[tuple[str, int]]:
+    """Push IMU every 5 ms up to each frame, then the frame, draining after every push."""
+    out = []
+    for f in frames_ms:
+        for s in [t for t in imu_ms if t <= f]:
+            seq.push_imu(_imu(s * MS))
+            out += _drain(seq)
+        imu_ms = [t for t in imu_ms if t > f]
+        seq.push_frame(_frame(f * MS))
+        out += _drain(seq)
+    return out
+
+
+def test_imu_before_the_next_frame_leaves_without_waiting_for_it() -> None:
+    seq = Sequencer(clock=FakeClock())  # imu_release_fraction 0.8
+    frames = [0, 50, 100, 150]
+    out = _flow(seq, frames, list(range(0, 151, 5)))
+    assert [s // MS for _, s in out if _ == 'frame'] == frames
+    # three 50 ms intervals seen: IMU less than 40 ms after the last frame leaves at once
+    for t in range(155, 200, 5):
+        seq.push_imu(_imu(t * MS))
+    assert _drain(seq) == [('imu', t * MS) for t in range(155, 190, 5)]
+    assert seq.pending == (2, 0)  # 190 and 195 ms wait for the frame at 200 ms
+    seq.push_frame(_frame(200 * MS))
+    seq.push_imu(_imu(200 * MS))
+    assert _drain(seq) == [
+        ('imu', 190 * MS),
+        ('imu', 195 * MS),
+        ('imu', 200 * MS),
+        ('frame', 200 * MS),
+    ]
+    # the same stream in the same order as with the release off, which holds everything
+    off = Sequencer(clock=FakeClock(), imu_release_fraction=0.0)
+    held = _flow(off, frames, list(range(0, 151, 5)))
+    for t in range(155, 200, 5):
+        off.push_imu(_imu(t * MS))
+    assert _drain(off) == []
+    assert off.pending == (9, 0)
+    assert held == out[: len(held)]
+
+
+def test_a_frame_earlier_than_its_interval_is_late_and_shortens_the_release() -> None:
+    seq = Sequencer(clock=FakeClock())
+    _flow(seq, [0, 50, 100, 150], list(range(0, 151, 5)))
+    for t in (155, 160, 165, 170, 175, 180, 185):
+        seq.push_imu(_imu(t * MS))
+    assert [s // MS for _, s in _drain(seq)] == [155, 160, 165, 170, 175]
+    seq.push_frame(_frame(170 * MS))  # the camera sped up: IMU at 175 ms has left
+    assert seq.counts['frame_late'] == 1
+    seq.push_imu(_imu(195 * MS))
+    # the last frame out is still 150 ms; the shortest interval is now 20 ms: 180 ms waits
+    assert _drain(seq) == []
+    assert seq.pending == (3, 0)
+
+
+def test_imu_swapped_on_the_way_is_put_back_in_order_before_it_leaves_early() -> None:
+    seq = Sequencer(clock=FakeClock())
+    _flow(seq, [0, 50, 100, 150], list(range(0, 151, 5)))
+    out = []
+    for t in (160, 155, 165, 170, 175):  # 155 and 160 swapped
+        seq.push_imu(_imu(t * MS))
+        out += _drain(seq)
+    assert [s // MS for _, s in out] == [155, 160, 165]  # 10 ms behind the newest
+    assert 'imu_late' not in seq.counts
+
+
 def test_reordered_imu_is_sorted_and_late_or_duplicate_samples_are_counted() -> None:
     clock = FakeClock()
     seq = Sequencer(clock=clock, image_delay_s=0.01)

@@ -86,6 +86,10 @@ PARAMETERS: dict[str, object] = {
     'stereo_sync_tolerance_s': 0.005,
     'imu_timeout_s': 0.5,
     'image_delay_s': 0.1,
+    # IMU stamped less than this fraction of the camera's frame interval after the last frame
+    # is propagated once IMU imu_reorder_s newer is in, not when the next frame is there (0: off).
+    'imu_release_fraction': 0.8,
+    'imu_reorder_s': 0.01,
     # 30 stereo frames (1.5 s at 20 Hz, 22 MB of 752x480 pairs) absorb a few seconds of frames
     # that cost more than the frame interval (measured on a busy 2-core machine: 10 dropped).
     'max_pending_frames': 30,
@@ -215,6 +219,8 @@ class VioNode(Node):
         self.sequencer = Sequencer(
             imu_timeout_s=float(self.p['imu_timeout_s']),
             image_delay_s=float(self.p['image_delay_s']),
+            imu_release_fraction=float(self.p['imu_release_fraction']),
+            imu_reorder_s=float(self.p['imu_reorder_s']),
             max_frames=int(self.p['max_pending_frames']),
             max_imu=int(self.p['max_pending_imu']),
             jump_back_s=float(self.p['time_jump_back_s']),

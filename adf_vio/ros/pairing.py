@@ -7,10 +7,16 @@ items leave the :class:`Sequencer` in stamp order, IMU before a frame on equal s
 - A stereo frame at ``t`` leaves once IMU with a stamp >= ``t`` has arrived (so every IMU
   sample up to ``t`` is in), or ``imu_timeout_s`` of wall time after it arrived (IMU gap
   or no IMU stream).
-- An IMU sample at ``s`` leaves when a pending frame is later than ``s``, or when it is
-  older than the newest IMU by more than ``image_delay_s`` or waited ``imu_timeout_s`` of
-  wall time (no frame for ``s`` can still come: camera missing, slower than that, or the
-  stream ended).
+- An IMU sample at ``s`` leaves when a pending frame is later than ``s``; when it is
+  earlier than ``imu_release_fraction`` of the camera's frame interval after the last frame
+  (the shortest of the last 8 intervals between arriving frames: the next frame cannot be
+  that early, so the filter propagates it while it waits, not when the frame is there) and
+  IMU ``imu_reorder_s`` newer has arrived (a sample swapped on the way is still put back in
+  order); or
+  when it is older than the newest IMU by more than ``image_delay_s`` or waited
+  ``imu_timeout_s`` of wall time (no frame for ``s`` can still come: camera missing, slower
+  than that, or the stream ended). A frame that comes earlier after all is late (counted),
+  and the interval it gives shortens the next ones.
 - Late items (older than what already left) are dropped and counted; so are duplicates and
   overflow of the bounded buffers. A jump back in time by more than ``jump_back_s`` (a bag
   replayed in a loop) clears the buffers and is reported so that the node resets.
@@ -127,6 +133,9 @@ class Sequencer:
         max_frames: Pending frames kept; the oldest is dropped and counted beyond it.
         max_imu: Pending IMU samples kept; beyond it the oldest is released by pop(), or
             dropped and counted (imu_overflow) when a sample arrives and nobody pops.
+        imu_release_fraction: IMU stamped less than this fraction of the frame interval after
+            the last frame leaves without waiting for the next frame (0: off) [-].
+        imu_reorder_s: ... once IMU this much newer (in stamps) has arrived [s].
         jump_back_s: A stamp this much older than the last released one is a time jump [s].
         confirm_s: A release on wall time happens only after the condition held this long with
             nothing pushed meanwhile [s]: after the process was descheduled (a loaded
@@ -140,6 +149,8 @@ class Sequencer:
     image_delay_s: float = 0.1
     max_frames: int = 4
     max_imu: int = 4000
+    imu_release_fraction: float = 0.8
+    imu_reorder_s: float = 0.01
     jump_back_s: float = 0.5
     confirm_s: float = 0.05
     counts: Counter[str] = field(default_factory=Counter)
@@ -152,6 +163,8 @@ class Sequencer:
     _last_imu_ns: int | None = None
     _last_frame_ns: int | None = None
     _newest_imu_ns: int | None = None
+    _newest_frame_ns: int | None = None
+    _intervals: deque[int] = field(default_factory=lambda: deque(maxlen=8))
     _last_push: float = 0.0
     _armed_at: float | None = None
     _guard_until: float = 0.0
@@ -238,6 +251,10 @@ class Sequencer:
         if s == self._last_frame_ns:
             self.counts['frame_duplicate'] += 1
             return
+        if self._newest_frame_ns is None or s > self._newest_frame_ns:
+            if self._newest_frame_ns is not None:
+                self._intervals.append(s - self._newest_frame_ns)
+            self._newest_frame_ns = s
         if (self._last_frame_ns is not None and s < self._last_frame_ns) or (
             self._last_imu_ns is not None and s < self._last_imu_ns
         ):
@@ -272,7 +289,8 @@ class Sequencer:
             ready = frame is not None and s <= frame[0]
             delay = int(self.image_delay_s * 1e9)
             ahead = self._newest_imu_ns is not None and self._newest_imu_ns - s > delay
-            if ready or (frame is None and ahead) or len(self._imu) > self.max_imu:
+            early = frame is None and self._before_next_frame(s)
+            if ready or early or (frame is None and ahead) or len(self._imu) > self.max_imu:
                 return self._release_imu()
             quiet = frame is None and now - self._imu[0][2] >= self.imu_timeout_s
             if quiet and self._wall_release(now):
@@ -287,6 +305,15 @@ class Sequencer:
                 self._mark_frame(frame[0])
                 return frame[2]
         return None
+
+    def _before_next_frame(self, stamp_ns: int) -> bool:
+        """Whether no frame can come before ``stamp_ns`` (see ``imu_release_fraction``)."""
+        last, newest = self._last_frame_ns, self._newest_imu_ns
+        if self.imu_release_fraction <= 0 or last is None or len(self._intervals) < 3:
+            return False
+        if newest is None or newest - stamp_ns < self.imu_reorder_s * 1e9:
+            return False
+        return stamp_ns < last + self.imu_release_fraction * min(self._intervals)
 
     def _release_imu(self) -> ImuSample:
         s, _, _, sample = heapq.heappop(self._imu)
@@ -326,6 +353,8 @@ class Sequencer:
         self._imu_stamps.clear()
         self._frames.clear()
         self._last_out_ns = self._last_imu_ns = self._last_frame_ns = self._newest_imu_ns = None
+        self._newest_frame_ns = None
+        self._intervals.clear()
 
     @property
     def pending(self) -> tuple[int, int]:
