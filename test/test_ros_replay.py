@@ -150,3 +150,33 @@ def test_replay_errors_are_one_line_naming_the_bag_or_the_topics(
     res = _replay(str(tmp_path / 'corrupt'), '--wait', '0')
     assert res.returncode == 1
     assert 'cannot read the bag' in res.stderr
+
+
+def test_replayer_reports_each_imu_message_and_each_completed_stereo_pair(
+    tmp_path: Path, ros_domain: int
+) -> None:
+    from adf_vio.ros.replay import Replayer, ReplayOptions
+
+    bag = tmp_path / 'seq'
+    n_imu, n_frames = write_bag(bag, seconds=0.5)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    frames: list[int] = []
+    imu: list[int] = []
+    try:
+        node = rclpy.create_node('test_replayer', context=ctx)
+        replayer = Replayer(
+            node,
+            ReplayOptions(bag=bag, rate=0.0, wait_s=0.0),
+            on_frame=lambda s, _t: frames.append(s),
+            on_imu=lambda s, _t: imu.append(s),
+        )
+        try:
+            counts = replayer.run()
+        finally:
+            replayer.close()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert imu == [T0 + k * 5 * MS for k in range(n_imu)]
+    assert frames == [T0 + k * 50 * MS for k in range(n_frames)]
+    assert counts['frames'] == n_frames

@@ -7,7 +7,8 @@ Starts ``vio_node`` as its own process, replays BAG from this process (the same
 listens to ``/vio/odometry`` and ``/vio/status``. The latency of a frame is the wall time from
 the publication of its second image (when, at ``--rate 1.0``, the image stamp "happens") to
 the arrival of its Odometry here. Prints frames published / processed / dropped (the node's
-own counters) and latency percentiles.
+own counters) and latency percentiles; with ``-p publish_imu_odometry:=true`` also the latency
+from each IMU message to its IMU-rate Odometry (``/vio/odometry_imu``).
 """
 
 from __future__ import annotations
@@ -70,12 +71,21 @@ def main(argv: list[str] | None = None) -> int:
     listener = rclpy.create_node('bench_listener')
     published: dict[int, float] = {}
     received: dict[int, float] = {}
+    imu_published: dict[int, float] = {}
+    imu_received: dict[int, float] = {}
     statuses: list[dict[str, Any]] = []
 
     def on_odom(msg: Any) -> None:
         received.setdefault(stamp_to_ns(msg.header.stamp), time.time())
 
+    def on_imu_odom(msg: Any) -> None:
+        imu_received.setdefault(stamp_to_ns(msg.header.stamp), time.time())
+
     listener.create_subscription(Odometry, '/vio/odometry', on_odom, sensor_qos(True, 1000))
+    # only with -p publish_imu_odometry:=true
+    listener.create_subscription(
+        Odometry, '/vio/odometry_imu', on_imu_odom, sensor_qos(True, 1000)
+    )
     listener.create_subscription(
         String, '/vio/status', lambda m: statuses.append(json.loads(m.data)), 1000
     )
@@ -85,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
 
     replay_node = rclpy.create_node('bench_replay')
     options = ReplayOptions(bag=args.bag, rate=args.rate, wait_s=30.0)
-    replayer = Replayer(replay_node, options, on_frame=published.__setitem__)
+    replayer = Replayer(
+        replay_node, options, on_frame=published.__setitem__, on_imu=imu_published.__setitem__
+    )
     try:
         deadline = time.monotonic() + 30
         while listener.count_publishers('/vio/odometry') == 0 and time.monotonic() < deadline:
@@ -139,6 +151,14 @@ def main(argv: list[str] | None = None) -> int:
         f'({n_frames - len(lat)} without output: start-up before initialisation or dropped)'
     )
     print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
+    if imu_received:
+        imu_lat = [
+            (imu_received[s] - t) * 1e3 for s, t in imu_published.items() if s in imu_received
+        ]
+        print(
+            f'latency IMU publish -> IMU-rate Odometry received: {_percentiles(imu_lat)} '
+            f'({len(imu_lat)} of {len(imu_published)} samples)'
+        )
     print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
     print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
     print(f'node queueing per frame (stereo pair complete -> processing): {_percentiles(waits)}')

@@ -102,6 +102,7 @@ class Replayer:
         node: Any,
         options: ReplayOptions,
         on_frame: Callable[[int, float], None] | None = None,
+        on_imu: Callable[[int, float], None] | None = None,
     ) -> None:
         """Open the bag and create the publishers.
 
@@ -110,6 +111,8 @@ class Replayer:
             options: What to replay.
             on_frame: Called with (stamp [ns], wall time [s]) when a stereo frame's
                 second image has been published.
+            on_imu: Called with (stamp [ns], wall time [s]) when an IMU message has been
+                published.
 
         Raises:
             DataError: Unreadable bag, or none of the requested topics in it.
@@ -121,6 +124,7 @@ class Replayer:
         self.node = node
         self.o = options
         self.on_frame = on_frame
+        self.on_imu = on_imu
         self.reader = _open(options.bag)
         self.counts: Counter[str] = Counter()
         self.acks: set[int] = set()
@@ -267,6 +271,8 @@ class Replayer:
             mtype = self.types[conn.topic]
             if mtype == IMU_TYPE:
                 newest_imu = header_stamp_ns(data)
+                if self.on_imu is not None:
+                    self.on_imu(newest_imu, time.time())
             elif mtype in IMAGE_TYPES and conn.topic in (self.o.left_topic, self.o.right_topic):
                 stamp = header_stamp_ns(data)
                 mine, other = (left, right) if conn.topic == self.o.left_topic else (right, left)
