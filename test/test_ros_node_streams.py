@@ -278,6 +278,8 @@ def test_nan_imu_gaps_duplicates_black_frozen_frames_and_resets_never_publish_na
         assert msg.header.frame_id == 'odom'
         assert msg.child_frame_id == 'base_link'
     assert len(peer.imu_odom) > len(peer.odom)
+    for msg in peer.imu_odom:  # the filter's covariance, not zeros
+        assert min(np.diag(np.reshape(msg.pose.covariance, (6, 6)))) > 0.0
     assert [len(p.poses) for p in peer.path][:6] == [1, 2, 3, 4, 5, 5]
     assert max(len(p.poses) for p in peer.path) == 5
     last_pose = peer.path[-1].poses[-1].pose.position

@@ -701,7 +701,9 @@ class VioNode(Node):
             self._last_gyro = item.gyro
             out = self.estimator.feed_imu(item)
             if out is not None and self.imu_odom_pub is not None:
-                odom = self._odometry(out)
+                # the filter's covariance at this sample (ImuOutput carries none)
+                state = self.estimator.state
+                odom = self._odometry(out, None if state is None else state.pose_covariance())
                 if odom is not None:
                     self.imu_odom_pub.publish(odom)
             self._imu_only_status(item.stamp_ns, out)
@@ -741,11 +743,11 @@ class VioNode(Node):
         self.counts['imu_only_status'] += 1
         self._publish_status(stamp_ns, None, False, None, None, state='imu_only')
 
-    def _odometry(self, out: Any) -> Odometry | None:
+    def _odometry(self, out: Any, pose_covariance: np.ndarray | None = None) -> Odometry | None:
         position = np.asarray(out.position, dtype=np.float64)
         q = np.asarray(out.orientation_wxyz, dtype=np.float64)
         velocity = getattr(out, 'velocity', None)
-        cov = getattr(out, 'pose_covariance', None)
+        cov = getattr(out, 'pose_covariance', pose_covariance)
         vcov = getattr(out, 'velocity_covariance', None)
         if vcov is None:
             vcov = self._velocity_covariance()
