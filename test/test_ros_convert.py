@@ -211,3 +211,36 @@ def test_hand_serialised_path_deserialises_to_the_poses(frame_id: str) -> None:
         convert.path_cdr(0, frame_id, stamps[:0], positions[:0], q[:0]), Path
     )
     assert len(empty.poses) == 0
+
+
+@pytest.mark.parametrize(('frame_id', 'child'), [('odom', 'base_link'), ('o', 'imu0_body')])
+def test_hand_serialised_odometry_deserialises_to_the_message(frame_id: str, child: str) -> None:
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+
+    A, B = RNG.normal(size=(6, 6)), RNG.normal(size=(3, 3))
+    kw = {
+        'velocity_world': RNG.normal(size=3),
+        'pose_covariance': A @ A.T,
+        'velocity_covariance_world': B @ B.T,
+        'angular_velocity_body': RNG.normal(size=3),
+        'angular_velocity_covariance': np.eye(3) * 1e-6,
+    }
+    p, q = RNG.normal(size=3), RNG.normal(size=4)
+    stamp = 1_700_000_000_123_456_789
+    values = convert.odometry_values(p, q, **kw)
+    ours = deserialize_message(convert.odometry_cdr(stamp, frame_id, child, values), Odometry)
+    ref = convert.odometry_message(stamp, p, q, frame_id=frame_id, child_frame_id=child, **kw)
+    # equal field by field (rclpy's own bytes differ in the padding it leaves unset)
+    assert ours == ref
+    assert ours.child_frame_id == child
+    assert convert.stamp_to_ns(ours.header.stamp) == stamp
+    o = ours.pose.pose.orientation
+    np.testing.assert_allclose([o.w, o.x, o.y, o.z], q / np.linalg.norm(q))
+    cov = np.reshape(ours.pose.covariance, (6, 6))
+    np.testing.assert_allclose(cov, A @ A.T)
+    R = convert.quat_wxyz_to_rotation(q)
+    lin = ours.twist.twist.linear
+    np.testing.assert_allclose([lin.x, lin.y, lin.z], R.T @ kw['velocity_world'])
+    twist_cov = np.reshape(ours.twist.covariance, (6, 6))
+    np.testing.assert_allclose(twist_cov[:3, :3], R.T @ kw['velocity_covariance_world'] @ R)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseStamped, TransformStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from numpy.typing import NDArray
 from sensor_msgs.msg import CompressedImage, Image, Imu
@@ -198,22 +198,46 @@ def rotation_to_quat_wxyz(R: NDArray[np.float64]) -> NDArray[np.float64]:
     return out if out[0] >= 0 else -out
 
 
-def _set_pose(pose: Pose, position: NDArray[np.float64], q_wxyz: NDArray[np.float64]) -> None:
-    q = np.asarray(q_wxyz, dtype=np.float64)
+def odometry_values(
+    position: NDArray[np.float64],
+    orientation_wxyz: NDArray[np.float64],
+    *,
+    velocity_world: NDArray[np.float64] | None,
+    pose_covariance: NDArray[np.float64] | None,
+    velocity_covariance_world: NDArray[np.float64] | None = None,
+    angular_velocity_body: NDArray[np.float64] | None = None,
+    angular_velocity_covariance: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """The 85 numbers of a ``nav_msgs/Odometry`` after its header, in message order.
+
+    Position (3), orientation x y z w (4, normalised), pose covariance (36, symmetrised), linear
+    and angular twist (3 + 3, in the body frame: v_B = R_BtoW^T v_W), twist covariance (36: the
+    velocity block R^T P_vv R, the angular-rate block as given); what is None stays zero.
+    Arguments as :func:`odometry_message`.
+    """
+    out = np.zeros(85)
+    q = np.asarray(orientation_wxyz, dtype=np.float64)
     q = q / np.linalg.norm(q)
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
-    o = pose.orientation
-    o.w, o.x, o.y, o.z = (float(v) for v in q)
-
-
-def _covariance6(cov: NDArray[np.float64] | None) -> list[float]:
-    if cov is None:
-        return [0.0] * 36
-    c = np.asarray(cov, dtype=np.float64)
-    if c.shape != (6, 6):
-        msg = f'expected a 6x6 covariance, got shape {c.shape}'
-        raise ValueError(msg)
-    return [float(v) for v in (0.5 * (c + c.T)).reshape(-1)]
+    out[:3] = position
+    out[3:6], out[6] = q[1:], q[0]
+    if pose_covariance is not None:
+        c = np.asarray(pose_covariance, dtype=np.float64)
+        if c.shape != (6, 6):
+            msg = f'expected a 6x6 covariance, got shape {c.shape}'
+            raise ValueError(msg)
+        out[7:43] = (0.5 * (c + c.T)).reshape(-1)
+    twist_cov = out[49:85].reshape(6, 6)
+    if velocity_world is not None:
+        R = quat_wxyz_to_rotation(q)
+        out[43:46] = R.T @ np.asarray(velocity_world, dtype=np.float64)
+        if velocity_covariance_world is not None:
+            twist_cov[:3, :3] = R.T @ np.asarray(velocity_covariance_world) @ R
+    if angular_velocity_body is not None:
+        out[46:49] = angular_velocity_body
+        if angular_velocity_covariance is not None:
+            twist_cov[3:, 3:] = np.asarray(angular_velocity_covariance)
+    twist_cov[:] = 0.5 * (twist_cov + twist_cov.T)
+    return out
 
 
 def odometry_message(
@@ -249,27 +273,53 @@ def odometry_message(
     Returns:
         The message.
     """
+    values = odometry_values(
+        position,
+        orientation_wxyz,
+        velocity_world=velocity_world,
+        pose_covariance=pose_covariance,
+        velocity_covariance_world=velocity_covariance_world,
+        angular_velocity_body=angular_velocity_body,
+        angular_velocity_covariance=angular_velocity_covariance,
+    )
+    return odometry_from_values(stamp_ns, frame_id, child_frame_id, values)
+
+
+def odometry_from_values(
+    stamp_ns: int, frame_id: str, child_frame_id: str, values: NDArray[np.float64]
+) -> Odometry:
+    """The ``nav_msgs/Odometry`` of :func:`odometry_values`' 85 numbers."""
+    v = np.asarray(values, dtype=np.float64).reshape(85)
     msg = Odometry()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
-    _set_pose(msg.pose.pose, position, orientation_wxyz)
-    msg.pose.covariance = _covariance6(pose_covariance)
-    twist_cov = np.zeros((6, 6))
-    R = quat_wxyz_to_rotation(orientation_wxyz)
-    if velocity_world is not None:
-        v_body = R.T @ np.asarray(velocity_world, dtype=np.float64)
-        lin = msg.twist.twist.linear
-        lin.x, lin.y, lin.z = (float(v) for v in v_body)
-        if velocity_covariance_world is not None:
-            twist_cov[:3, :3] = R.T @ np.asarray(velocity_covariance_world) @ R
-    if angular_velocity_body is not None:
-        ang = msg.twist.twist.angular
-        ang.x, ang.y, ang.z = (float(v) for v in angular_velocity_body)
-        if angular_velocity_covariance is not None:
-            twist_cov[3:, 3:] = np.asarray(angular_velocity_covariance)
-    msg.twist.covariance = _covariance6(twist_cov)
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(x) for x in v[:7])
+    msg.pose.covariance = v[7:43]
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = (float(x) for x in v[43:49])
+    msg.twist.covariance = v[49:85]
     return msg
+
+
+def odometry_cdr(
+    stamp_ns: int, frame_id: str, child_frame_id: str, values: NDArray[np.float64]
+) -> bytes:
+    """A ``nav_msgs/Odometry`` serialised to CDR (little endian) directly, for ``publish(bytes)``.
+
+    ``values`` are :func:`odometry_values`' 85 numbers; rclpy reads it back as
+    :func:`odometry_from_values` (a test checks it), at a fraction of the cost of building and
+    serialising the message.
+    """
+    buf = bytearray(b'\x00\x01\x00\x00')
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    buf += struct.pack('<iI', sec, nsec)
+    _cdr_string(buf, frame_id)
+    _cdr_string(buf, child_frame_id)
+    _align(buf, 8)
+    buf += np.asarray(values, dtype='<f8').reshape(85).tobytes()
+    return bytes(buf)
 
 
 def odometry_to_arrays(msg: Odometry) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:

@@ -701,11 +701,16 @@ class VioNode(Node):
             self._last_gyro = item.gyro
             out = self.estimator.feed_imu(item)
             if out is not None and self.imu_odom_pub is not None:
-                # the filter's covariance at this sample (ImuOutput carries none)
+                # the filter's covariance at this sample (ImuOutput carries none); at 200 Hz
+                # the message is serialised by hand (convert.odometry_cdr)
                 state = self.estimator.state
-                odom = self._odometry(out, None if state is None else state.pose_covariance())
-                if odom is not None:
-                    self.imu_odom_pub.publish(odom)
+                values = self._odometry_values(
+                    out, None if state is None else state.pose_covariance()
+                )
+                if values is not None:
+                    frames = str(self.p['odom_frame']), str(self.p['base_frame'])
+                    cdr = convert.odometry_cdr(int(out.stamp_ns), *frames, values)
+                    self.imu_odom_pub.publish(cdr)
             self._imu_only_status(item.stamp_ns, out)
             return
         frame: StereoFrame = item
@@ -743,7 +748,19 @@ class VioNode(Node):
         self.counts['imu_only_status'] += 1
         self._publish_status(stamp_ns, None, False, None, None, state='imu_only')
 
-    def _odometry(self, out: Any, pose_covariance: np.ndarray | None = None) -> Odometry | None:
+    def _odometry(self, out: Any) -> Odometry | None:
+        """The Odometry message of a frame's output (None when it is not finite)."""
+        values = self._odometry_values(out)
+        if values is None:
+            return None
+        frames = str(self.p['odom_frame']), str(self.p['base_frame'])
+        return convert.odometry_from_values(int(out.stamp_ns), *frames, values)
+
+    def _odometry_values(
+        self, out: Any, pose_covariance: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        """:func:`~adf_vio.ros.convert.odometry_values` of an output; None (counted, warned,
+        and the estimator reset) when they are not finite."""
         position = np.asarray(out.position, dtype=np.float64)
         q = np.asarray(out.orientation_wxyz, dtype=np.float64)
         velocity = getattr(out, 'velocity', None)
@@ -757,10 +774,18 @@ class VioNode(Node):
             omega = self._last_gyro - (np.asarray(gyro_bias) if gyro_bias is not None else 0.0)
         imu = self.calibration.imu
         omega_cov = np.eye(3) * (imu.gyro_noise_density**2 * imu.rate_hz)
-        arrays = [position, q] + [
-            np.asarray(a, dtype=np.float64) for a in (velocity, cov, vcov) if a is not None
-        ]
-        if not all(np.all(np.isfinite(a)) for a in arrays) or np.linalg.norm(q) < 1e-9:
+        values = None
+        if np.linalg.norm(q) >= 1e-9:
+            values = convert.odometry_values(
+                position,
+                q,
+                velocity_world=None if velocity is None else np.asarray(velocity, np.float64),
+                pose_covariance=None if cov is None else np.asarray(cov, dtype=np.float64),
+                velocity_covariance_world=None if vcov is None else np.asarray(vcov, np.float64),
+                angular_velocity_body=omega,
+                angular_velocity_covariance=omega_cov,
+            )
+        if values is None or not np.all(np.isfinite(values)):
             with self.lock:
                 self.drops['nonfinite_output'] += 1
             self._warn_once(
@@ -768,21 +793,7 @@ class VioNode(Node):
             )
             self._safe_reset('non-finite output')
             return None
-        odom = convert.odometry_message(
-            int(out.stamp_ns),
-            position,
-            q,
-            velocity_world=None if velocity is None else np.asarray(velocity, dtype=np.float64),
-            pose_covariance=None if cov is None else np.asarray(cov, dtype=np.float64),
-            frame_id=str(self.p['odom_frame']),
-            child_frame_id=str(self.p['base_frame']),
-            velocity_covariance_world=None if vcov is None else np.asarray(vcov, dtype=np.float64),
-            angular_velocity_body=omega,
-            angular_velocity_covariance=omega_cov,
-        )
-        if not convert.odometry_is_finite(odom):  # pragma: no cover - guarded above
-            return None
-        return odom
+        return values
 
     def _velocity_covariance(self) -> np.ndarray | None:
         """The filter's 3x3 covariance of v_BinW (the Output carries only the pose block)."""
