@@ -243,3 +243,49 @@ def test_a_bag_can_be_given_by_its_storage_file(tmp_path: Path) -> None:
 def test_the_io_package_does_not_import_rclpy() -> None:
     code = 'import sys, adf_vio.io; adf_vio.io.open_dataset; assert "rclpy" not in sys.modules'
     subprocess.run([sys.executable, '-c', code], check=True, timeout=60)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'i', 'imu0', 'imu_link', 'a_longer_frame'])
+def test_imu_read_from_its_cdr_bytes_is_the_deserialised_sample(frame_id: str) -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    from adf_vio.io.bag import imu_msg_to_sample, imu_sample_from_cdr
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(3)
+    T = ts.types
+    vec = T['geometry_msgs/msg/Vector3']
+    msg = T['sensor_msgs/msg/Imu'](
+        header=T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=1_403_715_273, nanosec=262_142_976),
+            frame_id=frame_id,
+        ),
+        orientation=T['geometry_msgs/msg/Quaternion'](x=0.1, y=0.2, z=0.3, w=0.9),
+        orientation_covariance=rng.normal(size=9),
+        angular_velocity=vec(*rng.normal(size=3)),
+        angular_velocity_covariance=rng.normal(size=9),
+        linear_acceleration=vec(*rng.normal(size=3)),
+        linear_acceleration_covariance=rng.normal(size=9),
+    )
+    raw = bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/Imu'))
+    want = imu_msg_to_sample(ts.deserialize_cdr(raw, 'sensor_msgs/msg/Imu'))
+    got = imu_sample_from_cdr(raw)
+    assert got is not None
+    assert got.stamp_ns == want.stamp_ns == T0
+    np.testing.assert_array_equal(got.gyro, want.gyro)
+    np.testing.assert_array_equal(got.accel, want.accel)
+    big = bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/Imu', little_endian=False))
+    assert imu_sample_from_cdr(big) is None  # left to rosbags' deserialiser
+    with pytest.raises(ValueError, match='too short'):
+        imu_sample_from_cdr(raw[:-8])
+
+
+def test_a_bag_reads_the_same_imu_with_and_without_the_cdr_shortcut(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from adf_vio.io.bag import BagDataset
+
+    path = write_dataset('sqlite3', tmp_path, default_calibration())
+    fast = list(open_dataset(path).stream())
+    monkeypatch.setattr(BagDataset, 'fast_imu', False)
+    assert_same_stream(fast, list(open_dataset(path).stream()))

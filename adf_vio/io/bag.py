@@ -18,6 +18,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import struct
 from collections.abc import Generator, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -135,6 +136,31 @@ def imu_msg_to_sample(msg: Any) -> ImuSample:
     )
 
 
+def imu_sample_from_cdr(raw: Any) -> ImuSample | None:
+    """An :class:`ImuSample` read straight from a sensor_msgs/Imu in little-endian CDR.
+
+    The same numbers as ``imu_msg_to_sample(deserialize(raw))`` (a test checks it) for about a
+    tenth of the cost: the header stamp, then the angular velocity and the linear acceleration
+    at their fixed offsets after the frame id (doubles, 8-aligned from the end of the 4-byte
+    encapsulation header). None for any other encapsulation (big endian, ROS 1).
+
+    Raises:
+        ValueError: The bytes are too short for an Imu message.
+    """
+    if len(raw) < 16 or raw[0] != 0 or raw[1] != 1:
+        return None
+    sec, nsec, n = struct.unpack_from('<iII', raw, 4)
+    start = 4 + ((12 + n + 7) & ~7)  # the orientation's first double
+    if len(raw) < start + 37 * 8:
+        msg = f'{len(raw)} bytes are too short for a sensor_msgs/Imu'
+        raise ValueError(msg)
+    return ImuSample(
+        stamp_ns=sec * _NS + nsec,
+        gyro=np.array(struct.unpack_from('<3d', raw, start + 13 * 8), dtype=np.float64),
+        accel=np.array(struct.unpack_from('<3d', raw, start + 25 * 8), dtype=np.float64),
+    )
+
+
 def odometry_msgs_to_trajectory(msgs: Sequence[Any]) -> Trajectory:
     """Convert nav_msgs/Odometry messages (pose in world, twist in body) to a trajectory.
 
@@ -177,6 +203,10 @@ def _open_reader(path: Path) -> Any:
 
 class BagDataset(Dataset):
     """A ROS 1 ``.bag`` or ROS 2 bag folder (see :func:`adf_vio.io.open_dataset`)."""
+
+    #: Read a ROS 2 bag's IMU messages with :func:`imu_sample_from_cdr` (False: through
+    #: rosbags' deserialiser, the same samples; the tests compare the two).
+    fast_imu: bool = True
 
     def __init__(
         self,
@@ -313,6 +343,8 @@ class BagDataset(Dataset):
         last: dict[str, int] = {}
         newest = -(2**63)
         emitted = -(2**63)
+        # ROS 2 bags hold each message's CDR bytes: the IMU is read without rosbags' deserialiser
+        fast_imu = bool(getattr(reader, 'is2', False)) and self.fast_imu
         messages = reader.messages(connections=conns)
         n = 0
         read = dict.fromkeys((imu_t, left_t, right_t), 0)
@@ -328,8 +360,12 @@ class BagDataset(Dataset):
             topic = conn.topic
             read[topic] += 1
             try:
-                m = reader.deserialize(raw, conn.msgtype)
-                stamp = stamp_to_ns(m.header.stamp)
+                sample = imu_sample_from_cdr(raw) if topic == imu_t and fast_imu else None
+                if sample is None:
+                    m = reader.deserialize(raw, conn.msgtype)
+                    stamp = stamp_to_ns(m.header.stamp)
+                else:
+                    stamp = sample.stamp_ns
             except Exception as err:  # undecodable message bytes
                 self.defects.add('corrupt_message', f'{src}:{topic}: message {n} ({err}); skipped')
                 continue
@@ -340,7 +376,8 @@ class BagDataset(Dataset):
                 continue
             last[topic] = stamp
             if topic == imu_t:
-                sample = imu_msg_to_sample(m)
+                if sample is None:
+                    sample = imu_msg_to_sample(m)
                 if not (np.all(np.isfinite(sample.gyro)) and np.all(np.isfinite(sample.accel))):
                     self.defects.add(
                         'non_finite_imu', f'{src}:{topic}: non-finite value at {stamp}; skipped'
