@@ -218,13 +218,13 @@ def test_hand_serialised_odometry_deserialises_to_the_message(frame_id: str, chi
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
 
-    A, B = RNG.normal(size=(6, 6)), RNG.normal(size=(3, 3))
+    A, B, W = RNG.normal(size=(6, 6)), RNG.normal(size=(3, 3)), RNG.normal(size=(3, 3))
     kw = {
         'velocity_world': RNG.normal(size=3),
-        'pose_covariance': A @ A.T,
+        'pose_covariance': A @ A.T + 1e-3 * RNG.normal(size=(6, 6)),  # not quite symmetric
         'velocity_covariance_world': B @ B.T,
         'angular_velocity_body': RNG.normal(size=3),
-        'angular_velocity_covariance': np.eye(3) * 1e-6,
+        'angular_velocity_covariance': W @ W.T,
     }
     p, q = RNG.normal(size=3), RNG.normal(size=4)
     stamp = 1_700_000_000_123_456_789
@@ -235,12 +235,18 @@ def test_hand_serialised_odometry_deserialises_to_the_message(frame_id: str, chi
     assert ours == ref
     assert ours.child_frame_id == child
     assert convert.stamp_to_ns(ours.header.stamp) == stamp
-    o = ours.pose.pose.orientation
+    pos, o = ours.pose.pose.position, ours.pose.pose.orientation
+    np.testing.assert_array_equal([pos.x, pos.y, pos.z], p)
     np.testing.assert_allclose([o.w, o.x, o.y, o.z], q / np.linalg.norm(q))
     cov = np.reshape(ours.pose.covariance, (6, 6))
-    np.testing.assert_allclose(cov, A @ A.T)
+    C = kw['pose_covariance']
+    np.testing.assert_allclose(cov, 0.5 * (C + C.T))
+    ang = ours.twist.twist.angular
+    np.testing.assert_array_equal([ang.x, ang.y, ang.z], kw['angular_velocity_body'])
     R = convert.quat_wxyz_to_rotation(q)
     lin = ours.twist.twist.linear
     np.testing.assert_allclose([lin.x, lin.y, lin.z], R.T @ kw['velocity_world'])
     twist_cov = np.reshape(ours.twist.covariance, (6, 6))
     np.testing.assert_allclose(twist_cov[:3, :3], R.T @ kw['velocity_covariance_world'] @ R)
+    np.testing.assert_allclose(twist_cov[3:, 3:], W @ W.T)
+    np.testing.assert_array_equal(twist_cov[:3, 3:], 0.0)

@@ -113,7 +113,8 @@ def test_imu_before_the_next_frame_leaves_without_waiting_for_it() -> None:
     frames = [0, 50, 100, 150]
     out = _flow(seq, frames, list(range(0, 151, 5)))
     assert [s // MS for _, s in out if _ == 'frame'] == frames
-    # three 50 ms intervals seen: IMU less than 40 ms after the last frame leaves at once
+    # three 50 ms intervals seen: IMU less than 40 ms after the last frame leaves once IMU
+    # 10 ms newer is in
     for t in range(155, 200, 5):
         seq.push_imu(_imu(t * MS))
     assert _drain(seq) == [('imu', t * MS) for t in range(155, 190, 5)]
@@ -133,7 +134,38 @@ def test_imu_before_the_next_frame_leaves_without_waiting_for_it() -> None:
         off.push_imu(_imu(t * MS))
     assert _drain(off) == []
     assert off.pending == (9, 0)
-    assert held == out[: len(held)]
+    off.push_frame(_frame(200 * MS))
+    off.push_imu(_imu(200 * MS))
+    held += _drain(off)
+    early = out + [('imu', t * MS) for t in range(155, 190, 5)]
+    early += [('imu', 190 * MS), ('imu', 195 * MS), ('imu', 200 * MS), ('frame', 200 * MS)]
+    assert held == early
+
+
+def test_the_early_release_waits_for_three_intervals_and_restarts_after_a_jump() -> None:
+    seq = Sequencer(clock=FakeClock(), jump_back_s=0.5)
+    t0 = 10_000  # [ms]
+    _flow(seq, [t0, t0 + 50, t0 + 100], list(range(t0, t0 + 101, 5)))  # two intervals only
+    for t in range(105, 145, 5):
+        seq.push_imu(_imu((t0 + t) * MS))
+    assert _drain(seq) == []
+    seq.push_frame(_frame((t0 + 150) * MS))
+    seq.push_imu(_imu((t0 + 145) * MS))
+    seq.push_imu(_imu((t0 + 150) * MS))
+    assert _drain(seq)[-1] == ('frame', (t0 + 150) * MS)
+    seq.push_imu(_imu((t0 + 155) * MS))
+    seq.push_imu(_imu((t0 + 165) * MS))
+    assert _drain(seq) == [('imu', (t0 + 155) * MS)]  # three intervals now
+    # a jump back (a looped bag): the old pass leaves, the jump is raised, and the new pass
+    # knows no interval yet: its IMU waits for frames again
+    _flow(seq, [0], [0])
+    assert seq.jumped_back
+    seq.jumped_back = False
+    _drain(seq)
+    for t in range(5, 40, 5):
+        seq.push_imu(_imu(t * MS))
+    assert _drain(seq) == []
+    assert 'frame_late' not in seq.counts
 
 
 def test_a_frame_earlier_than_its_interval_is_late_and_shortens_the_release() -> None:

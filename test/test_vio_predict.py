@@ -125,3 +125,18 @@ def test_moment_matching_captures_the_rotation_uncertainty_the_ekf_linearises() 
     mc = imu.propagate(samples, np.zeros((100000, 12)), u).mean(0)
     ekf = imu.propagate_mean(x, u)
     assert abs(mu[5] - mc[5]) < 0.3 * abs(ekf[5] - mc[5])
+
+
+def test_pose_covariance_without_a_flush_is_the_same_and_leaves_the_deferred_map() -> None:
+    st = random_state(3)
+    u = imu.ImuStep(np.array([0.3, -0.2, 0.5]), np.array([0.5, 0.2, 9.7]), 0.005, G)
+    for _ in range(3):
+        predict.ukf_predict(st, u, 1e-6 * np.eye(imu.D_NOISE))
+    assert st.phi_dirty
+    Phi, P = st.Phi.copy(), st.P.copy()
+    C = st.pose_covariance(flush=False)
+    assert st.phi_dirty  # the filter's arithmetic is untouched by an IMU-rate output
+    np.testing.assert_array_equal(st.Phi, Phi)
+    np.testing.assert_array_equal(st.P, P)
+    np.testing.assert_array_equal(C, st.pose_covariance())
+    assert not st.phi_dirty

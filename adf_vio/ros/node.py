@@ -216,10 +216,14 @@ class VioNode(Node):
         tol_ns = int(float(self.p['stereo_sync_tolerance_s']) * 1e9)
         jump_ns = int(float(self.p['time_jump_back_s']) * 1e9)
         self.pairer = StereoPairer(tolerance_ns=tol_ns, jump_back_ns=jump_ns, counts=self.drops)
+        release = float(self.p['imu_release_fraction'])
+        if not 0.0 <= release < 1.0:
+            msg = f'parameter imu_release_fraction must be in [0, 1), got {release}'
+            raise ConfigError(msg)
         self.sequencer = Sequencer(
             imu_timeout_s=float(self.p['imu_timeout_s']),
             image_delay_s=float(self.p['image_delay_s']),
-            imu_release_fraction=float(self.p['imu_release_fraction']),
+            imu_release_fraction=release,
             imu_reorder_s=float(self.p['imu_reorder_s']),
             max_frames=int(self.p['max_pending_frames']),
             max_imu=int(self.p['max_pending_imu']),
@@ -701,11 +705,16 @@ class VioNode(Node):
             self._last_gyro = item.gyro
             out = self.estimator.feed_imu(item)
             if out is not None and self.imu_odom_pub is not None:
-                # the filter's covariance at this sample (ImuOutput carries none); at 200 Hz
-                # the message is serialised by hand (convert.odometry_cdr)
+                # the filter's covariance and gyro bias at this sample (ImuOutput carries
+                # neither; no flush: the filter's arithmetic must not depend on this output);
+                # at 200 Hz the message is serialised by hand (convert.odometry_cdr)
+                from adf_vio.vio.state import BW_
+
                 state = self.estimator.state
                 values = self._odometry_values(
-                    out, None if state is None else state.pose_covariance()
+                    out,
+                    None if state is None else state.pose_covariance(flush=False),
+                    None if state is None else state.x[BW_],
                 )
                 if values is not None:
                     frames = str(self.p['odom_frame']), str(self.p['base_frame'])
@@ -757,18 +766,25 @@ class VioNode(Node):
         return convert.odometry_from_values(int(out.stamp_ns), *frames, values)
 
     def _odometry_values(
-        self, out: Any, pose_covariance: np.ndarray | None = None
+        self,
+        out: Any,
+        pose_covariance: np.ndarray | None = None,
+        gyro_bias: np.ndarray | None = None,
     ) -> np.ndarray | None:
-        """:func:`~adf_vio.ros.convert.odometry_values` of an output; None (counted, warned,
-        and the estimator reset) when they are not finite."""
+        """:func:`~adf_vio.ros.convert.odometry_values` of an output (or of the covariance and
+        gyro bias given, for outputs that carry none); None when they are not finite (counted,
+        warned, and the estimator reset)."""
         position = np.asarray(out.position, dtype=np.float64)
         q = np.asarray(out.orientation_wxyz, dtype=np.float64)
         velocity = getattr(out, 'velocity', None)
-        cov = getattr(out, 'pose_covariance', pose_covariance)
+        if pose_covariance is None:
+            pose_covariance = getattr(out, 'pose_covariance', None)
+        cov = pose_covariance
         vcov = getattr(out, 'velocity_covariance', None)
         if vcov is None:
             vcov = self._velocity_covariance()
-        gyro_bias = getattr(out, 'gyro_bias', None)
+        if gyro_bias is None:
+            gyro_bias = getattr(out, 'gyro_bias', None)
         omega = None
         if self._last_gyro is not None:
             omega = self._last_gyro - (np.asarray(gyro_bias) if gyro_bias is not None else 0.0)

@@ -15,8 +15,9 @@ items leave the :class:`Sequencer` in stamp order, IMU before a frame on equal s
   order); or
   when it is older than the newest IMU by more than ``image_delay_s`` or waited
   ``imu_timeout_s`` of wall time (no frame for ``s`` can still come: camera missing, slower
-  than that, or the stream ended). A frame that comes earlier after all is late (counted),
-  and the interval it gives shortens the next ones.
+  than that, or the stream ended). The early release starts once 3 intervals are known; a
+  frame that comes earlier after all (a camera whose rate rises) is late (counted), and the
+  interval it gives shortens the next ones.
 - Late items (older than what already left) are dropped and counted; so are duplicates and
   overflow of the bounded buffers. A jump back in time by more than ``jump_back_s`` (a bag
   replayed in a loop) clears the buffers and is reported so that the node resets.
@@ -135,7 +136,8 @@ class Sequencer:
             dropped and counted (imu_overflow) when a sample arrives and nobody pops.
         imu_release_fraction: IMU stamped less than this fraction of the frame interval after
             the last frame leaves without waiting for the next frame (0: off) [-].
-        imu_reorder_s: ... once IMU this much newer (in stamps) has arrived [s].
+        imu_reorder_s: Such IMU leaves once IMU this much newer (in stamps) has arrived, so
+            that samples swapped on the way are put back in order first [s].
         jump_back_s: A stamp this much older than the last released one is a time jump [s].
         confirm_s: A release on wall time happens only after the condition held this long with
             nothing pushed meanwhile [s]: after the process was descheduled (a loaded
@@ -173,6 +175,11 @@ class Sequencer:
     jumped_back: bool = False
     _tail: deque[Item] = field(default_factory=deque)
     _tail_pending: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.imu_release_fraction < 1.0:
+            msg = f'imu_release_fraction must be in [0, 1), got {self.imu_release_fraction}'
+            raise ValueError(msg)
 
     def _check_jump(self, stamp_ns: int) -> None:
         if self._last_out_ns is not None and stamp_ns < self._last_out_ns - int(
@@ -307,13 +314,14 @@ class Sequencer:
         return None
 
     def _before_next_frame(self, stamp_ns: int) -> bool:
-        """Whether no frame can come before ``stamp_ns`` (see ``imu_release_fraction``)."""
+        """Whether IMU at ``stamp_ns`` may leave before the next frame: no regular frame can
+        come before it (``imu_release_fraction``) and IMU ``imu_reorder_s`` newer is in."""
         last, newest = self._last_frame_ns, self._newest_imu_ns
         if self.imu_release_fraction <= 0 or last is None or len(self._intervals) < 3:
             return False
         if newest is None or newest - stamp_ns < self.imu_reorder_s * 1e9:
             return False
-        return stamp_ns < last + self.imu_release_fraction * min(self._intervals)
+        return stamp_ns - last < self.imu_release_fraction * min(self._intervals)
 
     def _release_imu(self) -> ImuSample:
         s, _, _, sample = heapq.heappop(self._imu)

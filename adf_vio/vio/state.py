@@ -142,14 +142,20 @@ class FilterState:
         self._lookup = None
         return j
 
-    def pose_covariance(self) -> Array:
+    def pose_covariance(self, flush: bool = True) -> Array:
         """6x6 covariance of (position, orientation error) of the current body pose.
 
         The orientation error is the world-frame rotation vector ``dtheta`` with
         ``q_true = exp(dtheta) * q_est``; ``dtheta = 2 Omega(q)[:, 1:]^T dq`` maps the
         4-number quaternion covariance to it (``Omega`` as in :func:`quat_right`).
+
+        Args:
+            flush: Apply the deferred prediction map first (:meth:`flush`). The block read
+                here lies in the IMU block, which the map does not touch: False gives the same
+                matrix and leaves the filter's arithmetic as it is (for IMU-rate outputs).
         """
-        self.flush()
+        if flush:
+            self.flush()
         q = self.x[Q_]
         M = np.zeros((6, 10))
         M[:3, :3] = np.eye(3)
