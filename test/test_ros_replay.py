@@ -175,6 +175,7 @@ def test_replayer_reports_each_imu_message_and_each_completed_stereo_pair(
             counts = replayer.run()
         finally:
             replayer.close()
+            node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
     assert imu == [T0 + k * 5 * MS for k in range(n_imu)]

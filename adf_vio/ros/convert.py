@@ -296,10 +296,10 @@ def odometry_from_values(
     msg.child_frame_id = child_frame_id
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(x) for x in v[:7])
-    msg.pose.covariance = v[7:43]
+    msg.pose.covariance = v[7:43].copy()  # the message keeps the array it is given
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = (float(x) for x in v[43:49])
-    msg.twist.covariance = v[49:85]
+    msg.twist.covariance = v[49:85].copy()
     return msg
 
 
