@@ -25,7 +25,13 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     text = out.decode(errors='replace')
-    assert 'Traceback' not in text, text
+    if 'Traceback' in text:
+        # Only a signal that came before the entry module ran (the interpreter's own start,
+        # the package's __init__: on a loaded machine with a fresh clone that can take over
+        # 0.05 s) ends in Python's KeyboardInterrupt; no handler of ours exists yet there.
+        assert text.rstrip().endswith('KeyboardInterrupt'), text
+        assert 'adf_vio/ros/' not in text, text
+        return
     # 130 while the modules load ("interrupted while starting"), 0 once rclpy handles SIGINT
     assert proc.returncode in (0, 130), text
     if proc.returncode == 130:
