@@ -216,20 +216,19 @@ class VioNode(Node):
         tol_ns = int(float(self.p['stereo_sync_tolerance_s']) * 1e9)
         jump_ns = int(float(self.p['time_jump_back_s']) * 1e9)
         self.pairer = StereoPairer(tolerance_ns=tol_ns, jump_back_ns=jump_ns, counts=self.drops)
-        release = float(self.p['imu_release_fraction'])
-        if not 0.0 <= release < 1.0:
-            msg = f'parameter imu_release_fraction must be in [0, 1), got {release}'
-            raise ConfigError(msg)
-        self.sequencer = Sequencer(
-            imu_timeout_s=float(self.p['imu_timeout_s']),
-            image_delay_s=float(self.p['image_delay_s']),
-            imu_release_fraction=release,
-            imu_reorder_s=float(self.p['imu_reorder_s']),
-            max_frames=int(self.p['max_pending_frames']),
-            max_imu=int(self.p['max_pending_imu']),
-            jump_back_s=float(self.p['time_jump_back_s']),
-            counts=self.drops,
-        )
+        try:
+            self.sequencer = Sequencer(
+                imu_timeout_s=float(self.p['imu_timeout_s']),
+                image_delay_s=float(self.p['image_delay_s']),
+                imu_release_fraction=float(self.p['imu_release_fraction']),
+                imu_reorder_s=float(self.p['imu_reorder_s']),
+                max_frames=int(self.p['max_pending_frames']),
+                max_imu=int(self.p['max_pending_imu']),
+                jump_back_s=float(self.p['time_jump_back_s']),
+                counts=self.drops,
+            )
+        except ValueError as exc:  # the Sequencer checks its bounds
+            raise ConfigError(f'parameter {exc}') from None
         self._reset_requested: str | None = None
         self._warned: set[str] = set()
         self._last_rx: dict[str, float] = {}
@@ -777,9 +776,11 @@ class VioNode(Node):
         position = np.asarray(out.position, dtype=np.float64)
         q = np.asarray(out.orientation_wxyz, dtype=np.float64)
         velocity = getattr(out, 'velocity', None)
-        if pose_covariance is None:
-            pose_covariance = getattr(out, 'pose_covariance', None)
-        cov = pose_covariance
+        cov = (
+            pose_covariance
+            if pose_covariance is not None
+            else getattr(out, 'pose_covariance', None)
+        )
         vcov = getattr(out, 'velocity_covariance', None)
         if vcov is None:
             vcov = self._velocity_covariance()
