@@ -35,6 +35,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'blur), hardened from the plain images',
     )
     parser.add_argument(
+        '--imu-seeds',
+        type=int,
+        nargs='+',
+        default=[],
+        metavar='K',
+        help='with --simulate, also each synthetic sequence (and hard variant) with its IMU '
+        'error (white noise, biases, vibration) drawn from seed K (<name>_imuK; the same '
+        'flight and images); writes DIR/imu_spread.md: the RMS ATE and NEES over the draws',
+    )
+    parser.add_argument(
         '--semi-real',
         action='store_true',
         help='add the semi-real sequences: the real EuRoC V1_01_easy IMU with images rendered '
@@ -139,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
     from adf_vio.eval.bench import (
         DEFAULT_CONFIGS,
         BenchConfig,
+        imu_spread,
         run_tasks,
         tasks_for,
         write_report,
@@ -160,6 +171,15 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(msg)
     if args.hard and not args.simulate:
         msg = '--hard needs --simulate (it adds the hard variants of the synthetic sequences)'
+        raise ConfigError(msg)
+    if args.imu_seeds and not args.simulate:
+        msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
+        raise ConfigError(msg)
+    if 0 in args.imu_seeds or len(set(args.imu_seeds)) != len(args.imu_seeds):
+        msg = (
+            f'--imu-seeds {" ".join(map(str, args.imu_seeds))}: give distinct seeds other than '
+            '0 (the standard sequences are seed 0)'
+        )
         raise ConfigError(msg)
     if args.simulate or args.semi_real:
         sources += [str(p) for p in _simulate(args, out / 'sequences')]
@@ -195,6 +215,10 @@ def run(args: argparse.Namespace) -> int:
     table = write_report(records, out, [c.name for c in configs], figures)
     print(format_markdown(table), end='')
     print()
+    spread = imu_spread(records)
+    if spread:
+        print('Over the IMU draws:')
+        print(spread)
     print('| Sequence | Configuration | RMS ATE [m] | Wall [s] | Real-time factor | Status |')
     print('|:---|:---|---:|---:|---:|:---|')
     for r in records:
@@ -215,7 +239,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
     """Generate (or reuse) the standard synthetic sequences (with --hard their hard variants,
-    hardened from the plain ones) and the semi-real ones, in parallel like the runs."""
+    hardened from the plain ones; with --imu-seeds their IMU draws, with the plain ones' images)
+    and the semi-real ones, in parallel like the runs."""
     import dataclasses
 
     from joblib import Parallel, delayed
@@ -252,18 +277,22 @@ def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
         return out
 
     done = run(jobs)
-    if args.hard:  # after the plain ones, whose images they harden
-        plain = {s.groundtruth_file: root / s.name for s in STANDARD_SEQUENCES}
-        done += run(
-            [
-                (
-                    dataclasses.replace(s, duration_s=args.sim_duration),
-                    gt_dir,
-                    plain[s.groundtruth_file],
-                )
-                for s in HARD_SEQUENCES
-            ]
-        )
+    # after the plain ones, whose images they take (or harden)
+    plain = {s.groundtruth_file: root / s.name for s in STANDARD_SEQUENCES}
+    kinds = list(STANDARD_SEQUENCES) + (list(HARD_SEQUENCES) if args.hard else [])
+    derived = list(HARD_SEQUENCES) if args.hard else []
+    for k in args.imu_seeds:
+        derived += [dataclasses.replace(s, name=f'{s.name}_imu{k}', imu_seed=k) for s in kinds]
+    done += run(
+        [
+            (
+                dataclasses.replace(s, duration_s=args.sim_duration),
+                gt_dir,
+                plain[s.groundtruth_file],
+            )
+            for s in derived
+        ]
+    )
     return done
 
 

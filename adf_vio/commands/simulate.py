@@ -46,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--duration', type=float, default=30.0, help='window length [s]')
     parser.add_argument('--seed', type=int, default=0, help='seed of noise, scene and flight')
     parser.add_argument(
+        '--imu-seed',
+        type=int,
+        metavar='K',
+        help="seed of the synthetic IMU's error (white noise, biases, vibration) instead of "
+        '--seed: another draw of the IMU along the same flight and images',
+    )
+    parser.add_argument(
         '--calibration', help='calibration YAML or EuRoC mav0 folder (default: packaged EuRoC)'
     )
     parser.add_argument('--storage', choices=['sqlite3', 'mcap'], default='sqlite3')
@@ -113,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         photometric=Photometric(noise=args.noise, exposure=args.exposure, blur=args.blur),
         imu=args.imu,
         vibration=not args.no_vibration,
+        imu_seed=args.imu_seed,
     )
     if seq.alignment is not None:
         print(seq.alignment.summary(), flush=True)

@@ -16,6 +16,7 @@ import dataclasses
 import importlib
 import logging
 import math
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -677,6 +678,56 @@ def table_of(records: Sequence[RunRecord], configs: Sequence[str] | None = None)
     return make_table(seqs, cfgs, {(r.config, r.sequence): r.table_value for r in records})
 
 
+#: Suffix of a sequence drawn with another synthetic IMU (``adf-vio bench --imu-seeds``).
+IMU_DRAW = re.compile(r'^(?P<base>.+)_imu(?P<seed>\d+)$')
+
+
+def imu_spread(records: Sequence[RunRecord]) -> str:
+    """The spread over IMU draws: per sequence with ``<name>_imu<K>`` draws and configuration,
+    the standard sequence's RMS ATE and NEES beside the median and range over all its draws
+    (the standard one included). Empty when no record is such a draw.
+
+    Returns:
+        A markdown table (diverged draws are counted, not averaged).
+    """
+    groups: dict[tuple[str, str], list[RunRecord]] = {}
+    for r in records:
+        m = IMU_DRAW.match(r.sequence)
+        groups.setdefault((m.group('base') if m else r.sequence, r.config), []).append(r)
+    lines = []
+    for (base, config), runs in groups.items():
+        if len(runs) < 2:
+            continue
+        std = next((r for r in runs if r.sequence == base), None)
+        ok = [r for r in runs if r.table_value is not None]
+        ate = np.array([r.ate_rmse_m for r in ok], dtype=np.float64)
+        pos = np.array([r.nees_position for r in ok], dtype=np.float64)
+        ori = np.array([r.nees_orientation for r in ok], dtype=np.float64)
+
+        def rng(v: FloatArray, fmt: str) -> str:
+            if v.size == 0:
+                return '---'
+            return f'{np.median(v):{fmt}} ({v.min():{fmt}}-{v.max():{fmt}})'
+
+        first = (
+            '---'
+            if std is None or std.table_value is None
+            else f'{std.ate_rmse_m:.4f} ({std.nees_position:.2f}, {std.nees_orientation:.2f})'
+        )
+        lines.append(
+            f'| {base} | {config} | {len(runs)} | {first} | {rng(ate, ".4f")} | '
+            f'{rng(pos, ".2f")} | {rng(ori, ".2f")} | {len(runs) - len(ok)} |'
+        )
+    if not lines:
+        return ''
+    head = (
+        '| sequence | configuration | IMU draws | standard draw: RMS ATE [m] (NEES position, '
+        'orientation) | RMS ATE median (range) [m] | NEES position | NEES orientation | '
+        'diverged |\n|:---|:---|---:|---:|---:|---:|---:|---:|\n'
+    )
+    return head + '\n'.join(lines) + '\n'
+
+
 def write_runs(records: Sequence[RunRecord], out_dir: Path) -> None:
     """Write ``runs.csv`` (one row per run: ATE, divergence, timings, real-time factor) and
     ``runs.json`` (the same plus the divergence reason and corruption levels).
@@ -700,7 +751,8 @@ def write_report(
     configs: Sequence[str] | None = None,
     figures_dir: Path | None = None,
 ) -> Any:
-    """Write table.md, table.csv, runs.csv, runs.json and the bench_*.png plots.
+    """Write table.md, table.csv, runs.csv, runs.json, the bench_*.png plots and, with IMU
+    draws, imu_spread.md (:func:`imu_spread`).
 
     Args:
         records: The runs.
@@ -718,6 +770,9 @@ def write_report(
     (out_dir / 'table.md').write_text(format_markdown(table))
     (out_dir / 'table.csv').write_text(format_csv(table))
     write_runs(records, out_dir)
+    spread = imu_spread(records)
+    if spread:
+        (out_dir / 'imu_spread.md').write_text(spread)
     for folder in [out_dir] + ([figures_dir] if figures_dir is not None else []):
         plot_bench(records, table, folder)
     return table

@@ -48,6 +48,8 @@ class StandardSequence:
             ``groundtruth_file``): a semi-real sequence; None: the synthetic IMU.
         hard: EuRoC-like image defects (:meth:`~adf_vio.sim.render.Photometric.hard`).
         vibration: Rotor vibration on the synthetic IMU.
+        imu_seed: Another draw of the synthetic IMU's error (white noise, biases, vibration)
+            along the same flight and images (None: the one of ``seed``).
     """
 
     name: str
@@ -58,6 +60,7 @@ class StandardSequence:
     imu_file: str | None = None
     hard: bool = False
     vibration: bool = True
+    imu_seed: int | None = None
 
 
 #: The bench's default synthetic sequences.
@@ -105,8 +108,9 @@ def generate(
         folder: The ASL folder to write (``folder/mav0``).
         groundtruth_dir: Folder holding ``spec.groundtruth_file`` (and ``spec.imu_file``).
         progress: Show a tqdm bar over the rendered frames (None: only on a TTY).
-        plain: For a hard spec, the folder of the same spec without ``hard``: when it holds
-            that sequence (its ``sim.json``), its images are hardened instead of rendered.
+        plain: For a hard spec or one with an ``imu_seed``, the folder of the same spec
+            without them: when it holds that sequence (its ``sim.json``), its images are
+            taken (and hardened for a hard spec) instead of rendered.
 
     Returns:
         ``folder``.
@@ -129,7 +133,7 @@ def generate(
             'ground-truth files (MH_01_easy.txt, V1_02_medium.csv, V2_01_easy.csv)'
         )
         raise ConfigError(msg)
-    params = {**asdict(spec), 'source': str(source.resolve())}
+    params = _params(spec, source)
     stamp = folder / 'sim.json'
     if stamp.is_file() and json.loads(stamp.read_text()) == params:
         _log.info('%s: reusing the cached sequence', folder)
@@ -149,11 +153,15 @@ def generate(
         imu=imu,
         vibration=spec.vibration,
         photometric=Photometric.hard() if spec.hard else None,
+        imu_seed=spec.imu_seed,
     )
     stream: Iterator[ImuSample | StereoFrame] = seq.stream()
-    if spec.hard and plain is not None and _same_plain(spec, plain, source):
-        _log.info('%s: hardening the images of %s', spec.name, plain)
-        stream = _hardened(seq, open_dataset(plain))
+    derived = spec.hard or spec.imu_seed is not None
+    if derived and plain is not None and _same_plain(spec, plain, source):
+        _log.info(
+            '%s: %s the images of %s', spec.name, 'hardening' if spec.hard else 'taking', plain
+        )
+        stream = _with_frames_of(seq, open_dataset(plain), harden=spec.hard)
     n_frames = int(seq.frame_stamps_ns.shape[0])
     disable = None if progress is None else not progress  # None: tqdm's own TTY check
     bar = tqdm(total=n_frames, desc=f'simulate {spec.name}', unit='frame', disable=disable)
@@ -172,31 +180,48 @@ def generate(
     return folder
 
 
+def _params(spec: StandardSequence, source: Path) -> dict[str, Any]:
+    """What ``sim.json`` records of a spec (no ``imu_seed`` key without one, as before it
+    existed, so that the sequences cached then are still found)."""
+    params = {**asdict(spec), 'source': str(source.resolve())}
+    if spec.imu_seed is None:
+        del params['imu_seed']
+    return params
+
+
 def _same_plain(spec: StandardSequence, plain: Path, source: Path) -> bool:
-    """Whether ``plain`` holds ``spec`` without the hard effects (its sim.json)."""
+    """Whether ``plain`` holds ``spec`` without the hard effects and the IMU seed (its
+    sim.json)."""
     stamp = plain / 'sim.json'
     if not stamp.is_file():
         return False
-    want = {**asdict(spec), 'source': str(source.resolve())}
+    want = _params(spec, source)
     got = json.loads(stamp.read_text())
     want.pop('name'), got.pop('name', None)
     want.pop('hard'), got.pop('hard', None)
-    want.pop('vibration'), got.pop('vibration', None)  # the IMU comes from the new sequence
+    # the IMU comes from the new sequence
+    want.pop('vibration'), got.pop('vibration', None)
+    want.pop('imu_seed', None), got.pop('imu_seed', None)
     return bool(got == want)
 
 
-def _hardened(seq: Any, plain: Any) -> Iterator[ImuSample | StereoFrame]:
-    """The sequence's IMU with the plain sequence's frames hardened, in time order."""
+def _with_frames_of(seq: Any, plain: Any, harden: bool) -> Iterator[ImuSample | StereoFrame]:
+    """The sequence's IMU with the plain sequence's frames (hardened if ``harden``), in time
+    order."""
     from adf_vio.io.types import StereoFrame
 
     frames = (f for f in plain.stream() if isinstance(f, StereoFrame))
     index = {int(s): j for j, s in enumerate(seq.frame_stamps_ns)}
+
+    def frame(f: StereoFrame) -> StereoFrame:
+        return seq.harden_frame(f, index[f.stamp_ns]) if harden else f
+
     pending = next(frames, None)
     for sample in seq.imu_samples():
         while pending is not None and pending.stamp_ns < sample.stamp_ns:
-            yield seq.harden_frame(pending, index[pending.stamp_ns])
+            yield frame(pending)
             pending = next(frames, None)
         yield sample
     while pending is not None:
-        yield seq.harden_frame(pending, index[pending.stamp_ns])
+        yield frame(pending)
         pending = next(frames, None)

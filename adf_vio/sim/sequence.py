@@ -384,6 +384,7 @@ def make_sequence(
     name: str | None = None,
     imu: RecordedImu | str | Path | None = None,
     vibration: bool = True,
+    imu_seed: int | None = None,
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
 
@@ -417,6 +418,9 @@ def make_sequence(
             ``imu_noise``): a Gaussian process with the power spectrum of the EuRoC V1_01_easy
             residuals (:mod:`adf_vio.sim.vibration`), drawn from its own generator (seeded by
             ``seed``), so the white noise and biases are those of ``vibration=False``.
+        imu_seed: Seed of the synthetic IMU's white noise, biases and vibration instead of
+            ``seed`` (None: ``seed``); the scene, textures, images and ground truth stay those
+            of ``seed``: another draw of the IMU error along the same flight and images.
 
     Returns:
         The sequence.
@@ -436,6 +440,9 @@ def make_sequence(
         raise DataError(msg)
     if not np.allclose(calibration.imu.T_BS, np.eye(4)):
         msg = 'simulate: the IMU must be the body frame (imu0 T_BS = identity, as on EuRoC)'
+        raise ConfigError(msg)
+    if imu is not None and imu_seed is not None:
+        msg = 'simulate: an IMU seed draws a synthetic IMU; a recorded IMU (--imu) has its own'
         raise ConfigError(msg)
     if imu is not None and trajectory is None:
         msg = 'simulate: a recorded IMU (--imu) needs the trajectory of its flight (--trajectory)'
@@ -470,7 +477,8 @@ def make_sequence(
         imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
         n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
         frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
-        rng = np.random.default_rng(seed)
+        imu_rng_seed = seed if imu_seed is None else imu_seed
+        rng = np.random.default_rng(imu_rng_seed)
         bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
         ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
         imu_data = synthesize_imu(
@@ -486,7 +494,10 @@ def make_sequence(
             from adf_vio.sim.vibration import default_vibration, vibration_noise
 
             vg, va = vibration_noise(
-                default_vibration(), n_imu, imu_cal.rate_hz, np.random.default_rng([seed, 23])
+                default_vibration(),
+                n_imu,
+                imu_cal.rate_hz,
+                np.random.default_rng([imu_rng_seed, 23]),
             )
             imu_data = dataclasses.replace(
                 imu_data, gyro=imu_data.gyro + vg, accel=imu_data.accel + va

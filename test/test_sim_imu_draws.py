@@ -1,0 +1,109 @@
+"""IMU draws: another seed of the synthetic IMU's error along the same flight and images."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from adf_vio.cli import main
+from adf_vio.errors import ConfigError
+from adf_vio.eval.bench import RunRecord, imu_spread
+from adf_vio.eval.sequences import StandardSequence, generate
+from adf_vio.io import write_tum
+from adf_vio.sim import make_sequence
+
+
+def test_an_imu_seed_draws_another_imu_along_the_same_flight_and_images() -> None:
+    base = make_sequence(None, duration=2.0, seed=3, render=False)
+    same = make_sequence(None, duration=2.0, seed=3, render=False, imu_seed=3)
+    other = make_sequence(None, duration=2.0, seed=3, render=False, imu_seed=1)
+    # the seed's own draw is the default one, bit for bit
+    np.testing.assert_array_equal(same.imu.gyro, base.imu.gyro)
+    np.testing.assert_array_equal(same.imu.accel, base.imu.accel)
+    # another draw: other white noise, biases and vibration ...
+    assert not np.allclose(other.imu.gyro, base.imu.gyro)
+    assert not np.allclose(other.imu.accel_bias[0], base.imu.accel_bias[0])
+    # ... on the same stamps, flight, scene and images
+    np.testing.assert_array_equal(other.imu_stamps_ns, base.imu_stamps_ns)
+    np.testing.assert_array_equal(other.frame_stamps_ns, base.frame_stamps_ns)
+    np.testing.assert_array_equal(other.groundtruth().positions, base.groundtruth().positions)
+    a, b = base.render_frame(20), other.render_frame(20)
+    np.testing.assert_array_equal(a.left, b.left)
+    np.testing.assert_array_equal(a.right, b.right)
+
+
+def test_an_imu_seed_with_a_recorded_imu_is_refused() -> None:
+    with pytest.raises(ConfigError, match='a recorded IMU'):
+        make_sequence('flight.txt', imu='imu0/data.csv', imu_seed=1)
+
+
+def test_an_imu_draw_takes_the_plain_sequences_images(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    flight = make_sequence(None, duration=3.0, render=False).groundtruth()
+    write_tum(tmp_path / 'flight.txt', flight)
+    spec = StandardSequence('flight', 'flight.txt', 0.5, duration_s=0.5)
+    plain = generate(spec, tmp_path / 'flight', tmp_path, progress=False)
+    draw = dataclasses.replace(spec, name='flight_imu2', imu_seed=2)
+    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+        folder = generate(draw, tmp_path / 'flight_imu2', tmp_path, progress=False, plain=plain)
+    assert 'taking the images of' in caplog.text
+    assert json.loads((folder / 'sim.json').read_text())['imu_seed'] == 2
+    assert 'imu_seed' not in json.loads((plain / 'sim.json').read_text())  # old caches match
+    images = sorted((plain / 'mav0' / 'cam1' / 'data').glob('*.png'))
+    assert len(images) == 10
+    for png in images:
+        again = folder / 'mav0' / 'cam1' / 'data' / png.name
+        np.testing.assert_array_equal(cv2.imread(str(again), 0), cv2.imread(str(png), 0))
+    imu_a = np.loadtxt(plain / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
+    imu_b = np.loadtxt(folder / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
+    np.testing.assert_array_equal(imu_a[:, 0], imu_b[:, 0])
+    assert np.abs(imu_a[:, 1:] - imu_b[:, 1:]).max() > 1e-3
+    gt = 'state_groundtruth_estimate0/data.csv'
+    assert (plain / 'mav0' / gt).read_text() == (folder / 'mav0' / gt).read_text()
+
+
+def _record(sequence: str, ate: float | None, nees: float = 3.0) -> RunRecord:
+    return RunRecord(
+        sequence=sequence,
+        config='ukf-ekf',
+        source='/s',
+        ate_rmse_m=ate,
+        diverged=None if ate is not None else 'failed',
+        nees_position=nees,
+        nees_orientation=nees / 2,
+    )
+
+
+def test_the_spread_over_imu_draws_gives_the_standard_draw_beside_median_and_range() -> None:
+    records = [
+        _record('V1_02_medium', 0.030, 3.4),
+        _record('V1_02_medium_imu1', 0.026, 2.0),
+        _record('V1_02_medium_imu2', 0.041, 5.0),
+        _record('V1_02_medium_imu3', None),
+        _record('MH_01_easy', 0.013),  # no draws: not in the spread
+    ]
+    text = imu_spread(records)
+    rows = [line for line in text.splitlines() if line.startswith('| V1_02')]
+    assert rows == [
+        '| V1_02_medium | ukf-ekf | 4 | 0.0300 (3.40, 1.70) | 0.0300 (0.0260-0.0410) | '
+        '3.40 (2.00-5.00) | 1.70 (1.00-2.50) | 1 |'
+    ]
+    assert 'MH_01' not in text
+    assert imu_spread(records[-1:]) == ''
+
+
+def test_the_bench_checks_its_imu_seeds_in_one_line(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    assert main(['bench', '--imu-seeds', '1', '--out', str(tmp_path)]) == 1
+    assert '--imu-seeds needs --simulate' in caplog.text
+    argv = ['bench', '--simulate', '--imu-seeds', '0', '1', '--out', str(tmp_path)]
+    assert main(argv) == 1
+    assert 'give distinct seeds other than 0' in caplog.text
