@@ -104,6 +104,11 @@ def test_the_bench_checks_its_imu_seeds_in_one_line(
 ) -> None:
     assert main(['bench', '--imu-seeds', '1', '--out', str(tmp_path)]) == 1
     assert '--imu-seeds needs --simulate' in caplog.text
-    argv = ['bench', '--simulate', '--imu-seeds', '0', '1', '--out', str(tmp_path)]
-    assert main(argv) == 1
-    assert 'give distinct seeds other than 0' in caplog.text
+    for seeds in (['0', '1'], ['2', '2'], ['-1']):
+        caplog.clear()
+        argv = ['bench', '--simulate', '--imu-seeds', *seeds, '--out', str(tmp_path)]
+        assert main(argv) == 1
+        assert 'give distinct seeds of 1 or more' in caplog.text
+    caplog.clear()
+    assert main(['simulate', '--imu-seed', '-2', '--out', str(tmp_path / 's')]) == 1
+    assert '--imu-seed must be >= 0 (got -2)' in caplog.text

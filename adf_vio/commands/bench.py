@@ -175,10 +175,10 @@ def run(args: argparse.Namespace) -> int:
     if args.imu_seeds and not args.simulate:
         msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
         raise ConfigError(msg)
-    if 0 in args.imu_seeds or len(set(args.imu_seeds)) != len(args.imu_seeds):
+    if min(args.imu_seeds, default=1) < 1 or len(set(args.imu_seeds)) != len(args.imu_seeds):
         msg = (
-            f'--imu-seeds {" ".join(map(str, args.imu_seeds))}: give distinct seeds other than '
-            '0 (the standard sequences are seed 0)'
+            f'--imu-seeds {" ".join(map(str, args.imu_seeds))}: give distinct seeds of 1 or '
+            'more (the standard sequences are seed 0)'
         )
         raise ConfigError(msg)
     if args.simulate or args.semi_real:

@@ -101,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
     if args.exposure >= 1.0:
         msg = f'--exposure must be below 1 (got {args.exposure:g})'
         raise ConfigError(msg)
+    if args.imu_seed is not None and args.imu_seed < 0:
+        msg = f'--imu-seed must be >= 0 (got {args.imu_seed})'
+        raise ConfigError(msg)
     if args.imu is not None and args.trajectory is None:
         msg = '--imu needs --trajectory (the ground truth of the same flight)'
         raise ConfigError(msg)
