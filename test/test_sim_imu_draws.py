@@ -13,7 +13,7 @@ import pytest
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
-from adf_vio.eval.bench import RunRecord, imu_spread
+from adf_vio.eval.bench import RunRecord, imu_spread, write_report
 from adf_vio.eval.sequences import StandardSequence, generate
 from adf_vio.io import write_tum
 from adf_vio.sim import make_sequence
@@ -67,6 +67,23 @@ def test_an_imu_draw_takes_the_plain_sequences_images(
     assert np.abs(imu_a[:, 1:] - imu_b[:, 1:]).max() > 1e-3
     gt = 'state_groundtruth_estimate0/data.csv'
     assert (plain / 'mav0' / gt).read_text() == (folder / 'mav0' / gt).read_text()
+    # a hard draw hardens the plain images: as the hard sequence's, with the draw's IMU
+    hard = dataclasses.replace(spec, name='flight_hard', hard=True)
+    hard_dir = generate(hard, tmp_path / 'flight_hard', tmp_path, progress=False, plain=plain)
+    hard_draw = dataclasses.replace(hard, name='flight_hard_imu2', imu_seed=2)
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+        generate(hard_draw, tmp_path / 'hd', tmp_path, progress=False, plain=hard_dir)
+    assert 'hardening the images of' not in caplog.text  # a hard folder is no plain one
+    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+        hd = generate(hard_draw, tmp_path / 'hd2', tmp_path, progress=False, plain=plain)
+    assert 'hardening the images of' in caplog.text
+    png = images[3].name
+    for cam in ('cam0', 'cam1'):
+        a = cv2.imread(str(hard_dir / 'mav0' / cam / 'data' / png), 0)
+        np.testing.assert_array_equal(cv2.imread(str(hd / 'mav0' / cam / 'data' / png), 0), a)
+    imu_hd = np.loadtxt(hd / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
+    np.testing.assert_array_equal(imu_hd, imu_b)
 
 
 def _record(sequence: str, ate: float | None, nees: float = 3.0) -> RunRecord:
@@ -97,6 +114,21 @@ def test_the_spread_over_imu_draws_gives_the_standard_draw_beside_median_and_ran
     ]
     assert 'MH_01' not in text
     assert imu_spread(records[-1:]) == ''
+    # a NEES that could not be computed is left out, not turned into nan
+    records[1] = _record('V1_02_medium_imu1', 0.026, float('nan'))
+    assert '| 4.20 (3.40-5.00) |' in imu_spread(records)
+
+
+def test_the_imu_draws_stay_out_of_the_table(tmp_path: Path) -> None:
+    records = [
+        _record('MH_01_easy', 0.013),
+        _record('MH_01_easy_imu1', 0.011),
+        _record('V1_02_medium', 0.030),
+    ]
+    table = write_report(records, tmp_path)
+    assert table.sequences == ('MH_01_easy', 'V1_02_medium')
+    assert 'MH_01_easy_imu1' in (tmp_path / 'runs.csv').read_text()
+    assert 'MH_01_easy' in (tmp_path / 'imu_spread.md').read_text()
 
 
 def test_the_bench_checks_its_imu_seeds_in_one_line(

@@ -688,7 +688,8 @@ def imu_spread(records: Sequence[RunRecord]) -> str:
     (the standard one included). Empty when no record is such a draw.
 
     Returns:
-        A markdown table (diverged draws are counted, not averaged).
+        A markdown table (diverged draws are counted, not averaged; a NEES that could not be
+        computed is left out of its column).
     """
     groups: dict[tuple[str, str], list[RunRecord]] = {}
     for r in records:
@@ -703,8 +704,10 @@ def imu_spread(records: Sequence[RunRecord]) -> str:
         ate = np.array([r.ate_rmse_m for r in ok], dtype=np.float64)
         pos = np.array([r.nees_position for r in ok], dtype=np.float64)
         ori = np.array([r.nees_orientation for r in ok], dtype=np.float64)
+        n_diverged = sum(r.diverged is not None for r in runs)
 
         def rng(v: FloatArray, fmt: str) -> str:
+            v = v[np.isfinite(v)]  # a NEES that could not be computed is NaN
             if v.size == 0:
                 return '---'
             return f'{np.median(v):{fmt}} ({v.min():{fmt}}-{v.max():{fmt}})'
@@ -716,7 +719,7 @@ def imu_spread(records: Sequence[RunRecord]) -> str:
         )
         lines.append(
             f'| {base} | {config} | {len(runs)} | {first} | {rng(ate, ".4f")} | '
-            f'{rng(pos, ".2f")} | {rng(ori, ".2f")} | {len(runs) - len(ok)} |'
+            f'{rng(pos, ".2f")} | {rng(ori, ".2f")} | {n_diverged} |'
         )
     if not lines:
         return ''
@@ -752,7 +755,8 @@ def write_report(
     figures_dir: Path | None = None,
 ) -> Any:
     """Write table.md, table.csv, runs.csv, runs.json, the bench_*.png plots and, with IMU
-    draws, imu_spread.md (:func:`imu_spread`).
+    draws, imu_spread.md (:func:`imu_spread`; the draws are in runs.csv and the spread, not in
+    the table and its plots).
 
     Args:
         records: The runs.
@@ -766,7 +770,9 @@ def write_report(
     from adf_vio.eval.table import format_csv, format_markdown
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = table_of(records, configs)
+    # Table I and its plots: the standard sequences; the IMU draws go to imu_spread.md
+    standard = [r for r in records if not IMU_DRAW.match(r.sequence)] or list(records)
+    table = table_of(standard, configs)
     (out_dir / 'table.md').write_text(format_markdown(table))
     (out_dir / 'table.csv').write_text(format_csv(table))
     write_runs(records, out_dir)
@@ -774,7 +780,7 @@ def write_report(
     if spread:
         (out_dir / 'imu_spread.md').write_text(spread)
     for folder in [out_dir] + ([figures_dir] if figures_dir is not None else []):
-        plot_bench(records, table, folder)
+        plot_bench(standard, table, folder)
     return table
 
 

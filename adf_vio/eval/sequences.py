@@ -198,7 +198,9 @@ def _same_plain(spec: StandardSequence, plain: Path, source: Path) -> bool:
     want = _params(spec, source)
     got = json.loads(stamp.read_text())
     want.pop('name'), got.pop('name', None)
-    want.pop('hard'), got.pop('hard', None)
+    if got.pop('hard', False):  # a hard folder is no plain one (its images are hardened)
+        return False
+    want.pop('hard')
     # the IMU comes from the new sequence
     want.pop('vibration'), got.pop('vibration', None)
     want.pop('imu_seed', None), got.pop('imu_seed', None)
