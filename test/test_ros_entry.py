@@ -15,15 +15,32 @@ pytest.importorskip('rclpy')
 ENTRY = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
 
 
+def _default_sigint() -> None:
+    # A shell without job control starts a background job (`scripts/test &`) with SIGINT
+    # ignored, and children inherit that: Python then installs no handler of its own, and a
+    # SIGINT before the entry installs ours is lost (the node ran on; seen in a dry run).
+    # A terminal's Ctrl-C meets a process with the default disposition: test that one.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize('delay_s', [0.05, 0.3, 0.8, 2.5])
 def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: float) -> None:
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     proc = subprocess.Popen(
-        [sys.executable, '-c', ENTRY], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
+        [sys.executable, '-c', ENTRY],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        preexec_fn=_default_sigint,  # noqa: PLW1509 (one signal call, no lock taken)
     )
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=60)
+    try:
+        out, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        pytest.fail(f'SIGINT after {delay_s} s: still running 60 s later\n{out.decode()}')
     text = out.decode(errors='replace')
     if 'Traceback' in text:
         # Only a signal that came before the entry module ran (the interpreter's own start,
