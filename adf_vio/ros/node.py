@@ -52,6 +52,7 @@ from adf_vio.ros.qos import (
     publishers_description,
     sensor_qos,
 )
+from adf_vio.vio.state import BW_
 
 #: Node parameter name -> default (the estimator options are added from adf_vio.vio.options).
 PARAMETERS: dict[str, object] = {
@@ -707,8 +708,6 @@ class VioNode(Node):
                 # the filter's covariance and gyro bias at this sample (ImuOutput carries
                 # neither; no flush: the filter's arithmetic must not depend on this output);
                 # at 200 Hz the message is serialised by hand (convert.odometry_cdr)
-                from adf_vio.vio.state import BW_
-
                 state = self.estimator.state
                 values = self._odometry_values(
                     out,
