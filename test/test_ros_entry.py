@@ -23,7 +23,7 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-@pytest.mark.parametrize('delay_s', [0.05, 0.3, 0.8, 2.5])
+@pytest.mark.parametrize('delay_s', [0.0, 0.05, 0.3, 0.8, 2.5])
 def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: float) -> None:
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     proc = subprocess.Popen(
@@ -42,6 +42,12 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
         out, _ = proc.communicate()
         pytest.fail(f'SIGINT after {delay_s} s: still running 60 s later\n{out.decode()}')
     text = out.decode(errors='replace')
+    if proc.returncode == -signal.SIGINT:
+        # A signal before the interpreter installed any handler (the first milliseconds, or
+        # longer on a loaded machine: the ROS wheels' start-up re-executes Python) ends the
+        # process by the signal's default action, silently, as a shell's Ctrl-C does.
+        assert text == '', text
+        return
     if 'Traceback' in text:
         # Only a signal that came before the entry module ran (the interpreter's own start,
         # the package's __init__: on a loaded machine with a fresh clone that can take over
