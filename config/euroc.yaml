@@ -277,6 +277,12 @@ frontend:
   equalize: 'clahe'
   # CLAHE clip limit [-]. Default: 2.0.
   clahe_clip_limit: 2.0
+  # Smooth shading removed before the equalisation: each image divided by its local mean
+  # brightness, a Gaussian of this std [px] (the gain at most 4), scaled to 128 (0: off).
+  # Vignetting is fixed in the image while the scene moves through it, so a tracked patch
+  # brightens or darkens from frame to frame and Lucas-Kanade (no gain in its model) slides;
+  # CLAHE's 8x8 tiles leave most of it. ~1 ms CPU per image. Default: 30.0.
+  shading_sigma_px: 30.0
   # Image intensity standard deviation below which a frame is flagged ``low_texture`` (black,
   # blank or blurred to nothing) [gray levels]. Default: 3.0.
   low_texture_std: 3.0

@@ -143,6 +143,7 @@ vio_node:
       stereo_min_depth_m: 0.1
       equalize: clahe
       clahe_clip_limit: 2.0
+      shading_sigma_px: 30.0
       low_texture_std: 3.0
       drop_frozen: true
       equalize_ahead: 2

@@ -15,7 +15,14 @@ from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
 from adf_vio.io.calibration import load_calibration_dir
 from adf_vio.io.types import Calibration, CameraCalibration, ImuCalibration, StereoFrame
-from adf_vio.vio.frontend import FrameFeatures, FrontEnd, FrontEndOptions, _corners, draw_tracks
+from adf_vio.vio.frontend import (
+    FrameFeatures,
+    FrontEnd,
+    FrontEndOptions,
+    _corners,
+    draw_tracks,
+    remove_shading,
+)
 
 F = 450.0
 W, H = 752, 480
@@ -485,6 +492,55 @@ def test_equalisation_options_track_a_dark_image(equalize: str) -> None:
     assert len(a) > 100
     assert b.stats['n_tracked'] >= 0.8 * len(a)
     assert b.stats['n_stereo'] >= 0.5 * len(b)
+
+
+def _vignette(img: np.ndarray, strength: float = 0.6) -> np.ndarray:
+    """``img`` darkened by ``strength`` r^2 towards the corners (fixed in the image)."""
+    u = np.arange(W) - (W - 1) / 2
+    v = np.arange(H) - (H - 1) / 2
+    r2 = u[None, :] ** 2 + v[:, None] ** 2
+    return np.clip(img * (1.0 - strength * r2 / r2.max()), 0, 255).astype(np.uint8)
+
+
+def test_shading_removal_divides_out_a_vignette() -> None:
+    flat = np.full((H, W), 120, dtype=np.uint8)
+    out = remove_shading(_vignette(flat), 30.0)
+    assert _vignette(flat)[0, 0] < 0.45 * 120
+    # the same level everywhere but within one smoothing scale of the border
+    inner = out[40:-40, 40:-40].astype(float)
+    assert abs(inner.mean() - 128) < 2
+    assert inner.std() < 1.5
+    assert out.dtype == np.uint8
+    assert out.shape == (H, W)
+    with pytest.raises(ConfigError, match='shading_sigma_px'):
+        FrontEndOptions(shading_sigma_px=-1.0)
+
+
+def _tracking_error_under_a_vignette(sigma_px: float) -> np.ndarray:
+    """Track a low-contrast scene moving 3x1 px a frame through a fixed vignette for 4 frames;
+    each track's error against the true 12x4 px motion, shape (M, 2) [px]."""
+    tex = (_texture(5) // 4 + 64).astype(np.uint8)
+    front = FrontEnd(_pinhole_stereo(), FrontEndOptions(shading_sigma_px=sigma_px))
+    first = front.process(StereoFrame(0, _vignette(_crop(tex)), _vignette(_crop(tex, -8, 0))))
+    for k in range(1, 5):
+        frame = StereoFrame(
+            k, _vignette(_crop(tex, 3 * k, k)), _vignette(_crop(tex, 3 * k - 8, k))
+        )
+        last = front.process(frame)
+    start = {int(i): j for j, i in enumerate(first.ids)}
+    both = [(j, start[int(i)]) for j, i in enumerate(last.ids) if int(i) in start]
+    assert len(both) > 150
+    return np.array([last.left_px[j] - first.left_px[k] - (12, 4) for j, k in both])
+
+
+def test_shading_removal_keeps_tracks_from_sliding_through_a_vignette() -> None:
+    # Lucas-Kanade has no gain in its model: a patch darkening as it moves towards a corner
+    # pulls the track (measured: RMS 0.085 px after 4 frames, 0.020 without the vignette)
+    off = _tracking_error_under_a_vignette(0.0)
+    on = _tracking_error_under_a_vignette(30.0)
+    rms_off, rms_on = np.sqrt((off**2).mean()), np.sqrt((on**2).mean())
+    assert rms_on < 0.7 * rms_off, (rms_on, rms_off)
+    assert np.percentile(np.hypot(*on.T), 90) < 0.08
 
 
 def test_corner_scores_equal_a_second_min_eigenvalue_pass_on_an_opencv_without_them() -> None:

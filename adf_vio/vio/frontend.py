@@ -2,7 +2,8 @@
 
 METHOD.md §4 "Front end". Per stereo frame:
 
-1. optional histogram equalisation / CLAHE of both images;
+1. the smooth shading (vignetting) divided out of both images, then optional histogram
+   equalisation / CLAHE;
 2. pyramidal Lucas-Kanade (Bouguet 2001; ``cv2.calcOpticalFlowPyrLK``) of the live cam0 tracks
    from the previous cam0 image, seeded at the previous position or, when the caller passes a
    rotation prior (the gyro), at the rotated bearing as HybVIO does; then a forward-backward
@@ -60,6 +61,7 @@ __all__ = [
     'PreparedFrame',
     'draw_tracks',
     'prepare_ahead',
+    'remove_shading',
 ]
 
 _EQUALIZE = ('none', 'hist', 'clahe')
@@ -136,6 +138,17 @@ class FrontEndOptions:
             'hist' equalises each image on its own histogram, which changes with the view, and
             did worse (0.104 m).
         clahe_clip_limit: CLAHE clip limit [-].
+        shading_sigma_px: Smooth shading removed before the equalisation: each image is divided
+            by its local mean brightness, a Gaussian of this std [px], and scaled to a mean of
+            128 (0: off). Vignetting and lens fall-off are fixed in the image while the scene
+            moves through them, so a tracked patch brightens or darkens from frame to frame,
+            and Lucas-Kanade (no gain in its model) slides; CLAHE's 8x8 tiles leave most of it.
+            On the bench's hard V1_02_medium (30 % extra corner darkening) dividing by the
+            simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of 5
+            IMU draws); this estimate of it from the image itself (30 px: larger than a
+            tracked patch, smaller than the shading) gives 0.028 m, on the plain images 0.027
+            -> 0.022 m (15 px: 0.025 / 0.027 m, 60 px: 0.038 / 0.026 m). Computed at 1/8 of
+            the resolution and interpolated: ~1 ms per image.
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
         drop_frozen: A left image identical to the previous one (a frozen or duplicated
@@ -184,6 +197,7 @@ class FrontEndOptions:
     stereo_min_depth_m: float = 0.1
     equalize: str = 'clahe'
     clahe_clip_limit: float = 2.0
+    shading_sigma_px: float = 30.0
     low_texture_std: float = 3.0
     drop_frozen: bool = True
     equalize_ahead: int = 2
@@ -227,6 +241,7 @@ class FrontEndOptions:
             ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
             ('equalize', self.equalize in _EQUALIZE),
             ('clahe_clip_limit', self.clahe_clip_limit > 0),
+            ('shading_sigma_px', self.shading_sigma_px >= 0),
             ('equalize_ahead', self.equalize_ahead >= 0),
         )
         for name, ok in checks:
@@ -324,6 +339,7 @@ class FrontEnd:
         self._equalize_key = (
             o.equalize,
             float(o.clahe_clip_limit),
+            float(o.shading_sigma_px),
             o.stereo,
             self._size0,
             self._size1,
@@ -380,6 +396,8 @@ class FrontEnd:
 
     def _equalize(self, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
         o = self.options
+        if o.shading_sigma_px > 0:
+            img = remove_shading(img, o.shading_sigma_px)
         if o.equalize == 'clahe':
             clahe = getattr(self._local, 'clahe', None)
             if clahe is None:
@@ -513,10 +531,11 @@ class FrontEnd:
         # 1. temporal tracking with a forward-backward check
         t1 = time.perf_counter()
         if n_prev > 0 and self._prev_pyr is not None:
-            fwd, ok = self._lk(
-                self._prev_pyr, pyr, px, guess=self._predict(norm, px, rotation_prior)
-            )
+            guess, left_view = self._predict(norm, px, rotation_prior)
+            fwd, ok = self._lk(self._prev_pyr, pyr, px, guess=guess)
             ok &= self._inside(fwd, self._size0)
+            if left_view is not None:
+                ok &= ~left_view
             stats['n_lost_flow'] = float(n_prev - ok.sum())
             if np.any(ok):
                 back, ok_b = self._lk(
@@ -606,24 +625,29 @@ class FrontEnd:
 
     def _predict(
         self, norm: FloatArray, px: NDArray[np.float32], rotation: FloatArray | None
-    ) -> NDArray[np.float32] | None:
-        """Rotated bearings of the tracks projected into cam0 (points at infinity), or None."""
+    ) -> tuple[NDArray[np.float32] | None, NDArray[np.bool_] | None]:
+        """Rotated bearings of the tracks projected into cam0 (points at infinity), and which
+        tracks the rotation takes out of view (behind the camera or outside the image, or
+        ``(None, None)`` without a prior). Those are seeded at their previous position, and
+        the caller drops them: from there Lucas-Kanade can only lock onto other texture
+        (measured: 3 of 114 tracks 96-170 px off under a 0.2 rad turn, passing the
+        forward-backward check, which starts at the previous position)."""
         if rotation is None:
-            return None
+            return None, None
         R = np.asarray(rotation, dtype=np.float64)
         if R.shape != (3, 3) or not np.all(np.isfinite(R)):
             self._warn_once(
                 'prior', f'rotation prior of shape {R.shape} ignored (need finite 3x3)'
             )
-            return None
+            return None, None
         rays = np.hstack([norm, np.ones((norm.shape[0], 1))]) @ R.T
         guess = px.copy()
         front = rays[:, 2] > 1e-3
         if np.any(front):
             guess[front] = self.cam0.project(rays[front]).astype(np.float32)
-        bad = ~(np.all(np.isfinite(guess), axis=1) & self._inside(guess, self._size0))
+        bad = ~(front & np.all(np.isfinite(guess), axis=1) & self._inside(guess, self._size0))
         guess[bad] = px[bad]
-        return guess
+        return guess, bad
 
     def _ransac(
         self,
@@ -908,6 +932,36 @@ def _corners(
     eig = cv2.cornerMinEigenVal(img, block_size)
     ij = np.round(corners).astype(np.int64)
     return corners, np.asarray(eig[ij[:, 1], ij[:, 0]], dtype=np.float32)
+
+
+#: The local mean is taken as at least this [gray levels] (the gain at most 128 / this): a
+#: dark area is not stretched into noise, and a black one stays black.
+_SHADING_FLOOR = 32.0
+
+
+def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]:
+    """``128 img / max(G_sigma * img, floor)``: the image over its local mean brightness.
+
+    The local mean (a Gaussian of std ``sigma_px``) is computed at up to 1/8 of the resolution
+    (``sigma_px / 4`` at most, so the coarse grid still resolves the Gaussian) and its inverse
+    interpolated bilinearly; the floor (32 gray levels) bounds the gain at 4, so a dark area
+    is not stretched into noise and a black one stays black.
+
+    Args:
+        img: An 8-bit mono image, shape (H, W).
+        sigma_px: Std of the local mean [px], > 0.
+
+    Returns:
+        The unshaded 8-bit image (saturated at 255), shape (H, W).
+    """
+    h, w = img.shape
+    step = int(min(8.0, max(1.0, sigma_px / 4.0)))
+    small = cv2.resize(img, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_AREA)
+    mean = cv2.GaussianBlur(small.astype(np.float32), (0, 0), sigma_px / step)
+    gain = cv2.resize(
+        128.0 / np.maximum(mean, _SHADING_FLOOR), (w, h), interpolation=cv2.INTER_LINEAR
+    )
+    return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U), dtype=np.uint8)
 
 
 def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:
