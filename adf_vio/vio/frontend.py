@@ -139,16 +139,16 @@ class FrontEndOptions:
             did worse (0.104 m).
         clahe_clip_limit: CLAHE clip limit [-].
         shading_sigma_px: Smooth shading removed before the equalisation: each image is divided
-            by its local mean brightness, a Gaussian of this std [px], and scaled to a mean of
-            128 (0: off). Vignetting and lens fall-off are fixed in the image while the scene
-            moves through them, so a tracked patch brightens or darkens from frame to frame,
-            and Lucas-Kanade (no gain in its model) slides; CLAHE's 8x8 tiles leave most of it.
-            On the bench's hard V1_02_medium (30 % extra corner darkening) dividing by the
-            simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of 5
-            IMU draws); this estimate of it from the image itself (30 px: larger than a
-            tracked patch, smaller than the shading) gives 0.028 m, on the plain images 0.027
-            -> 0.022 m (15 px: 0.025 / 0.027 m, 60 px: 0.038 / 0.026 m). Computed at 1/8 of
-            the resolution and interpolated: ~1 ms per image.
+            by its local mean brightness (a Gaussian of this std [px]; the gain at most 4) and
+            scaled to 128 (0: off). Vignetting and lens fall-off are fixed in the image while
+            the scene moves through them, so a tracked patch brightens or darkens from frame to
+            frame, and Lucas-Kanade (no gain in its model) slides; CLAHE's 8x8 tiles leave most
+            of it. On the bench's hard V1_02_medium (30 % extra corner darkening) dividing by
+            the simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of
+            5 IMU draws); this estimate of it from the image itself gives 0.028 m, and 0.027 ->
+            0.022 m on the plain images (30 px: larger than a tracked patch, smaller than the
+            shading; 20 px: 0.027 / 0.027 m hard / plain). Computed at 1/8 of the resolution
+            and interpolated: ~1 ms per image.
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
         drop_frozen: A left image identical to the previous one (a frozen or duplicated
