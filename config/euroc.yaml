@@ -281,7 +281,7 @@ frontend:
   # brightness, a Gaussian of this std [px] (the gain at most 4), scaled to 128 (0: off).
   # Vignetting is fixed in the image while the scene moves through it, so a tracked patch
   # brightens or darkens from frame to frame and Lucas-Kanade (no gain in its model) slides;
-  # CLAHE's 8x8 tiles leave most of it. ~1 ms CPU per image. Default: 30.0.
+  # CLAHE's 8x8 tiles leave most of it. ~1.5 ms CPU per 752x480 image. Default: 30.0.
   shading_sigma_px: 30.0
   # Image intensity standard deviation below which a frame is flagged ``low_texture`` (black,
   # blank or blurred to nothing) [gray levels]. Default: 3.0.

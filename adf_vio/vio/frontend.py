@@ -148,7 +148,7 @@ class FrontEndOptions:
             5 IMU draws); this estimate of it from the image itself gives 0.028 m, and 0.027 ->
             0.022 m on the plain images (30 px: larger than a tracked patch, smaller than the
             shading; 20 px: 0.027 / 0.027 m hard / plain). Computed at 1/8 of the resolution
-            and interpolated: ~1 ms per image.
+            and interpolated: ~1.5 ms CPU per 752x480 image (the CLAHE 2.2 ms).
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
         drop_frozen: A left image identical to the previous one (a frozen or duplicated
