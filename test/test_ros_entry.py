@@ -42,7 +42,7 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
         out, _ = proc.communicate()
         pytest.fail(f'SIGINT after {delay_s} s: still running 60 s later\n{out.decode()}')
     text = out.decode(errors='replace')
-    if proc.returncode == -signal.SIGINT:
+    if proc.returncode == -signal.SIGINT and delay_s < 0.8:
         # A signal before the interpreter installed any handler (the first milliseconds, or
         # longer on a loaded machine: the ROS wheels' start-up re-executes Python) ends the
         # process by the signal's default action, silently, as a shell's Ctrl-C does.

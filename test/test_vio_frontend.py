@@ -19,8 +19,10 @@ from adf_vio.vio.frontend import (
     FrameFeatures,
     FrontEnd,
     FrontEndOptions,
+    PreparedFrame,
     _corners,
     draw_tracks,
+    prepare_ahead,
     remove_shading,
 )
 
@@ -512,8 +514,17 @@ def test_shading_removal_divides_out_a_vignette() -> None:
     assert inner.std() < 1.5
     assert out.dtype == np.uint8
     assert out.shape == (H, W)
-    with pytest.raises(ConfigError, match='shading_sigma_px'):
-        FrontEndOptions(shading_sigma_px=-1.0)
+    for bad in (-1.0, 5.0, float('inf')):  # 5 px: narrower than the LK window (15)
+        with pytest.raises(ConfigError, match='shading_sigma_px'):
+            FrontEndOptions(shading_sigma_px=bad)
+
+
+def test_shading_removal_alone_is_still_done_ahead() -> None:
+    tex = _vignette(_crop(_texture(3)))
+    front = FrontEnd(_pinhole_stereo(), FrontEndOptions(equalize='none'))
+    (got,) = prepare_ahead(front, [StereoFrame(0, tex, tex)], depth=2)
+    assert isinstance(got, PreparedFrame)
+    np.testing.assert_array_equal(got.left_eq, remove_shading(tex, 30.0))
 
 
 def _tracking_error_under_a_vignette(sigma_px: float) -> np.ndarray:

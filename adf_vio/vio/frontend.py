@@ -147,8 +147,11 @@ class FrontEndOptions:
             the simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of
             5 IMU draws); this estimate of it from the image itself gives 0.028 m, and 0.027 ->
             0.022 m on the plain images (30 px: larger than a tracked patch, smaller than the
-            shading; 20 px: 0.027 / 0.027 m hard / plain). Computed at 1/8 of the resolution
-            and interpolated: ~1.5 ms CPU per 752x480 image (the CLAHE 2.2 ms).
+            shading; 20 px: 0.027 / 0.027 m hard / plain). At least ``lk_window_px`` (a
+            narrower mean takes the tracked texture with it). Computed at 1/7 of the
+            resolution at 30 px and interpolated: ~1.5 ms CPU per 752x480 image (the CLAHE
+            2.2 ms). It rescales the image, so with ``equalize='none'`` the absolute corner
+            and LK eigenvalue thresholds meet other values than on the raw image.
         low_texture_std: Image intensity standard deviation below which a frame is flagged
             ``low_texture`` (black, blank or blurred to nothing) [gray levels].
         drop_frozen: A left image identical to the previous one (a frozen or duplicated
@@ -241,7 +244,11 @@ class FrontEndOptions:
             ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
             ('equalize', self.equalize in _EQUALIZE),
             ('clahe_clip_limit', self.clahe_clip_limit > 0),
-            ('shading_sigma_px', self.shading_sigma_px >= 0),
+            (
+                'shading_sigma_px',
+                self.shading_sigma_px == 0
+                or self.lk_window_px <= self.shading_sigma_px < float('inf'),
+            ),
             ('equalize_ahead', self.equalize_ahead >= 0),
         )
         for name, ok in checks:
@@ -249,6 +256,8 @@ class FrontEndOptions:
                 msg = f'front end option {name}={getattr(self, name)!r} is out of range'
                 if name == 'equalize':
                     msg += f' (one of {", ".join(_EQUALIZE)})'
+                if name == 'shading_sigma_px':
+                    msg += f' (0: off, or finite and at least lk_window_px={self.lk_window_px})'
                 raise ConfigError(msg)
 
 
@@ -935,7 +944,7 @@ def _corners(
 
 
 #: The local mean is taken as at least this [gray levels] (the gain at most 128 / this): a
-#: dark area is not stretched into noise, and a black one stays black.
+#: dark area, and its noise, is stretched at most 4x, and a black one stays black.
 _SHADING_FLOOR = 32.0
 
 
@@ -945,7 +954,7 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
     The local mean (a Gaussian of std ``sigma_px``) is computed at up to 1/8 of the resolution
     (``sigma_px / 4`` at most, so the coarse grid still resolves the Gaussian) and its inverse
     interpolated bilinearly; the floor (32 gray levels) bounds the gain at 4, so a dark area
-    is not stretched into noise and a black one stays black.
+    and its noise are stretched at most 4x and a black one stays black.
 
     Args:
         img: An 8-bit mono image, shape (H, W).
@@ -972,10 +981,12 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     as they are, in order. A frame that ``prepare`` rejects passes unchanged (``process`` then
     raises its DataError in its turn), and an error of the source is raised after the items
     read before it. ``items`` pass unchanged, in the calling thread, with ``depth`` 0 (default:
-    ``equalize_ahead``), without equalisation, or for another kind of front end (e.g. the
-    simulator's projections, which take no images).
+    ``equalize_ahead``), without equalisation and shading removal, or for another kind of
+    front end (e.g. the simulator's projections, which take no images).
     """
-    equalizes = isinstance(frontend, FrontEnd) and frontend.options.equalize != 'none'
+    equalizes = isinstance(frontend, FrontEnd) and (
+        frontend.options.equalize != 'none' or frontend.options.shading_sigma_px > 0
+    )
     if depth is None:
         depth = frontend.options.equalize_ahead if equalizes else 0
     if not equalizes or depth <= 0:
