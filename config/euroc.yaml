@@ -279,7 +279,7 @@ frontend:
   clahe_clip_limit: 2.0
   # Smooth shading removed before the equalisation: each image divided by its local mean
   # brightness, a Gaussian of this std [px] (the gain at most 4), scaled to 128 (0: off; else
-  # at least lk_window_px).
+  # at least 8).
   # Vignetting is fixed in the image while the scene moves through it, so a tracked patch
   # brightens or darkens from frame to frame and Lucas-Kanade (no gain in its model) slides;
   # CLAHE's 8x8 tiles leave most of it. ~1.5 ms CPU per 752x480 image. Default: 30.0.

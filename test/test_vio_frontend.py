@@ -514,7 +514,7 @@ def test_shading_removal_divides_out_a_vignette() -> None:
     assert inner.std() < 1.5
     assert out.dtype == np.uint8
     assert out.shape == (H, W)
-    for bad in (-1.0, 5.0, float('inf')):  # 5 px: narrower than the LK window (15)
+    for bad in (-1.0, 5.0, float('inf')):  # 5 px: narrower than half an LK window
         with pytest.raises(ConfigError, match='shading_sigma_px'):
             FrontEndOptions(shading_sigma_px=bad)
 

@@ -65,6 +65,9 @@ __all__ = [
 ]
 
 _EQUALIZE = ('none', 'hist', 'clahe')
+#: The narrowest local mean of the shading removal [px]: about half the LK windows (15-21 px);
+#: a narrower one takes the tracked texture with it.
+_SHADING_MIN_SIGMA = 8.0
 
 
 @dataclass(frozen=True)
@@ -147,8 +150,8 @@ class FrontEndOptions:
             the simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of
             5 IMU draws); this estimate of it from the image itself gives 0.028 m, and 0.027 ->
             0.022 m on the plain images (30 px: larger than a tracked patch, smaller than the
-            shading; 20 px: 0.027 / 0.027 m hard / plain). At least ``lk_window_px`` (a
-            narrower mean takes the tracked texture with it). Computed at 1/7 of the
+            shading; 20 px: 0.027 / 0.027 m hard / plain). At least 8 px (a narrower mean
+            takes the tracked texture with it). Computed at 1/7 of the
             resolution at 30 px and interpolated: ~1.5 ms CPU per 752x480 image (the CLAHE
             2.2 ms). It rescales the image, so with ``equalize='none'`` the absolute corner
             and LK eigenvalue thresholds meet other values than on the raw image.
@@ -247,7 +250,7 @@ class FrontEndOptions:
             (
                 'shading_sigma_px',
                 self.shading_sigma_px == 0
-                or self.lk_window_px <= self.shading_sigma_px < float('inf'),
+                or _SHADING_MIN_SIGMA <= self.shading_sigma_px < float('inf'),
             ),
             ('equalize_ahead', self.equalize_ahead >= 0),
         )
@@ -257,7 +260,7 @@ class FrontEndOptions:
                 if name == 'equalize':
                     msg += f' (one of {", ".join(_EQUALIZE)})'
                 if name == 'shading_sigma_px':
-                    msg += f' (0: off, or finite and at least lk_window_px={self.lk_window_px})'
+                    msg += f' (0: off, or finite and at least {_SHADING_MIN_SIGMA:g} px)'
                 raise ConfigError(msg)
 
 
