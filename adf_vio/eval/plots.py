@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,14 @@ def _figure(width: float, height: float):  # type: ignore[no-untyped-def]
 def _save(fig, path: Path) -> None:  # type: ignore[no-untyped-def]
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
+
+
+def _legend(ax, **kw: Any) -> None:  # type: ignore[no-untyped-def]
+    """The axes' legend, or a note that they hold no run (a bench with no scored run)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+    else:
+        ax.text(0.5, 0.5, 'no run with ground truth', ha='center', transform=ax.transAxes)
 
 
 def _top(ax, ref: Trajectory, runs: Mapping[str, Trajectory], title: str) -> None:  # type: ignore[no-untyped-def]
@@ -77,7 +85,7 @@ def plot_top_views(
     axes = np.atleast_1d(fig.subplots(1, n))
     for ax, (name, (ref, runs)) in zip(axes, sequences.items(), strict=False):
         _top(ax, ref, runs, name)
-    axes[0].legend(fontsize=7)
+    _legend(axes[0], fontsize=7)
     _save(fig, path)
 
 
@@ -100,7 +108,7 @@ def plot_position_errors(
         ax.set_xlabel('time [s]')
         ax.grid(alpha=0.3)
     axes[0].set_ylabel('position error [m]')
-    axes[0].legend(fontsize=7)
+    _legend(axes[0], fontsize=7)
     _save(fig, path)
 
 
