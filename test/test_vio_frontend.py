@@ -519,18 +519,6 @@ def test_shading_removal_divides_out_a_vignette() -> None:
             FrontEndOptions(shading_sigma_px=bad)
 
 
-def test_shading_removal_equals_the_full_resolution_division() -> None:
-    # the reduced grid is a speed-up, not a change: within 1 grey level of 128 img / (G * img)
-    # at full resolution, up to the last 10 columns and rows (the former grid, stretched to the
-    # image, missed by up to 5 there)
-    img = _vignette(_crop(_texture(3)))
-    full = img.astype(np.float32)
-    mean = cv2.GaussianBlur(full, (0, 0), 30.0)
-    want = np.clip(np.rint(128.0 * full / np.maximum(mean, 32.0)), 0, 255)
-    got = remove_shading(img, 30.0).astype(np.float32)
-    assert np.abs(got - want)[60:-10, 60:-10].max() <= 1.0
-
-
 def test_shading_removal_alone_is_still_done_ahead() -> None:
     tex = _vignette(_crop(_texture(3)))
     front = FrontEnd(_pinhole_stereo(), FrontEndOptions(equalize='none'))

@@ -954,13 +954,10 @@ _SHADING_FLOOR = 32.0
 def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]:
     """``128 img / max(G_sigma * img, floor)``: the image over its local mean brightness.
 
-    The local mean (a Gaussian of std ``sigma_px``) is computed on a grid of block means of up
-    to 8 x 8 pixels (``sigma_px / 4`` at most, so the coarse grid still resolves the Gaussian;
-    1/7 of the resolution at 30 px) and its inverse interpolated bilinearly at each pixel's
-    position on that grid: within 1 grey level of the full-resolution division but within one
-    smoothing scale of the image's border, in half the time of a grid stretched to the image
-    (a fractional area resize). The floor (32 grey levels) bounds the gain at 4, so a dark
-    area and its noise are stretched at most 4x and a black one stays black.
+    The local mean (a Gaussian of std ``sigma_px``) is computed at up to 1/8 of the resolution
+    (``sigma_px / 4`` at most, so the coarse grid still resolves the Gaussian) and its inverse
+    interpolated bilinearly; the floor (32 gray levels) bounds the gain at 4, so a dark area
+    and its noise are stretched at most 4x and a black one stays black.
 
     Args:
         img: An 8-bit mono image, shape (H, W).
@@ -971,21 +968,10 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
     """
     h, w = img.shape
     step = int(min(8.0, max(1.0, sigma_px / 4.0)))
-    # Block means over the image reflected out to a whole number of step x step blocks
-    # (OpenCV's area resize by an integer factor is 4x faster than by a fractional one), and
-    # the gain interpolated back at each pixel's position on that grid, (x + 1/2) / step - 1/2.
-    hs, ws = -(-h // step), -(-w // step)
-    padded = cv2.copyMakeBorder(img, 0, hs * step - h, 0, ws * step - w, cv2.BORDER_REFLECT)
-    small = cv2.resize(padded, (ws, hs), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(img, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_AREA)
     mean = cv2.GaussianBlur(small.astype(np.float32), (0, 0), sigma_px / step)
-    offset = 0.5 / step - 0.5
-    to_grid = np.array([[1.0 / step, 0.0, offset], [0.0, 1.0 / step, offset]])
-    gain = cv2.warpAffine(
-        128.0 / np.maximum(mean, _SHADING_FLOOR),
-        to_grid,
-        (w, h),
-        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_REPLICATE,
+    gain = cv2.resize(
+        128.0 / np.maximum(mean, _SHADING_FLOOR), (w, h), interpolation=cv2.INTER_LINEAR
     )
     return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U), dtype=np.uint8)
 
