@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from adf_vio.errors import ConfigError
 from adf_vio.eval.sensitivity import main, option_config, summarise, table
@@ -24,6 +25,8 @@ def test_the_option_file_sets_one_key_on_the_base_options(tmp_path: Path) -> Non
     assert opts.visual.pixel_sigma == 2.0  # the base's other keys are kept
     option_config(None, 'frontend.max_features', 120.0, out)  # an integer option
     assert load_options(out).frontend.max_features == 120
+    # only the key: another version reads the file with its own defaults
+    assert yaml.safe_load(out.read_text()) == {'frontend': {'max_features': 120}}
     for key, value, says in (
         ('frontend.no_such_key', 1.0, 'not an option'),
         ('prediction', 1.0, 'not a numeric option'),
@@ -72,7 +75,23 @@ def test_a_two_value_sweep_runs_each_value_and_the_checkout(
     by = {(r['version'], r['value']): r for r in runs}
     for version in ('this version', str(REPO)):
         assert by[(version, 1.0)]['mean_updates'] <= 1.0 < by[(version, 20.0)]['mean_updates']
+    # a checkout whose run fails: one line naming it, exit 1
+    fake = tmp_path / 'fake'
+    (fake / 'adf_vio').mkdir(parents=True)
+    (fake / 'adf_vio' / '__init__.py').write_text('')
+    (fake / 'adf_vio' / 'cli.py').write_text('raise SystemExit(3)\n')
+    assert main([*argv, '--checkout', str(fake)]) == 1
+    assert f'adf-vio run failed (exit 3) in {fake}' in capsys.readouterr().err
     # a bad option: one line, exit 1, nothing run
     assert main([str(sim_bag), '--option', 'visual.nope', '--values', '1']) == 1
     err = capsys.readouterr().err
     assert err.strip() == 'error: --option visual.nope: not an option'
+    bag, opt = str(sim_bag), ['--option', 'visual.max_updates']
+    for bad, says in (
+        ([bag, *opt, '--values', '1', '1'], '--values: give distinct values'),
+        ([bag, bag, *opt, '--values', '1'], 'sources with the same name'),
+        ([bag, *opt, '--values', '1', '--json', str(tmp_path / 'no' / 'r.json')], 'no such'),
+    ):
+        with pytest.raises(SystemExit):
+            main(bad)
+        assert says in capsys.readouterr().err

@@ -26,7 +26,7 @@ import json
 import statistics
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -35,27 +35,22 @@ from adf_vio.eval.speed import RunFailedError, run_one
 
 
 def option_config(base: Path | None, key: str, value: float, path: Path) -> None:
-    """Write an options YAML: ``base`` (or the defaults) with the dotted ``key`` set.
+    """Write an options YAML: the mapping of ``base`` (or an empty one) with the dotted ``key``
+    set, and nothing else, so that another version reads it with its own defaults.
 
     Raises:
-        ConfigError: ``base`` is bad, ``key`` is not a numeric option or ``value`` is not valid
-            for it (the message names the key).
+        ConfigError: ``base`` is bad, ``key`` is not a numeric option, or this version's checks
+            reject ``value`` for it (the message names the key).
     """
     import yaml
 
-    from adf_vio.vio.options import (
-        Options,
-        load_options,
-        options_from_flat,
-        options_to_dict,
-        options_to_flat,
-    )
+    from adf_vio.vio.options import Options, load_options, options_to_flat
 
     opts = load_options(base) if base is not None else Options()
-    default = options_to_flat(opts).get(key)
+    flat = options_to_flat(opts)
+    default = flat.get(key)
     if isinstance(default, bool) or not isinstance(default, int | float):
-        what = 'not an option' if key not in options_to_flat(opts) else 'not a numeric option'
-        msg = f'--option {key}: {what}'
+        msg = f'--option {key}: {"not a numeric option" if key in flat else "not an option"}'
         raise ConfigError(msg)
     typed: float | int = value
     if isinstance(default, int):
@@ -63,8 +58,14 @@ def option_config(base: Path | None, key: str, value: float, path: Path) -> None
             msg = f'--option {key}: an integer option, got {value}'
             raise ConfigError(msg)
         typed = int(value)
-    changed = options_from_flat({key: typed}, opts)
-    path.write_text(yaml.safe_dump(options_to_dict(changed), sort_keys=False))
+    data = (yaml.safe_load(base.read_text()) if base is not None else None) or {}
+    node = data
+    parts = key.split('.')
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = typed
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    load_options(path)  # this version's checks of the value
 
 
 def summarise(runs: list[dict[str, Any]], max_ate: float) -> dict[str, Any]:
@@ -140,6 +141,13 @@ def main(argv: list[str] | None = None) -> int:
     for src in args.sources:
         if not src.exists():
             parser.error(f'{src}: no such source')
+    names = [src.name for src in args.sources]
+    if len(set(names)) != len(names):
+        parser.error(f'sources with the same name: {" ".join(map(str, args.sources))}')
+    if len(set(args.values)) != len(args.values):
+        parser.error(f'--values: give distinct values, got {" ".join(map(str, args.values))}')
+    if args.json is not None and not args.json.parent.is_dir():
+        parser.error(f'--json {args.json}: no such folder {args.json.parent}')
     if args.checkout is not None and not (args.checkout / 'adf_vio' / 'cli.py').is_file():
         parser.error(f'--checkout {args.checkout}: not a source checkout (no adf_vio/cli.py)')
     try:
@@ -147,6 +155,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, RunFailedError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
+
+
+def _run(prediction: str, job: tuple[str, Path | None, Path, float, Path]) -> dict[str, Any]:
+    label, checkout, src, value, cfg = job
+    summary = run_one(src, prediction, ['--config', str(cfg.resolve())], checkout)
+    summary.update({'version': label, 'source': str(src), 'value': value})
+    return summary
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -167,23 +182,25 @@ def _sweep(args: argparse.Namespace) -> int:
             for src in args.sources
             for value, cfg in configs
         ]
-        bar = tqdm(total=len(jobs), unit='run', desc='sensitivity', file=sys.stderr)
-
-        def one(job: tuple[str, Path | None, Path, float, Path]) -> dict[str, Any]:
-            label, checkout, src, value, cfg = job
-            summary = run_one(src, args.prediction, ['--config', str(cfg.resolve())], checkout)
-            summary.update({'version': label, 'source': src.name, 'value': value})
-            bar.update()
-            return summary
-
-        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            runs = list(pool.map(one, jobs))
-        bar.close()
+        runs: list[dict[str, Any]] = []
+        with (
+            tqdm(total=len(jobs), unit='run', desc='sensitivity', file=sys.stderr) as bar,
+            ThreadPoolExecutor(max_workers=args.jobs) as pool,
+        ):
+            futures = {pool.submit(_run, args.prediction, job): job for job in jobs}
+            try:
+                for done in as_completed(futures):
+                    runs.append(done.result())
+                    bar.update()
+            except BaseException:
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+    runs.sort(key=lambda r: (r['version'] != 'this version', r['source'], r['value']))
     print(f'{args.option} = {" / ".join(f"{v:g}" for v in args.values)}, {args.prediction}')
     for label, _ in versions:
         rows = {
             src.name: summarise(
-                [r for r in runs if r['version'] == label and r['source'] == src.name],
+                [r for r in runs if r['version'] == label and r['source'] == str(src)],
                 args.max_ate,
             )
             for src in args.sources
