@@ -37,11 +37,16 @@ noise:
   accel_random_walk: -1.0
   # Factor on the two white-noise densities [-]. Default: 2.0.
   noise_scale: 2.0
-  # Factor on the two random walks [-]. 20: the real V1_01_easy biases wander (gyro y 0.017-0.025
-  # rad/s between 20 s windows, accel bias not constant), and 2 left its orientation
-  # over-confident (semi-real projections, 30 s from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10,
-  # 2.3 / 3.9 at 20). Default: 20.0.
-  random_walk_scale: 20.0
+  # Factor on the gyro random walk [-]. 20: the real V1_01_easy gyro bias wanders (y 0.017-0.025
+  # rad/s between 20 s windows), and 2 left its orientation over-confident (semi-real
+  # projections, 30 s from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10, 2.3 / 3.9 at 20).
+  # Default: 20.0.
+  gyro_random_walk_scale: 20.0
+  # Factor on the accelerometer random walk [-]. 1: the slow accelerometer error of the real
+  # V1_01_easy stream is bounded, and accel_markov_std models it; a random walk loose enough for
+  # it (x20) let the bias of the synthetic flights wander (V1_02_medium RMS ATE 0.0317 m, median
+  # of 5 perturbed runs; 0.0238 m with x1 and the Gauss-Markov term). Default: 1.0.
+  accel_random_walk_scale: 1.0
   # Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in quadrature to the scaled
   # density (0: none). 2e-3: the real V1_01_easy gyro residual is not white: averaged over T its
   # std times sqrt(T) (the density of a white noise with that average) is 0.9-1.2e-3 at
@@ -53,6 +58,16 @@ noise:
   # The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's 0.09 m/s^2 over 50 ms
   # times sqrt(0.05 s); 10x the datasheet's 0.002. Default: 0.02.
   accel_vibration: 0.02
+  # Std of a slow, bounded accelerometer error c_a beside the bias (a first-order Gauss-Markov
+  # process, three more states) [m/s^2] (0: none). 0.05 with a time constant of 5 s: the real
+  # V1_01_easy residual against its ground truth, averaged over 2 / 5 / 20 s, exceeds the
+  # simulated IMU error (vibration and datasheet random walks) by 0.020 / 0.014 / 0.005 (x),
+  # 0.056 / 0.051 / 0.034 (y) and 0.043 / 0.036 / 0.007 m/s^2 (z), about g dtheta of a 0.3 deg
+  # attitude wander of the ground truth; this process gives 0.047 / 0.043 / 0.031 m/s^2.
+  # Default: 0.05.
+  accel_markov_std: 0.05
+  # Its time constant [s]. Default: 5.0.
+  accel_markov_time: 5.0
 
 # Start-up.
 init:

@@ -52,9 +52,12 @@ vio_node:
       gyro_random_walk: -1.0
       accel_random_walk: -1.0
       noise_scale: 2.0
-      random_walk_scale: 20.0
+      gyro_random_walk_scale: 20.0
+      accel_random_walk_scale: 1.0
       gyro_vibration: 0.002
       accel_vibration: 0.02
+      accel_markov_std: 0.05
+      accel_markov_time: 5.0
     init:
       gravity_samples: 20
       static_accel_std: 0.3

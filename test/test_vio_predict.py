@@ -9,7 +9,7 @@ from vio_minisim import trajectory
 from adf_vio.gaussian.jacobian import check_jacobian
 from adf_vio.geometry.quaternion import quat_exp, quat_normalize, rotation_angle
 from adf_vio.vio import imu, predict
-from adf_vio.vio.state import D_IMU, FilterState
+from adf_vio.vio.state import BA_, CA_, D_IMU, FilterState
 
 RNG = np.random.default_rng(7)
 G = 9.81
@@ -20,7 +20,7 @@ def random_imu_block() -> np.ndarray:
     x[0:6] = RNG.standard_normal(6)
     x[6:10] = quat_normalize(RNG.standard_normal(4))
     x[10:13] = 1.0 + 0.01 * RNG.standard_normal(3)
-    x[13:19] = 0.05 * RNG.standard_normal(6)
+    x[13:22] = 0.05 * RNG.standard_normal(9)
     return x
 
 
@@ -39,10 +39,12 @@ def random_state(n_slots: int) -> FilterState:
 def test_mechanization_jacobians_match_central_differences() -> None:
     x = random_imu_block()
     gyro, accel, dt = np.array([0.3, -0.2, 0.5]), np.array([0.5, 0.2, 9.7]), 0.005
-    u = imu.ImuStep(gyro, accel, dt, G)
+    u = imu.ImuStep(gyro, accel, dt, G, 0.99)
     F, Gm = imu.jacobians(x, u)
     z = np.zeros(imu.D_NOISE)
-    check_jacobian(lambda X: imu.propagate(X, np.zeros((X.shape[0], 12)), u), F, x, name='F')
+    check_jacobian(
+        lambda X: imu.propagate(X, np.zeros((X.shape[0], imu.D_NOISE)), u), F, x, name='F'
+    )
     check_jacobian(
         lambda E: imu.propagate(np.repeat(x[None], E.shape[0], 0), E, u),
         Gm,
@@ -54,8 +56,8 @@ def test_mechanization_jacobians_match_central_differences() -> None:
 def test_scalar_mean_propagation_equals_the_batched_mechanization() -> None:
     x = random_imu_block()
     for theta in (np.array([0.3, -0.2, 0.5]), np.array([1e-7, 0.0, -1e-7])):
-        u = imu.ImuStep(theta, np.array([0.5, 0.2, 9.7]), 0.005, G)
-        ref = imu.propagate(x[None, :], np.zeros((1, 12)), u)[0]
+        u = imu.ImuStep(theta, np.array([0.5, 0.2, 9.7]), 0.005, G, 0.99)
+        ref = imu.propagate(x[None, :], np.zeros((1, imu.D_NOISE)), u)[0]
         assert np.allclose(imu.propagate_mean(x, u), ref, atol=1e-15, rtol=1e-13)
 
 
@@ -79,8 +81,8 @@ def test_dead_reckoning_on_noiseless_imu_reproduces_the_trajectory(kind: str) ->
 def test_moment_matching_shortcut_equals_the_full_augmented_rule() -> None:
     st = random_state(3)
     gyro, accel, dt = np.array([0.8, -0.4, 1.2]), np.array([1.5, -0.7, 9.0]), 0.005
-    Qd = imu.noise_covariance(2e-2, 1e-2, 3e-2, 2e-3, dt) * 100
-    u = imu.ImuStep(gyro, accel, dt, G)
+    Qd = imu.noise_covariance(2e-2, 1e-2, 3e-2, 2e-3, dt, markov_std=0.05, markov_time=5.0)
+    u = imu.ImuStep(gyro, accel, dt, G, float(np.exp(-dt / 5.0)))
     m_full, P_full = predict.ukf_predict_full(st.x, st.P, u, Qd)
     mu, P_ii, A = predict.ukf_moments(
         st.x[:D_IMU], st.P[:D_IMU, :D_IMU], Qd, u, d_trail=st.n - D_IMU, jitter=0.0
@@ -91,6 +93,30 @@ def test_moment_matching_shortcut_equals_the_full_augmented_rule() -> None:
     assert np.allclose(cross, P_full[:D_IMU, D_IMU:], atol=1e-12, rtol=0)
     assert np.allclose(P_full[D_IMU:, D_IMU:], st.P[D_IMU:, D_IMU:], atol=1e-12)
     assert np.allclose(m_full[D_IMU:], st.x[D_IMU:], atol=1e-12)
+
+
+@pytest.mark.parametrize('kind', ['ekf', 'ukf'])
+def test_the_slow_accelerometer_error_keeps_its_std_and_forgets_its_value(kind: str) -> None:
+    # c_a is a first-order Gauss-Markov process: from N(m, s^2) its mean decays as
+    # exp(-t / tau) and its variance stays s^2, unlike the random-walk bias, whose grows
+    s, tau, dt = 0.05, 5.0, 0.005
+    st = FilterState(3, 3)
+    P = np.zeros((D_IMU, D_IMU))
+    P[CA_, CA_] = s**2 * np.eye(3)
+    P[BA_, BA_] = 0.1**2 * np.eye(3)
+    st.P[:D_IMU, :D_IMU] = P + 1e-12 * np.eye(D_IMU)
+    st.x[CA_] = [0.1, -0.05, 0.02]
+    Qd = imu.noise_covariance(0.0, 0.0, 3e-3, 0.0, dt, markov_std=s, markov_time=tau)
+    u = imu.ImuStep(np.zeros(3), np.array([0.0, 0.0, G]), dt, G, float(np.exp(-dt / tau)))
+    step = predict.ekf_predict if kind == 'ekf' else predict.ukf_predict
+    for _ in range(2000):  # 10 s = 2 tau
+        step(st, u, Qd)
+    assert np.allclose(st.x[CA_], np.array([0.1, -0.05, 0.02]) * np.exp(-2.0), rtol=1e-6)
+    assert np.allclose(np.diag(st.P)[CA_], s**2, rtol=1e-3)
+    assert np.allclose(np.diag(st.P)[BA_], 0.1**2 + 3e-3**2 * 10.0, rtol=1e-3)
+    # it enters the specific force like the bias: the velocity follows -(b_a + c_a)
+    moved = imu.propagate_mean(st.x[:D_IMU], u)[3:6] - st.x[3:6]
+    assert np.allclose(moved, -(st.x[BA_] + st.x[CA_]) * dt, atol=1e-12)
 
 
 def test_deferred_cross_covariance_over_a_frame_equals_per_sample_updates() -> None:
@@ -118,11 +144,11 @@ def test_moment_matching_captures_the_rotation_uncertainty_the_ekf_linearises() 
     P[6:10, 6:10] = np.diag([0.0, 0.01, 0.01, 0.0])
     P += 1e-12 * np.eye(D_IMU)
     accel, gyro, dt = np.array([0.0, 0.0, 9.81]), np.zeros(3), 0.1
-    Qd = np.diag(np.full(12, 1e-12))
+    Qd = np.diag(np.full(imu.D_NOISE, 1e-12))
     u = imu.ImuStep(gyro, accel, dt, G)
     mu, _, _ = predict.ukf_moments(x, P, Qd, u, d_trail=0)
     samples = RNG.multivariate_normal(x, P, size=100000)
-    mc = imu.propagate(samples, np.zeros((100000, 12)), u).mean(0)
+    mc = imu.propagate(samples, np.zeros((100000, imu.D_NOISE)), u).mean(0)
     ekf = imu.propagate_mean(x, u)
     assert abs(mu[5] - mc[5]) < 0.3 * abs(ekf[5] - mc[5])
 

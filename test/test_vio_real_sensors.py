@@ -25,7 +25,7 @@ def test_vibration_terms_add_in_quadrature_to_the_scaled_datasheet_densities() -
     no = NoiseOptions()
     assert acc == np.hypot(2.0 * cal.imu.accel_noise_density, no.accel_vibration)
     assert gyr == np.hypot(2.0 * cal.imu.gyro_noise_density, no.gyro_vibration)
-    assert acc_rw == no.random_walk_scale * cal.imu.accel_random_walk
+    assert acc_rw == no.accel_random_walk_scale * cal.imu.accel_random_walk
     off = Options(noise=dataclasses.replace(no, gyro_vibration=0.0, accel_vibration=0.0))
     acc0, gyr0, _, _ = Estimator(off, cal, frontend=object()).noise_densities
     assert acc0 == 2.0 * cal.imu.accel_noise_density

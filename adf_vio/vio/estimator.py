@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
-from adf_vio.vio.state import BA_, BW_, D_IMU, P_, Q_, TA_, V_, FilterState
+from adf_vio.vio.state import BA_, BW_, CA_, D_IMU, P_, Q_, TA_, V_, FilterState
 from adf_vio.vio.threads import apply_thread_options
 from adf_vio.vio.update import (
     Rig,
@@ -171,10 +172,15 @@ class Estimator:
                     no.gyro_vibration,
                 )
             ),
-            pick(no.accel_random_walk, imu.accel_random_walk) * no.random_walk_scale,
-            pick(no.gyro_random_walk, imu.gyro_random_walk) * no.random_walk_scale,
+            pick(no.accel_random_walk, imu.accel_random_walk) * no.accel_random_walk_scale,
+            pick(no.gyro_random_walk, imu.gyro_random_walk) * no.gyro_random_walk_scale,
         )
-        self._Q1 = noise_covariance(*self.noise_densities, dt=1.0)
+        self._Q1 = noise_covariance(
+            *self.noise_densities,
+            dt=1.0,
+            markov_std=no.accel_markov_std,
+            markov_time=no.accel_markov_time,
+        )
         self.sigma = options.visual.pixel_sigma / self.rig.focal
         self.drift = options.visual.track_drift / self.rig.focal
         self.reset_count = 0
@@ -260,6 +266,7 @@ class Estimator:
         P[TA_, TA_] = o.accel_scale_std**2 * np.eye(3)
         P[BA_, BA_] = o.accel_bias_std**2 * np.eye(3)
         P[BW_, BW_] = o.gyro_bias_std**2 * np.eye(3)
+        P[CA_, CA_] = self.options.noise.accel_markov_std**2 * np.eye(3)
         # the rest window's mean rate is used as a gyro-bias measurement once the images
         # confirm the rest (the IMU alone cannot tell rest from a slow, steady turn)
         self._rest_gyro = gyr.mean(axis=0) if static and o.gyro_bias_from_rest else None
@@ -290,7 +297,8 @@ class Estimator:
     # -- IMU ----------------------------------------------------------------------------------
     def _step(self, dt: float, gyro: Array, accel: Array) -> None:
         assert self.state is not None
-        u = ImuStep(gyro, accel, dt, self.options.gravity)
+        decay = math.exp(-dt / self.options.noise.accel_markov_time)
+        u = ImuStep(gyro, accel, dt, self.options.gravity, decay)
         Qd = self._Q1 * dt
         if self.options.prediction == 'ukf':
             ukf_predict(self.state, u, Qd)

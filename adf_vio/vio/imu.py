@@ -1,15 +1,19 @@
 """IMU mechanization of the HybVIO model (METHOD.md §3) and its Jacobians.
 
 One gyro + accelerometer sample ``(omega, a)`` over ``dt`` maps the IMU block
-``x_i = (p, v, q, T_a, b_a, b_w)`` and the noise ``eps = (e_v, e_th, e_ba, e_bw)``,
-``eps ~ N(0, Q dt)`` with ``Q = diag(s_a^2, s_w^2, s_ba^2, s_bw^2)`` (continuous densities
-[unit/sqrt(Hz)]), to::
+``x_i = (p, v, q, T_a, b_a, b_w, c_a)`` and the noise ``eps = (e_v, e_th, e_ba, e_bw, e_ca)``,
+``eps ~ N(0, Q dt)`` with ``Q = diag(s_a^2, s_w^2, s_ba^2, s_bw^2, 2 s_c^2 / tau)``
+(continuous densities [unit/sqrt(Hz)]), to::
 
-    a~  = T_a a - b_a,        w~ = omega - b_w
+    a~  = T_a a - b_a - c_a,  w~ = omega - b_w
     p'  = p + v dt
     v'  = v + (R(q) a~ - g) dt + R(q) e_v
     q'  = Omega(exp(w~ dt + e_th)) q          (= q * exp(w~ dt + e_th))
-    T_a' = T_a,  b_a' = b_a + e_ba,  b_w' = b_w + e_bw
+    T_a' = T_a,  b_a' = b_a + e_ba,  b_w' = b_w + e_bw,  c_a' = exp(-dt / tau) c_a + e_ca
+
+``c_a`` is a slow accelerometer error that stays bounded: a first-order Gauss-Markov process
+of std ``s_c`` and time constant ``tau`` (exponentially correlated noise), beside the bias
+``b_a``, a random walk that may drift without bound. With ``s_c = 0`` it stays 0.
 
 with ``g = (0, 0, 9.81)`` and ``R(q)`` the rotation of ``q / |q|`` (the sigma points of the
 moment-matching prediction lie slightly off the unit sphere; normalising inside ``R`` gives
@@ -33,14 +37,23 @@ from adf_vio.geometry.quaternion import SMALL_ANGLE, d_quat_exp, quat_exp
 
 Array = npt.NDArray[np.float64]
 
-#: Noise dimension s: e_v, e_th, e_ba, e_bw (3 each).
-D_NOISE = 12
+#: Dimension of the IMU block: p, v, q, T_a, b_a, b_w, c_a.
+D_BLOCK = 22
+#: Noise dimension s: e_v, e_th, e_ba, e_bw, e_ca (3 each).
+D_NOISE = 15
 
 
 def noise_covariance(
-    accel_noise: float, gyro_noise: float, accel_rw: float, gyro_rw: float, dt: float
+    accel_noise: float,
+    gyro_noise: float,
+    accel_rw: float,
+    gyro_rw: float,
+    dt: float,
+    *,
+    markov_std: float = 0.0,
+    markov_time: float = 1.0,
 ) -> Array:
-    """Diagonal ``Q dt`` of the noise increments, shape (12, 12).
+    """Diagonal ``Q dt`` of the noise increments, shape (15, 15).
 
     Args:
         accel_noise: Accelerometer white-noise density [m/s^2/sqrt(Hz)].
@@ -48,8 +61,12 @@ def noise_covariance(
         accel_rw: Accelerometer bias random walk [m/s^3/sqrt(Hz)].
         gyro_rw: Gyroscope bias random walk [rad/s^2/sqrt(Hz)].
         dt: Sample interval [s].
+        markov_std: Std of the slow accelerometer error ``c_a`` [m/s^2] (0: none).
+        markov_time: Its time constant ``tau`` [s] (its driving density is
+            ``s_c sqrt(2 / tau)``, which keeps the std at ``s_c``).
     """
-    d = np.repeat([accel_noise**2, gyro_noise**2, accel_rw**2, gyro_rw**2], 3) * dt
+    markov = 2.0 * markov_std**2 / markov_time
+    d = np.repeat([accel_noise**2, gyro_noise**2, accel_rw**2, gyro_rw**2, markov], 3) * dt
     return np.diag(d)
 
 
@@ -61,12 +78,14 @@ class ImuStep(NamedTuple):
         accel: Specific force, shape (3,) [m/s^2].
         dt: Interval [s].
         g: Gravity magnitude [m/s^2].
+        decay: ``exp(-dt / tau)`` of the slow accelerometer error ``c_a`` [-].
     """
 
     gyro: Array
     accel: Array
     dt: float
     g: float
+    decay: float = 1.0
 
 
 def propagate(X: Array, E: Array, u: ImuStep) -> Array:
@@ -77,19 +96,19 @@ def propagate(X: Array, E: Array, u: ImuStep) -> Array:
     a few large numpy operations instead of many per-component ones.
 
     Args:
-        X: IMU blocks, shape (N, 19).
-        E: Noise increments, shape (N, 12).
-        u: The sample (rates, specific force, interval, gravity).
+        X: IMU blocks, shape (N, 22).
+        E: Noise increments, shape (N, 15).
+        u: The sample (rates, specific force, interval, gravity, decay of c_a).
 
     Returns:
-        Propagated IMU blocks, shape (N, 19).
+        Propagated IMU blocks, shape (N, 22).
     """
-    gyro, accel, dt, g = u
+    gyro, accel, dt, g, decay = u
     N = X.shape[0]
     out = X.copy()
     q = X[:, 6:10]
-    # velocity increment (T_a a - b_a) dt + e_v in the body, rotated by R(q / |q|)
-    d = (X[:, 10:13] * accel - X[:, 13:16]) * dt + E[:, 0:3]
+    # velocity increment (T_a a - b_a - c_a) dt + e_v in the body, rotated by R(q / |q|)
+    d = (X[:, 10:13] * accel - X[:, 13:16] - X[:, 19:22]) * dt + E[:, 0:3]
     qq = (q[:, :, None] * q[:, None, :]).reshape(N, 16)
     Rn = (qq @ _ROT_QQ).reshape(N, 3, 3)  # R(q) |q|^2
     n2 = qq[:, 0] + qq[:, 5] + qq[:, 10] + qq[:, 15]
@@ -107,17 +126,19 @@ def propagate(X: Array, E: Array, u: ImuStep) -> Array:
     e[:, 1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe)[:, None] * th
     out[:, 6:10] = ((q @ _LEFT_Q).reshape(N, 4, 4) @ e[:, :, None])[:, :, 0]
     out[:, 13:19] += E[:, 6:12]
+    out[:, 19:22] = decay * X[:, 19:22] + E[:, 12:15]
     return out
 
 
 def propagate_mean(x: Array, u: ImuStep) -> Array:
-    """:func:`propagate` of one IMU block with zero noise, shape (19,) (scalar code)."""
-    gyro, accel, dt, g = u
+    """:func:`propagate` of one IMU block with zero noise, shape (22,) (scalar code)."""
+    gyro, accel, dt, g, decay = u
     p0, p1, p2, v0, v1, v2, w, ux, uy, uz = (float(c) for c in x[:10])
     t0, t1, t2, a0, a1, a2, g0, g1, g2 = (float(c) for c in x[10:19])
-    dx = (t0 * float(accel[0]) - a0) * dt
-    dy = (t1 * float(accel[1]) - a1) * dt
-    dz = (t2 * float(accel[2]) - a2) * dt
+    c0, c1, c2 = (float(c) for c in x[19:22])
+    dx = (t0 * float(accel[0]) - a0 - c0) * dt
+    dy = (t1 * float(accel[1]) - a1 - c1) * dt
+    dz = (t2 * float(accel[2]) - a2 - c2) * dt
     n2 = w * w + ux * ux + uy * uy + uz * uz
     cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
     ud = ux * dx + uy * dy + uz * dz
@@ -144,6 +165,8 @@ def propagate_mean(x: Array, u: ImuStep) -> Array:
         w * by - ux * bz + uy * ca + uz * bx,
         w * bz + ux * by - uy * bx + uz * ca,
     )
+    if decay != 1.0:
+        out[19:22] = decay * x[19:22]
     return out
 
 
@@ -194,30 +217,33 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     """Jacobians of :func:`propagate` at ``(x, eps = 0)``.
 
     Returns:
-        ``(F, G)``: ``df/dx`` shape (19, 19) and ``df/deps`` shape (19, 12).
+        ``(F, G)``: ``df/dx`` shape (22, 22) and ``df/deps`` shape (22, 15).
     """
-    gyro, accel, dt, _ = u
+    gyro, accel, dt, _, decay = u
     q = x[6:10]
     Ta, ba, bw = x[10:13], x[13:16], x[16:19]
-    at = Ta * accel - ba
+    at = Ta * accel - ba - x[19:22]
     R = _rot1(q)
     n2 = float(q @ q)
     Ra = R @ at
-    F = np.eye(19)
+    F = np.eye(D_BLOCK)
     F[0:3, 3:6] = dt * np.eye(3)
     F[3:6, 6:10] = (_d_rotate_dq1(q, at) / n2 - 2.0 * np.outer(Ra, q) / n2) * dt
     F[3:6, 10:13] = R * (accel * dt)[None, :]
     F[3:6, 13:16] = -R * dt
+    F[3:6, 19:22] = -R * dt
+    F[19:22, 19:22] = decay * np.eye(3)
     theta = (gyro - bw) * dt
     dq = quat_exp(theta)
     F[6:10, 6:10] = _omega1(dq)
     Jq = _left1(q) @ d_quat_exp(theta)  # d(q * exp(theta)) / d theta, (4, 3)
     F[6:10, 16:19] = -Jq * dt
-    G = np.zeros((19, D_NOISE))
+    G = np.zeros((D_BLOCK, D_NOISE))
     G[3:6, 0:3] = R
     G[6:10, 3:6] = Jq
     G[13:16, 6:9] = np.eye(3)
     G[16:19, 9:12] = np.eye(3)
+    G[19:22, 12:15] = np.eye(3)
     return F, G
 
 

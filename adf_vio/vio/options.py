@@ -35,10 +35,15 @@ class NoiseOptions:
         gyro_random_walk: Gyro bias random walk [rad/s^2/sqrt(Hz)]; <= 0: calibration.
         accel_random_walk: Accel bias random walk [m/s^3/sqrt(Hz)]; <= 0: calibration.
         noise_scale: Factor on the two white-noise densities [-].
-        random_walk_scale: Factor on the two random walks [-]. 20: the real V1_01_easy
-            biases wander (gyro y 0.017-0.025 rad/s between 20 s windows, accel bias not
-            constant), and 2 left its orientation over-confident (semi-real projections, 30 s
-            from 0 s / 60 s: orientation NEES 7.5 / 5.6 at 10, 2.3 / 3.9 at 20).
+        gyro_random_walk_scale: Factor on the gyro random walk [-]. 20: the real V1_01_easy
+            gyro bias wanders (y 0.017-0.025 rad/s between 20 s windows), and 2 left its
+            orientation over-confident (semi-real projections, 30 s from 0 s / 60 s:
+            orientation NEES 7.5 / 5.6 at 10, 2.3 / 3.9 at 20).
+        accel_random_walk_scale: Factor on the accelerometer random walk [-]. 1: the slow
+            accelerometer error of the real V1_01_easy stream is bounded, and
+            ``accel_markov_std`` models it; a random walk loose enough for it (x20) let the
+            bias of the synthetic flights wander (V1_02_medium RMS ATE 0.0317 m, median of 5
+            perturbed runs; 0.0238 m with x1 and the Gauss-Markov term).
         gyro_vibration: Rotor vibration as a white gyro noise [rad/s/sqrt(Hz)], added in
             quadrature to the scaled density (0: none). 2e-3: the real V1_01_easy gyro
             residual is not white: averaged over T its std times sqrt(T) (the density of a
@@ -49,6 +54,14 @@ class NoiseOptions:
             5.0, 0.036 m).
         accel_vibration: The same for the accelerometer [m/s^2/sqrt(Hz)]. 0.02: V1_01_easy's
             0.09 m/s^2 over 50 ms times sqrt(0.05 s); 10x the datasheet's 0.002.
+        accel_markov_std: Std of a slow, bounded accelerometer error ``c_a`` beside the bias
+            (a first-order Gauss-Markov process, three more states) [m/s^2] (0: none).
+            0.05 with a time constant of 5 s: the real V1_01_easy residual against its ground
+            truth, averaged over 2 / 5 / 20 s, exceeds the simulated IMU error (vibration and
+            datasheet random walks) by 0.020 / 0.014 / 0.005 (x), 0.056 / 0.051 / 0.034 (y)
+            and 0.043 / 0.036 / 0.007 m/s^2 (z), about ``g dtheta`` of a 0.3 deg attitude
+            wander of the ground truth; this process gives 0.047 / 0.043 / 0.031 m/s^2.
+        accel_markov_time: Its time constant [s].
     """
 
     gyro_noise_density: float = -1.0
@@ -56,9 +69,12 @@ class NoiseOptions:
     gyro_random_walk: float = -1.0
     accel_random_walk: float = -1.0
     noise_scale: float = 2.0
-    random_walk_scale: float = 20.0
+    gyro_random_walk_scale: float = 20.0
+    accel_random_walk_scale: float = 1.0
     gyro_vibration: float = 2e-3
     accel_vibration: float = 0.02
+    accel_markov_std: float = 0.05
+    accel_markov_time: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -274,6 +290,13 @@ class Options:
         if len(self.init.velocity_body) != 3:
             vb = self.init.velocity_body
             msg = f'options: init.velocity_body must be 3 numbers [m/s], got {vb}'
+            raise ConfigError(msg)
+        if self.noise.accel_markov_std < 0 or not self.noise.accel_markov_time > 0:
+            no = self.noise
+            msg = (
+                'options: noise.accel_markov_std must be >= 0 and noise.accel_markov_time > 0, '
+                f'got {no.accel_markov_std} and {no.accel_markov_time}'
+            )
             raise ConfigError(msg)
         if self.visual.min_observations < 2:
             got = self.visual.min_observations

@@ -1,6 +1,6 @@
 """Prediction (time update) per IMU sample: EKF or moment matching with the trail shortcut.
 
-Both act on the IMU block ``x_i`` (19) of :class:`~adf_vio.vio.state.FilterState` and leave
+Both act on the IMU block ``x_i`` (22) of :class:`~adf_vio.vio.state.FilterState` and leave
 the trail ``x_t`` untouched (``f`` does not change it). Write ``P = [[P_ii, P_it],
 [P_ti, P_tt]]``.
 
@@ -29,8 +29,8 @@ is the IMU-block cross-covariance, so ``P_it' = A P_it`` with the statistical-li
 regression matrix ``A = C_if^T P_ii^-1 = D L_i^-1 / (2 sqrt(n))``, ``D[:, j] = f_{+j} - f_{-j}``.
 Like the EKF's ``F``, ``A`` depends only on the IMU block, so the products ``A_k ... A_1``
 are accumulated over a frame interval in ``FilterState.Phi`` and applied once per frame
-(exact). The cost per sample is ``2(19 + 12) + 1 = 63`` evaluations of ``f`` instead of
-``2(19 + 7 S + 12)`` (342 with S = 20), and a 19 x 19 product instead of 19 x 19 x 140.
+(exact). The cost per sample is ``2(22 + 15) + 1 = 75`` evaluations of ``f`` instead of
+``2(22 + 7 S + 15)`` (354 with S = 20), and a 22 x 22 product instead of 22 x 22 x 140.
 
 The mean quaternion after moment matching is not unit: it is renormalised and the
 covariance projected with the Jacobian of the normalisation, ``J = (I - q q^T) / |q|``
@@ -80,7 +80,7 @@ def ekf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
     Args:
         state: The belief (changed in place).
         u: The IMU sample (rates, specific force, interval, gravity).
-        Qd: Noise covariance ``Q dt``, shape (12, 12).
+        Qd: Noise covariance ``Q dt``, shape (15, 15).
     """
     xi = state.x[:D_IMU]
     F, G = jacobians(xi, u)
@@ -99,15 +99,15 @@ def ukf_moments(
     """Moment matching of the IMU block with the trail shortcut (module docstring).
 
     Args:
-        m_i: IMU-block mean, shape (19,).
-        P_ii: IMU-block covariance, shape (19, 19).
-        Qd: Noise covariance ``Q dt``, shape (12, 12), diagonal.
+        m_i: IMU-block mean, shape (22,).
+        P_ii: IMU-block covariance, shape (22, 22).
+        Qd: Noise covariance ``Q dt``, shape (15, 15), diagonal.
         u: The IMU sample.
         d_trail: Trail dimension ``d_t`` (7 S) of the full rule being reproduced.
         jitter: Diagonal floor of ``P_ii`` for its Cholesky factor.
 
     Returns:
-        ``(m', P_ii', A)``: shapes (19,), (19, 19), and the regression matrix (19, 19).
+        ``(m', P_ii', A)``: shapes (22,), (22, 22), and the regression matrix (22, 22).
     """
     d, s = D_IMU, D_NOISE
     n = d + d_trail + s
@@ -135,7 +135,7 @@ def ukf_moments(
     mu = w * Y[:-1].sum(axis=0) + w0 * Y[-1]
     dY = Y - mu[None, :]
     P = w * dY[:-1].T @ dY[:-1] + w0 * np.outer(dY[-1], dY[-1])
-    D = Y[:d] - Y[d : 2 * d]  # (d, 19): row j = f_{+j} - f_{-j}
+    D = Y[:d] - Y[d : 2 * d]  # (d, d): row j = f_{+j} - f_{-j}
     # A = D^T L^-1 / (2 r):  solve L^T A^T = D / (2 r)
     At, _ = _trtrs(L, D / (2.0 * r), lower=1, trans=1)
     return mu, 0.5 * (P + P.T), At.T

@@ -2,15 +2,17 @@
 
 State (METHOD.md §3), all in one vector::
 
-    x = (p[3], v[3], q[4], T_a[3], b_a[3], b_w[3],  p_1[3], q_1[4], ..., p_S[3], q_S[4])
+    x = (p[3], v[3], q[4], T_a[3], b_a[3], b_w[3], c_a[3],  p_1[3], q_1[4], ..., p_S[3], q_S[4])
 
 - ``p``, ``v``: body (IMU) position and velocity in the world frame (z up) [m], [m/s];
 - ``q``: q_BtoW, 4 numbers (w, x, y, z) in the mean and in the covariance;
 - ``T_a``: the diagonal of the multiplicative accelerometer correction [-];
 - ``b_a``, ``b_w``: accelerometer [m/s^2] and gyroscope [rad/s] biases;
+- ``c_a``: the slow, bounded accelerometer error (a Gauss-Markov process, see
+  :mod:`adf_vio.vio.imu`) [m/s^2];
 - ``(p_j, q_j)``: the trail, body poses at earlier frames (slot ``j``).
 
-The first 19 entries are the IMU block, which the prediction changes; the trail is changed
+The first 22 entries are the IMU block, which the prediction changes; the trail is changed
 only by the visual update and by :meth:`FilterState.augment`. The prediction defers the
 cross-covariance ``P_it`` (IMU block x trail): it accumulates the linear map ``Phi`` with
 ``P_it <- Phi P_it`` over the frame interval and applies it once in
@@ -32,8 +34,9 @@ Q_ = slice(6, 10)
 TA_ = slice(10, 13)
 BA_ = slice(13, 16)
 BW_ = slice(16, 19)
+CA_ = slice(19, 22)
 PQ_ = slice(0, 10)  # p, v, q (the pose rows are P_ and Q_)
-D_IMU = 19
+D_IMU = 22
 D_SLOT = 7
 #: Indices of the IMU pose (p, q) inside the IMU block.
 POSE_IDX = np.r_[0:3, 6:10]
@@ -43,9 +46,9 @@ class FilterState:
     """The Gaussian belief over the VIO state and the trail bookkeeping.
 
     Attributes:
-        x: Mean, shape (n,), n = 19 + 7 S.
+        x: Mean, shape (n,), n = 22 + 7 S.
         P: Covariance, shape (n, n).
-        Phi: Deferred map on the IMU x trail cross-covariance, shape (19, 19).
+        Phi: Deferred map on the IMU x trail cross-covariance, shape (22, 22).
         slot_frame: Frame index held in each trail slot, -1 when unused, shape (S,).
         slot_stamp: Stamp [ns] of each slot, shape (S,).
     """
