@@ -112,7 +112,7 @@ def test_the_slow_accelerometer_error_keeps_its_std_and_forgets_its_value(kind: 
     for _ in range(2000):  # 10 s = 2 tau
         step(st, u, Qd)
     assert np.allclose(st.x[CA_], np.array([0.1, -0.05, 0.02]) * np.exp(-2.0), rtol=1e-6)
-    assert np.allclose(np.diag(st.P)[CA_], s**2, rtol=1e-3)
+    assert np.allclose(np.diag(st.P)[CA_], s**2, rtol=2e-3)  # Q dt is first order in dt / tau
     assert np.allclose(np.diag(st.P)[BA_], 0.1**2 + 3e-3**2 * 10.0, rtol=1e-3)
     # it enters the specific force like the bias: the velocity follows -(b_a + c_a)
     moved = imu.propagate_mean(st.x[:D_IMU], u)[3:6] - st.x[3:6]

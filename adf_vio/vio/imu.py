@@ -34,11 +34,10 @@ import numpy as np
 import numpy.typing as npt
 
 from adf_vio.geometry.quaternion import SMALL_ANGLE, d_quat_exp, quat_exp
+from adf_vio.vio.state import D_IMU
 
 Array = npt.NDArray[np.float64]
 
-#: Dimension of the IMU block: p, v, q, T_a, b_a, b_w, c_a.
-D_BLOCK = 22
 #: Noise dimension s: e_v, e_th, e_ba, e_bw, e_ca (3 each).
 D_NOISE = 15
 
@@ -226,7 +225,7 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     R = _rot1(q)
     n2 = float(q @ q)
     Ra = R @ at
-    F = np.eye(D_BLOCK)
+    F = np.eye(D_IMU)
     F[0:3, 3:6] = dt * np.eye(3)
     F[3:6, 6:10] = (_d_rotate_dq1(q, at) / n2 - 2.0 * np.outer(Ra, q) / n2) * dt
     F[3:6, 10:13] = R * (accel * dt)[None, :]
@@ -238,7 +237,7 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     F[6:10, 6:10] = _omega1(dq)
     Jq = _left1(q) @ d_quat_exp(theta)  # d(q * exp(theta)) / d theta, (4, 3)
     F[6:10, 16:19] = -Jq * dt
-    G = np.zeros((D_BLOCK, D_NOISE))
+    G = np.zeros((D_IMU, D_NOISE))
     G[3:6, 0:3] = R
     G[6:10, 3:6] = Jq
     G[13:16, 6:9] = np.eye(3)
