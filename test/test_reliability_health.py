@@ -42,14 +42,14 @@ def error_state_covariance(st: FilterState, skip_slot: int | None) -> Array:
     """``T P T^T``: quaternions as rotation vectors, ``skip_slot`` left out.
 
     Returns:
-        Shape (18 + 6 S', 18 + 6 S'), S' the slots kept.
+        Shape (21 + 6 S', 21 + 6 S'), S' the slots kept.
     """
     blocks: list[tuple[int, Array]] = []  # (first state index, map of that block)
     q = st.x[Q_]
-    imu = np.zeros((18, D_IMU))
+    imu = np.zeros((D_IMU - 1, D_IMU))
     imu[:6, :6] = np.eye(6)
     imu[6:9, 6:10] = 2.0 * quat_right(q)[:, 1:].T
-    imu[9:18, 10:19] = np.eye(9)
+    imu[9:, 10:] = np.eye(D_IMU - 10)  # T_a, b_a, b_w, c_a
     blocks.append((0, imu))
     for j in range(st.n_slots):
         if j == skip_slot:

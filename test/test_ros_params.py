@@ -61,7 +61,7 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
         str(CONFIG),
     ]
     proc = subprocess.Popen(
-        [*base, '-p', 'visual.pixel_sigma:=2', '-p', 'update:=ukf'],
+        [*base, '-p', 'visual.pixel_sigma:=2', '-p', 'update:=ukf', '-p', 'noise.no_such:=2.0'],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -72,6 +72,7 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
     assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in out
     assert "parameter update = 'ukf' (override; default 'ekf')" in out
     assert 'parameter trail.size = 20' in out
+    assert 'parameter noise.no_such is not a parameter of vio_node: ignored' in out
     bad = subprocess.run(
         [*base, '-p', 'update:=magic', '-p', 'path_max_length:=long'],
         capture_output=True, text=True, timeout=30, check=False,

@@ -41,6 +41,23 @@ def test_unknown_key_is_an_error_listing_the_valid_keys(tmp_path: Path) -> None:
         load_options(cfg)
 
 
+def test_a_renamed_key_is_an_error_that_names_its_replacement(tmp_path: Path) -> None:
+    cfg = tmp_path / 'old.yaml'
+    cfg.write_text('noise:\n  random_walk_scale: 20.0\n')
+    with pytest.raises(ConfigError, match=r'random_walk_scale: split on 18 Dec into gyro_random'):
+        load_options(cfg)
+    with pytest.raises(ConfigError, match='accel_random_walk_scale'):
+        options_from_flat({'noise.random_walk_scale': 20.0})
+    for bad in (
+        '  accel_markov_std: -0.1\n',
+        '  accel_markov_std: .nan\n',
+        '  accel_markov_time: 0\n',
+    ):
+        cfg.write_text('noise:\n' + bad)
+        with pytest.raises(ConfigError, match='accel_markov_std must be >= 0'):
+            load_options(cfg)
+
+
 def test_wrong_types_and_values_are_errors(tmp_path: Path) -> None:
     cfg = tmp_path / 'bad.yaml'
     cfg.write_text('trail:\n  size: many\n')

@@ -289,6 +289,7 @@ class VioNode(Node):
         self.create_timer(0.2, self._housekeeping)
         self._diagnose_ticks = 0
         self.create_timer(float(self.p['wait_warning_s']), self._diagnose)
+        self._warn_unknown_parameters()
         self._running = True
         self.worker = threading.Thread(target=self._work, name='vio_worker', daemon=True)
         self.worker.start()
@@ -298,6 +299,20 @@ class VioNode(Node):
         )
 
     # ----------------------------------------------------------------------------- setup
+    def _warn_unknown_parameters(self) -> None:
+        """Warn once per parameter given on the command line or in a file that the node lacks.
+
+        rclpy keeps such overrides and never applies them, so a misspelt or renamed key (e.g.
+        ``noise.random_walk_scale``, split into the gyro's and the accelerometer's on 18 Dec)
+        would otherwise change nothing without a word.
+        """
+        overrides = getattr(self, '_parameter_overrides', {})  # rclpy's, after --ros-args
+        for name in sorted(n for n in overrides if not self.has_parameter(n)):
+            self.get_logger().warning(
+                f'parameter {name} is not a parameter of vio_node: ignored '
+                '(config/ros.yaml lists every parameter)'
+            )
+
     def _declare_options(self) -> Any:
         from adf_vio.vio.options import (
             Options,

@@ -95,7 +95,9 @@ class Output:
         position: p_BinW, (3,) [m]. orientation_wxyz: q_BtoW, (4,). velocity: v_BinW (3,).
         pose_covariance: (6, 6): position [m^2] and orientation as the world-frame
             rotation-vector error ``q_true = exp(dtheta) * q_est`` [rad^2], from the filter.
-        gyro_bias: (3,) [rad/s]. accel_bias: (3,) [m/s^2]. accel_scale: T_a diagonal (3,).
+        gyro_bias: (3,) [rad/s]. accel_bias: (3,) [m/s^2], the random-walk bias ``b_a`` only
+            (the slow Gauss-Markov error ``c_a`` is a separate state). accel_scale: T_a
+            diagonal (3,).
         status: 'initialising' | 'tracking' | 'lost' | 'reset'.
         n_tracks: Features tracked in this frame. n_updates: Successful track updates.
         n_rejected: Tracks rejected by the chi-square gate.

@@ -61,7 +61,10 @@ class NoiseOptions:
             datasheet random walks) by 0.020 / 0.014 / 0.005 (x), 0.056 / 0.051 / 0.034 (y)
             and 0.043 / 0.036 / 0.007 m/s^2 (z), about ``g dtheta`` of a 0.3 deg attitude
             wander of the ground truth; this process gives 0.047 / 0.043 / 0.031 m/s^2.
-        accel_markov_time: Its time constant [s].
+            With real images on a real flight (no ground-truth error in the images) a lower
+            value may fit better; 0 leaves the random walk alone.
+        accel_markov_time: Its time constant [s] (``Q dt`` is first order in dt / tau: keep it
+            well above the IMU interval).
     """
 
     gyro_noise_density: float = -1.0
@@ -291,7 +294,7 @@ class Options:
             vb = self.init.velocity_body
             msg = f'options: init.velocity_body must be 3 numbers [m/s], got {vb}'
             raise ConfigError(msg)
-        if self.noise.accel_markov_std < 0 or not self.noise.accel_markov_time > 0:
+        if not (self.noise.accel_markov_std >= 0 and self.noise.accel_markov_time > 0):
             no = self.noise
             msg = (
                 'options: noise.accel_markov_std must be >= 0 and noise.accel_markov_time > 0, '
@@ -308,12 +311,24 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+#: Keys that were renamed, with what replaces them (named in the unknown-key error).
+_RENAMED = {
+    'random_walk_scale': (
+        'split on 18 Dec into gyro_random_walk_scale and accel_random_walk_scale; the '
+        "accelerometer's slow error is now accel_markov_std"
+    ),
+}
+
+
 def _build(cls: type, data: dict[str, Any], where: str) -> Any:
     hints = _hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))
     if unknown:
         msg = f'{where}: unknown key(s) {", ".join(unknown)}; valid keys: {", ".join(names)}'
+        renamed = [f'{k}: {_RENAMED[k]}' for k in unknown if k in _RENAMED]
+        if renamed:
+            msg += ' (' + '; '.join(renamed) + ')'
         raise ConfigError(msg)
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
@@ -420,6 +435,8 @@ def options_from_flat(flat: dict[str, Scalar], base: Options | None = None) -> O
     for key, value in flat.items():
         if key not in valid:
             msg = f'options: unknown key {key!r}; valid keys: {", ".join(sorted(valid))}'
+            if key.split('.')[-1] in _RENAMED:
+                msg += f' ({_RENAMED[key.split(".")[-1]]})'
             raise ConfigError(msg)
         node = data
         parts = key.split('.')
