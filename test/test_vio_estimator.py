@@ -11,6 +11,7 @@ from vio_minisim import calibration, run_minisim
 from adf_vio.io.types import ImuSample
 from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.options import HealthOptions, Options
+from adf_vio.vio.state import BA_, CA_
 
 
 @pytest.mark.parametrize('prediction', ['ekf', 'ukf'])
@@ -109,4 +110,13 @@ def test_static_start_aligns_gravity_and_measures_the_gyro_bias_once_images_are_
     assert out.zupt
     assert np.allclose(out.gyro_bias, bias, atol=3e-4)
     assert np.linalg.norm(out.velocity) < 0.01
+    # the accelerometer's two error states are reported apart, each from its own state block;
+    # an offset seen this early is shared in proportion to their prior variances
+    assert est.state is not None
+    assert np.array_equal(out.accel_slow_error, est.state.x[CA_])
+    assert np.array_equal(out.accel_bias, est.state.x[BA_])
+    o = est.options
+    ratio = (o.init.accel_bias_std / o.noise.accel_markov_std) ** 2
+    assert np.abs(out.accel_bias).max() > 1e-4
+    assert np.allclose(out.accel_bias, ratio * out.accel_slow_error, rtol=0.02, atol=0.0)
     assert dataclasses.is_dataclass(est.options)

@@ -95,9 +95,10 @@ class Output:
         position: p_BinW, (3,) [m]. orientation_wxyz: q_BtoW, (4,). velocity: v_BinW (3,).
         pose_covariance: (6, 6): position [m^2] and orientation as the world-frame
             rotation-vector error ``q_true = exp(dtheta) * q_est`` [rad^2], from the filter.
-        gyro_bias: (3,) [rad/s]. accel_bias: (3,) [m/s^2], the random-walk bias ``b_a`` only
-            (the slow Gauss-Markov error ``c_a`` is a separate state). accel_scale: T_a
-            diagonal (3,).
+        gyro_bias: (3,) [rad/s]. accel_bias: (3,) [m/s^2], the random-walk bias ``b_a``.
+        accel_slow_error: (3,) [m/s^2], the slow Gauss-Markov error ``c_a``: the accelerometer
+            reads ``T_a^-1 (f + b_a + c_a)`` of the specific force ``f``.
+        accel_scale: T_a diagonal (3,).
         status: 'initialising' | 'tracking' | 'lost' | 'reset'.
         n_tracks: Features tracked in this frame. n_updates: Successful track updates.
         n_rejected: Tracks rejected by the chi-square gate.
@@ -113,6 +114,7 @@ class Output:
     pose_covariance: Array
     gyro_bias: Array
     accel_bias: Array
+    accel_slow_error: Array
     accel_scale: Array
     status: str
     n_tracks: int
@@ -513,6 +515,7 @@ class Estimator:
             pose_covariance=st2.pose_covariance(),
             gyro_bias=x[BW_].copy(),
             accel_bias=x[BA_].copy(),
+            accel_slow_error=x[CA_].copy(),
             accel_scale=x[TA_].copy(),
             status=status,
             n_tracks=len(present),
