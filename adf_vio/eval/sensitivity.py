@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval.speed import RunFailedError, run_one
+from adf_vio.eval.speed import RunFailedError, checkout_problem, run_one
 
 
 def option_config(base: Path | None, key: str, value: float, path: Path) -> None:
@@ -44,7 +44,7 @@ def option_config(base: Path | None, key: str, value: float, path: Path) -> None
     """
     import yaml
 
-    from adf_vio.vio.options import Options, load_options, options_to_flat
+    from adf_vio.vio.options import Options, load_options, options_to_flat, set_dotted
 
     opts = load_options(base) if base is not None else Options()
     flat = options_to_flat(opts)
@@ -59,11 +59,7 @@ def option_config(base: Path | None, key: str, value: float, path: Path) -> None
             raise ConfigError(msg)
         typed = int(value)
     data = (yaml.safe_load(base.read_text()) if base is not None else None) or {}
-    node = data
-    parts = key.split('.')
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-    node[parts[-1]] = typed
+    set_dotted(data, key, typed)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     load_options(path)  # this version's checks of the value
 
@@ -148,8 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--values: give distinct values, got {" ".join(map(str, args.values))}')
     if args.json is not None and not args.json.parent.is_dir():
         parser.error(f'--json {args.json}: no such folder {args.json.parent}')
-    if args.checkout is not None and not (args.checkout / 'adf_vio' / 'cli.py').is_file():
-        parser.error(f'--checkout {args.checkout}: not a source checkout (no adf_vio/cli.py)')
+    if args.checkout is not None and (problem := checkout_problem(args.checkout)):
+        parser.error(f'--checkout {args.checkout}: {problem}')
     try:
         return _sweep(args)
     except (ConfigError, RunFailedError) as exc:

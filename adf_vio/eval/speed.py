@@ -67,6 +67,13 @@ class RunFailedError(Exception):
     """An ``adf-vio run`` of the sweep exited non-zero (its command in the message)."""
 
 
+def checkout_problem(checkout: Path) -> str | None:
+    """Why ``checkout`` cannot be run as another version's ``adf_vio`` (None: it can)."""
+    if not (checkout / 'adf_vio' / 'cli.py').is_file():
+        return 'not a source checkout (no adf_vio/cli.py)'
+    return None
+
+
 def run_one(
     source: Path, prediction: str, extra: list[str], checkout: Path | None = None
 ) -> dict[str, Any]:
@@ -192,8 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error(f'--repeat must be at least 1, got {args.repeat}')
-    if args.baseline is not None and not (args.baseline / 'adf_vio' / 'cli.py').is_file():
-        parser.error(f'--baseline {args.baseline}: not a source checkout (no adf_vio/cli.py)')
+    if args.baseline is not None and (problem := checkout_problem(args.baseline)):
+        parser.error(f'--baseline {args.baseline}: {problem}')
     try:
         return _sweep(args)
     except RunFailedError as exc:

@@ -320,16 +320,28 @@ _RENAMED = {
 }
 
 
+def _renamed_hint(keys: list[str]) -> str:
+    """`` (old: what replaces it; ...)`` for the renamed ones among unknown (dotted) keys."""
+    hints = [f'{k}: {_RENAMED[k.split(".")[-1]]}' for k in keys if k.split('.')[-1] in _RENAMED]
+    return f' ({"; ".join(hints)})' if hints else ''
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set the dotted ``key`` (``'visual.pixel_sigma'``) in a nested mapping, in place."""
+    node = data
+    parts = key.split('.')
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = value
+
+
 def _build(cls: type, data: dict[str, Any], where: str) -> Any:
     hints = _hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))
     if unknown:
         msg = f'{where}: unknown key(s) {", ".join(unknown)}; valid keys: {", ".join(names)}'
-        renamed = [f'{k}: {_RENAMED[k]}' for k in unknown if k in _RENAMED]
-        if renamed:
-            msg += ' (' + '; '.join(renamed) + ')'
-        raise ConfigError(msg)
+        raise ConfigError(msg + _renamed_hint(unknown))
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
         tp = hints[name]
@@ -435,14 +447,8 @@ def options_from_flat(flat: dict[str, Scalar], base: Options | None = None) -> O
     for key, value in flat.items():
         if key not in valid:
             msg = f'options: unknown key {key!r}; valid keys: {", ".join(sorted(valid))}'
-            if key.split('.')[-1] in _RENAMED:
-                msg += f' ({_RENAMED[key.split(".")[-1]]})'
-            raise ConfigError(msg)
-        node = data
-        parts = key.split('.')
-        for part in parts[:-1]:
-            node = node[part]
-        node[parts[-1]] = value
+            raise ConfigError(msg + _renamed_hint([key]))
+        set_dotted(data, key, value)
     return options_from_dict(data)
 
 
