@@ -68,6 +68,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'V1_01_easy)',
     )
     parser.add_argument(
+        '--accel-markov',
+        type=float,
+        nargs=2,
+        metavar=('STD', 'TAU'),
+        help='add a slow, bounded accelerometer error to the synthetic IMU: a first-order '
+        'Gauss-Markov process of this std [m/s^2] and time constant [s] per axis (the error '
+        "the estimator's noise.accel_markov_* model; e.g. 0.05 5)",
+    )
+    parser.add_argument(
         '--noise', type=float, default=0.0, help='image noise standard deviation [grey levels]'
     )
     parser.add_argument(
@@ -124,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         imu=args.imu,
         vibration=not args.no_vibration,
         imu_seed=args.imu_seed,
+        accel_markov=tuple(args.accel_markov) if args.accel_markov else None,
     )
     if seq.alignment is not None:
         print(seq.alignment.summary(), flush=True)

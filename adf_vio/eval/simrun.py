@@ -86,7 +86,7 @@ class SimRun:
 
 
 def run_projections(
-    trajectory_file: str | Path,
+    trajectory_file: str | Path | None,
     start: float,
     duration: float,
     options: Options,
@@ -97,11 +97,14 @@ def run_projections(
     pixel_correlation: float = 0.0,
     imu: Any = None,
     sequence: Any = None,
+    accel_markov: tuple[float, float] | None = None,
+    imu_seed: int | None = None,
 ) -> SimRun:
     """Simulate, run the estimator on the projections, evaluate (ATE; NEES at the first pose).
 
     Args:
-        trajectory_file: Ground truth to follow (TUM or EuRoC state CSV), or a Trajectory.
+        trajectory_file: Ground truth to follow (TUM or EuRoC state CSV), or a Trajectory;
+            None: the procedural flight.
         start: Window start after its first pose [s].
         duration: Window length [s].
         options: Estimator options.
@@ -115,8 +118,11 @@ def run_projections(
             semi-real mode (the recorded samples as they are, projections along the
             ground truth in the IMU frame). None: the synthetic IMU.
         sequence: An already made :class:`~adf_vio.sim.SimSequence` (with ``render=False``)
-            to reuse instead of simulating (``trajectory_file``, ``start``, ``duration`` and
-            ``imu`` are then ignored).
+            to reuse instead of simulating (``trajectory_file``, ``start``, ``duration``,
+            ``imu``, ``accel_markov`` and ``imu_seed`` are then ignored).
+        accel_markov: ``(std, tau)`` of a slow accelerometer error on the synthetic IMU
+            (:func:`~adf_vio.sim.make_sequence`); None: none.
+        imu_seed: Another draw of the synthetic IMU's error (:func:`~adf_vio.sim.make_sequence`).
 
     Returns:
         The :class:`SimRun`.
@@ -132,7 +138,14 @@ def run_projections(
     seq = sequence
     if seq is None:
         seq = make_sequence(
-            trajectory_file, start=start, duration=duration, seed=seed, render=False, imu=imu
+            trajectory_file,
+            start=start,
+            duration=duration,
+            seed=seed,
+            render=False,
+            imu=imu,
+            accel_markov=accel_markov,
+            imu_seed=imu_seed,
         )
     n_landmarks = 1500
     obs = seq.observations(
@@ -198,6 +211,21 @@ def main(argv: list[str] | None = None) -> int:
         '--pixel-correlation', type=float, default=0.0, help='lag-1 correlation of the errors'
     )
     parser.add_argument(
+        '--accel-markov',
+        type=float,
+        nargs=2,
+        metavar=('STD', 'TAU'),
+        help='a slow accelerometer error on the synthetic IMU [m/s^2, s] (adf-vio simulate)',
+    )
+    parser.add_argument(
+        '--imu-seeds',
+        type=int,
+        nargs='+',
+        default=[None],
+        metavar='K',
+        help='draws of the synthetic IMU error along each flight (default: the standard one)',
+    )
+    parser.add_argument(
         '--set',
         nargs='*',
         default=[],
@@ -205,6 +233,10 @@ def main(argv: list[str] | None = None) -> int:
         help='options overrides, dotted keys (noise.noise_scale=4)',
     )
     args = parser.parse_args(argv)
+    if args.semi_real and (args.accel_markov or args.imu_seeds != [None]):
+        parser.error(
+            '--accel-markov and --imu-seeds draw a synthetic IMU; --semi-real uses a real one'
+        )
     import yaml
 
     from adf_vio.vio.options import options_from_flat
@@ -214,18 +246,19 @@ def main(argv: list[str] | None = None) -> int:
         key, _, value = item.partition('=')
         overrides[key] = yaml.safe_load(value)
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
-    runs: list[tuple[Path, float, Path | None]] = []
+    runs: list[tuple[Path, float, Path | None, int | None]] = []
     if args.semi_real:
         imu_csv, gt_file = semi_real_files()
-        runs = [(gt_file, s, imu_csv) for s in SEMI_REAL_STARTS]
+        runs = [(gt_file, s, imu_csv, None) for s in SEMI_REAL_STARTS]
     else:
         gt_dir = (
             Path(args.groundtruth_dir)
             if args.groundtruth_dir
             else shared_euroc_dir() / 'groundtruth'
         )
-        runs = [(gt_dir / name, start, None) for name, start in WINDOWS]
-    for gt_file, start, imu in runs:
+        runs = [(gt_dir / n, s, None, k) for n, s in WINDOWS for k in args.imu_seeds]
+    markov = tuple(args.accel_markov) if args.accel_markov else None
+    for gt_file, start, imu, imu_seed in runs:
         seq = None
         for pred in args.predictions:
             opts = options_from_flat(
@@ -240,12 +273,15 @@ def main(argv: list[str] | None = None) -> int:
                 sequence=seq,
                 pixel_noise=args.pixel_noise,
                 pixel_correlation=args.pixel_correlation,
+                accel_markov=markov,
+                imu_seed=imu_seed,
             )
             seq = r.sequence
             if seq.alignment is not None and pred == args.predictions[0]:
                 print(seq.alignment.summary())
             print(
-                f'{gt_file.stem}{" (real IMU)" if imu else ""} from {start:g} s, '
+                f'{gt_file.stem}{" (real IMU)" if imu else ""}'
+                f'{"" if imu_seed is None else f" IMU draw {imu_seed}"} from {start:g} s, '
                 f'{args.duration:g} s, prediction {pred}, update '
                 f'{args.update}: RMS ATE {r.ate_rmse:.4f} m, NEES position '
                 f'{r.nees_position:.2f} orientation {r.nees_orientation:.2f}, resets '

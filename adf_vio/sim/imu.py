@@ -30,6 +30,8 @@ class ImuData:
         accel: Measured specific force, shape (N, 3) [m/s^2].
         gyro_bias: True gyroscope bias, shape (N, 3) [rad/s].
         accel_bias: True accelerometer bias, shape (N, 3) [m/s^2].
+        accel_markov: The slow, bounded accelerometer error in ``accel`` besides the bias
+            (:func:`gauss_markov`), shape (N, 3) [m/s^2]; None when the sequence has none.
     """
 
     t: FloatArray
@@ -37,6 +39,7 @@ class ImuData:
     accel: FloatArray
     gyro_bias: FloatArray
     accel_bias: FloatArray
+    accel_markov: FloatArray | None = None
 
 
 def synthesize_imu(
@@ -87,3 +90,40 @@ def synthesize_imu(
     ng = rng.normal(0.0, imu.gyro_noise_density / np.sqrt(dt), size=(n, 3))
     na = rng.normal(0.0, imu.accel_noise_density / np.sqrt(dt), size=(n, 3))
     return ImuData(t, omega + bg + ng, force + ba + na, bg, ba)
+
+
+def gauss_markov(
+    n: int, rate_hz: float, std: float, time_constant_s: float, rng: np.random.Generator
+) -> FloatArray:
+    """A stationary first-order Gauss-Markov process per axis, sampled exactly.
+
+    ``c[k] = phi c[k-1] + e[k]`` with ``phi = exp(-dt / tau)`` and ``e ~ N(0, std^2 (1 -
+    phi^2))``, started from ``N(0, std^2)``: the slow, bounded error the estimator models as
+    its state ``c_a`` (``noise.accel_markov_std``, ``noise.accel_markov_time``).
+
+    Args:
+        n: Number of samples.
+        rate_hz: Sample rate [Hz].
+        std: Stationary standard deviation per axis.
+        time_constant_s: Correlation time ``tau`` [s].
+        rng: Random generator.
+
+    Returns:
+        The process, shape (n, 3).
+
+    Raises:
+        ValueError: ``std`` negative or ``tau`` / ``rate_hz`` not positive.
+    """
+    if not (std >= 0.0 and time_constant_s > 0.0 and rate_hz > 0.0):
+        msg = (
+            f'gauss_markov: needs std >= 0, tau > 0 and a positive rate, got {std}, '
+            f'{time_constant_s}, {rate_hz}'
+        )
+        raise ValueError(msg)
+    from scipy.signal import lfilter
+
+    phi = float(np.exp(-1.0 / (rate_hz * time_constant_s)))
+    e = rng.normal(0.0, std * np.sqrt(1.0 - phi * phi), size=(n, 3))
+    if n > 0:
+        e[0] = rng.normal(0.0, std, size=3)
+    return np.asarray(lfilter([1.0], [1.0, -phi], e, axis=0), dtype=np.float64)

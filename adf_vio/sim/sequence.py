@@ -348,12 +348,14 @@ class SimSequence:
         Arrays: room_lo, room_hi, box_centers, box_half, box_yaw, seed (the :class:`Scene`);
         frame_stamps_ns (M,), T_WC0 and T_WC1 (M, 4, 4) camera-to-world poses;
         imu_stamps_ns (N,), gyro_bias and accel_bias (N, 3) (semi-real: the estimated
-        constants); semi-real also imu_rotation_IB (3, 3) and imu_time_offset_s, the IMU
-        against the given ground truth.
+        constants), accel_markov (N, 3) when the IMU has that slow error; semi-real also
+        imu_rotation_IB (3, 3) and imu_time_offset_s, the IMU against the given ground truth.
         """
         extra: dict[str, Any] = {}
+        if self.imu.accel_markov is not None:
+            extra['accel_markov'] = self.imu.accel_markov
         if self.alignment is not None:
-            extra = {
+            extra |= {
                 'imu_rotation_IB': self.alignment.rotation_IB,
                 'imu_time_offset_s': np.array(self.alignment.time_offset_s),
             }
@@ -385,6 +387,7 @@ def make_sequence(
     imu: RecordedImu | str | Path | None = None,
     vibration: bool = True,
     imu_seed: int | None = None,
+    accel_markov: tuple[float, float] | None = None,
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
 
@@ -421,6 +424,11 @@ def make_sequence(
         imu_seed: Seed of the synthetic IMU's white noise, biases and vibration instead of
             ``seed`` (None: ``seed``); the scene, textures, images and ground truth stay those
             of ``seed``: another draw of the IMU error along the same flight and images.
+        accel_markov: ``(std [m/s^2], tau [s])`` of a slow, bounded accelerometer error
+            added to the synthetic IMU (:func:`~adf_vio.sim.imu.gauss_markov`, drawn from its
+            own generator, so the other errors stay as they are), the process the estimator
+            models as ``c_a``; None (the default): none. The real V1_01 residual has such a
+            part above the vibration model (see ``noise.accel_markov_std``).
 
     Returns:
         The sequence.
@@ -444,6 +452,17 @@ def make_sequence(
     if imu is not None and imu_seed is not None:
         msg = 'simulate: an IMU seed draws a synthetic IMU; a recorded IMU (--imu) has its own'
         raise ConfigError(msg)
+    if accel_markov is not None:
+        if imu is not None:
+            msg = 'simulate: a slow accelerometer error is for a synthetic IMU, not a recorded one'
+            raise ConfigError(msg)
+        std, tau = (float(v) for v in accel_markov)
+        if not (std >= 0.0 and tau > 0.0 and np.isfinite(std + tau)):
+            msg = (
+                'simulate: the slow accelerometer error needs std >= 0 and tau > 0, got '
+                f'{std:g} and {tau:g}'
+            )
+            raise ConfigError(msg)
     if imu is not None and trajectory is None:
         msg = 'simulate: a recorded IMU (--imu) needs the trajectory of its flight (--trajectory)'
         raise ConfigError(msg)
@@ -502,6 +521,17 @@ def make_sequence(
             imu_data = dataclasses.replace(
                 imu_data, gyro=imu_data.gyro + vg, accel=imu_data.accel + va
             )
+        if accel_markov is not None:
+            from adf_vio.sim.imu import gauss_markov
+
+            c = gauss_markov(
+                n_imu,
+                imu_cal.rate_hz,
+                float(accel_markov[0]),
+                float(accel_markov[1]),
+                np.random.default_rng([imu_rng_seed, 29]),
+            )
+            imu_data = dataclasses.replace(imu_data, accel=imu_data.accel + c, accel_markov=c)
         imu_stamps_abs = motion.t0_ns + imu_stamps
     else:
         step = round(imu_cal.rate_hz / calibration.cam0.rate_hz)
