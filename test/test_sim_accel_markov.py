@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import logging
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
+from adf_vio.eval.sequences import StandardSequence, generate
 from adf_vio.eval.simrun import run_projections
-from adf_vio.io import ImuSample, open_dataset
+from adf_vio.io import ImuSample, open_dataset, write_tum
 from adf_vio.sim import make_sequence
 from adf_vio.sim.imu import gauss_markov
 from adf_vio.vio.options import Options, options_from_flat
@@ -122,3 +127,29 @@ def test_simrun_refuses_a_slow_error_on_the_recorded_imu(
         simrun.main(['--semi-real', '--accel-markov', '0.05', '5'])
     assert exc.value.code == 2
     assert '--semi-real uses a real one' in capsys.readouterr().err
+
+
+def test_a_standard_sequence_with_the_slow_error_takes_the_plain_images(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    flight = make_sequence(None, duration=3.0, render=False).groundtruth()
+    write_tum(tmp_path / 'flight.txt', flight)
+    spec = StandardSequence('flight', 'flight.txt', 0.5, duration_s=0.5)
+    plain = generate(spec, tmp_path / 'flight', tmp_path, progress=False)
+    slow = dataclasses.replace(spec, name='flight_gm', accel_markov=(0.05, 5.0))
+    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+        folder = generate(slow, tmp_path / 'flight_gm', tmp_path, progress=False, plain=plain)
+    assert 'taking the images of' in caplog.text
+    assert json.loads((folder / 'sim.json').read_text())['accel_markov'] == [0.05, 5.0]
+    assert 'accel_markov' not in json.loads((plain / 'sim.json').read_text())
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+        generate(slow, tmp_path / 'flight_gm', tmp_path, progress=False, plain=plain)
+    assert 'reusing the cached sequence' in caplog.text
+    imu_a = np.loadtxt(plain / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
+    imu_b = np.loadtxt(folder / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
+    np.testing.assert_array_equal(imu_a[:, :4], imu_b[:, :4])  # stamps and gyro
+    assert 1e-4 < np.abs(imu_a[:, 4:] - imu_b[:, 4:]).max() < 0.3  # the accelerometer
+    png = sorted((plain / 'mav0' / 'cam0' / 'data').glob('*.png'))[4].name
+    a = cv2.imread(str(plain / 'mav0' / 'cam0' / 'data' / png), 0)
+    np.testing.assert_array_equal(cv2.imread(str(folder / 'mav0' / 'cam0' / 'data' / png), 0), a)

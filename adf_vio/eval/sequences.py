@@ -50,6 +50,8 @@ class StandardSequence:
         vibration: Rotor vibration on the synthetic IMU.
         imu_seed: Another draw of the synthetic IMU's error (white noise, biases, vibration)
             along the same flight and images (None: the one of ``seed``).
+        accel_markov: ``(std [m/s^2], tau [s])`` of a slow accelerometer error on the
+            synthetic IMU (:func:`~adf_vio.sim.make_sequence`); None: none.
     """
 
     name: str
@@ -61,6 +63,7 @@ class StandardSequence:
     hard: bool = False
     vibration: bool = True
     imu_seed: int | None = None
+    accel_markov: tuple[float, float] | None = None
 
 
 #: The bench's default synthetic sequences.
@@ -108,9 +111,9 @@ def generate(
         folder: The ASL folder to write (``folder/mav0``).
         groundtruth_dir: Folder holding ``spec.groundtruth_file`` (and ``spec.imu_file``).
         progress: Show a tqdm bar over the rendered frames (None: only on a TTY).
-        plain: For a hard spec or one with an ``imu_seed``, the folder of the same spec
-            without them: when it holds that sequence (its ``sim.json``), its images are
-            taken (and hardened for a hard spec) instead of rendered.
+        plain: For a hard spec or one with an ``imu_seed`` or ``accel_markov``, the folder
+            of the same spec without them: when it holds that sequence (its ``sim.json``),
+            its images are taken (and hardened for a hard spec) instead of rendered.
 
     Returns:
         ``folder``.
@@ -154,9 +157,10 @@ def generate(
         vibration=spec.vibration,
         photometric=Photometric.hard() if spec.hard else None,
         imu_seed=spec.imu_seed,
+        accel_markov=spec.accel_markov,
     )
     stream: Iterator[ImuSample | StereoFrame] = seq.stream()
-    derived = spec.hard or spec.imu_seed is not None
+    derived = spec.hard or spec.imu_seed is not None or spec.accel_markov is not None
     if derived and plain is not None and _same_plain(spec, plain, source):
         _log.info(
             '%s: %s the images of %s', spec.name, 'hardening' if spec.hard else 'taking', plain
@@ -181,11 +185,14 @@ def generate(
 
 
 def _params(spec: StandardSequence, source: Path) -> dict[str, Any]:
-    """What ``sim.json`` records of a spec (no ``imu_seed`` key without one, as before it
-    existed, so that the sequences cached then are still found)."""
+    """What ``sim.json`` records of a spec (no ``imu_seed`` or ``accel_markov`` key without
+    one, as before they existed, so that the sequences cached then are still found)."""
     params = {**asdict(spec), 'source': str(source.resolve())}
-    if spec.imu_seed is None:
-        del params['imu_seed']
+    for key in ('imu_seed', 'accel_markov'):
+        if params[key] is None:
+            del params[key]
+        elif key == 'accel_markov':
+            params[key] = [float(v) for v in params[key]]  # as JSON reads it back
     return params
 
 
@@ -203,7 +210,8 @@ def _same_plain(spec: StandardSequence, plain: Path, source: Path) -> bool:
     want.pop('hard')
     # the IMU comes from the new sequence
     want.pop('vibration'), got.pop('vibration', None)
-    want.pop('imu_seed', None), got.pop('imu_seed', None)
+    for key in ('imu_seed', 'accel_markov'):
+        want.pop(key, None), got.pop(key, None)
     return bool(got == want)
 
 
