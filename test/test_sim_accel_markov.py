@@ -153,3 +153,15 @@ def test_a_standard_sequence_with_the_slow_error_takes_the_plain_images(
     png = sorted((plain / 'mav0' / 'cam0' / 'data').glob('*.png'))[4].name
     a = cv2.imread(str(plain / 'mav0' / 'cam0' / 'data' / png), 0)
     np.testing.assert_array_equal(cv2.imread(str(folder / 'mav0' / 'cam0' / 'data' / png), 0), a)
+
+
+def test_the_bench_checks_its_slow_error_in_one_line(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    assert main(['bench', '--accel-markov', '0.05', '5', '--out', str(tmp_path)]) == 1
+    assert '--accel-markov needs --simulate' in caplog.text
+    for values in (['-0.1', '5'], ['0.05', '0']):
+        caplog.clear()
+        argv = ['bench', '--simulate', '--accel-markov', *values, '--out', str(tmp_path)]
+        assert main(argv) == 1
+        assert 'give a std >= 0 [m/s^2] and a time > 0 [s]' in caplog.text

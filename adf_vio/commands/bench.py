@@ -45,6 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'flight and images); writes DIR/imu_spread.md: the RMS ATE and NEES over the draws',
     )
     parser.add_argument(
+        '--accel-markov',
+        type=float,
+        nargs=2,
+        metavar=('STD', 'TAU'),
+        help='with --simulate, also each synthetic sequence (hard variants and IMU draws '
+        'included) with a slow accelerometer error on its IMU (<name>_gm, <name>_gm_imuK; the '
+        "plain images): the Gauss-Markov process of the filter's noise.accel_markov_* "
+        '(e.g. 0.05 5)',
+    )
+    parser.add_argument(
         '--semi-real',
         action='store_true',
         help='add the semi-real sequences: the real EuRoC V1_01_easy IMU with images rendered '
@@ -172,6 +182,13 @@ def run(args: argparse.Namespace) -> int:
     if args.hard and not args.simulate:
         msg = '--hard needs --simulate (it adds the hard variants of the synthetic sequences)'
         raise ConfigError(msg)
+    if args.accel_markov and not args.simulate:
+        msg = '--accel-markov needs --simulate (it adds variants of the synthetic sequences)'
+        raise ConfigError(msg)
+    if args.accel_markov and not (args.accel_markov[0] >= 0.0 and args.accel_markov[1] > 0.0):
+        std, tau = args.accel_markov
+        msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
+        raise ConfigError(msg)
     if args.imu_seeds and not args.simulate:
         msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
         raise ConfigError(msg)
@@ -239,8 +256,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
     """Generate (or reuse) the standard synthetic sequences (with --hard their hard variants,
-    hardened from the plain ones; with --imu-seeds their IMU draws, with the plain ones' images)
-    and the semi-real ones, in parallel like the runs."""
+    hardened from the plain ones; with --imu-seeds their IMU draws and with --accel-markov
+    their variants with the slow accelerometer error, with the plain ones' images) and the
+    semi-real ones, in parallel like the runs."""
     import dataclasses
 
     from joblib import Parallel, delayed
@@ -283,6 +301,18 @@ def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
     derived = list(HARD_SEQUENCES) if args.hard else []
     for k in args.imu_seeds:
         derived += [dataclasses.replace(s, name=f'{s.name}_imu{k}', imu_seed=k) for s in kinds]
+    if args.accel_markov:
+        markov = (float(args.accel_markov[0]), float(args.accel_markov[1]))
+        derived += [
+            dataclasses.replace(
+                s,
+                name=f'{s.name}_gm' + ('' if k is None else f'_imu{k}'),
+                imu_seed=k,
+                accel_markov=markov,
+            )
+            for k in (None, *args.imu_seeds)
+            for s in kinds
+        ]
     done += run(
         [
             (
