@@ -63,3 +63,18 @@ def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
             else:
                 w.write_imu(item)
     return bag
+
+
+@pytest.fixture
+def plain_sim_flight(tmp_path: Path) -> tuple[object, Path]:
+    """A 0.5 s bench sequence of a procedural flight written as a trajectory file, and its
+    generated folder (``tmp_path / 'flight'``): the plain images that IMU draws and variants
+    take."""
+    from adf_vio.eval.sequences import StandardSequence, generate
+    from adf_vio.io import write_tum
+    from adf_vio.sim import make_sequence
+
+    flight = make_sequence(None, duration=3.0, render=False).groundtruth()
+    write_tum(tmp_path / 'flight.txt', flight)
+    spec = StandardSequence('flight', 'flight.txt', 0.5, duration_s=0.5)
+    return spec, generate(spec, tmp_path / 'flight', tmp_path, progress=False)

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -13,9 +14,9 @@ import pytest
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
-from adf_vio.eval.sequences import StandardSequence, generate
+from adf_vio.eval.sequences import generate
 from adf_vio.eval.simrun import run_projections
-from adf_vio.io import ImuSample, open_dataset, write_tum
+from adf_vio.io import ImuSample, open_dataset
 from adf_vio.sim import make_sequence
 from adf_vio.sim.imu import gauss_markov
 from adf_vio.vio.options import Options, options_from_flat
@@ -130,12 +131,9 @@ def test_simrun_refuses_a_slow_error_on_the_recorded_imu(
 
 
 def test_a_standard_sequence_with_the_slow_error_takes_the_plain_images(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, plain_sim_flight: tuple[Any, Path]
 ) -> None:
-    flight = make_sequence(None, duration=3.0, render=False).groundtruth()
-    write_tum(tmp_path / 'flight.txt', flight)
-    spec = StandardSequence('flight', 'flight.txt', 0.5, duration_s=0.5)
-    plain = generate(spec, tmp_path / 'flight', tmp_path, progress=False)
+    spec, plain = plain_sim_flight
     slow = dataclasses.replace(spec, name='flight_gm', accel_markov=(0.05, 5.0))
     with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
         folder = generate(slow, tmp_path / 'flight_gm', tmp_path, progress=False, plain=plain)

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -14,8 +15,7 @@ import pytest
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
 from adf_vio.eval.bench import RunRecord, imu_spread, write_report
-from adf_vio.eval.sequences import StandardSequence, generate
-from adf_vio.io import write_tum
+from adf_vio.eval.sequences import generate
 from adf_vio.sim import make_sequence
 
 
@@ -44,12 +44,9 @@ def test_an_imu_seed_with_a_recorded_imu_is_refused() -> None:
 
 
 def test_an_imu_draw_takes_the_plain_sequences_images(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, plain_sim_flight: tuple[Any, Path]
 ) -> None:
-    flight = make_sequence(None, duration=3.0, render=False).groundtruth()
-    write_tum(tmp_path / 'flight.txt', flight)
-    spec = StandardSequence('flight', 'flight.txt', 0.5, duration_s=0.5)
-    plain = generate(spec, tmp_path / 'flight', tmp_path, progress=False)
+    spec, plain = plain_sim_flight
     draw = dataclasses.replace(spec, name='flight_imu2', imu_seed=2)
     with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
         folder = generate(draw, tmp_path / 'flight_imu2', tmp_path, progress=False, plain=plain)
