@@ -38,7 +38,7 @@ def test_the_process_has_its_std_and_its_exponential_correlation() -> None:
 
 def test_bad_process_parameters_are_refused() -> None:
     rng = np.random.default_rng(0)
-    for std, tau in ((-0.1, 5.0), (0.05, 0.0), (float('nan'), 5.0)):
+    for std, tau in ((-0.1, 5.0), (0.05, 0.0), (float('nan'), 5.0), (0.05, float('inf'))):
         with pytest.raises(ValueError, match='gauss_markov'):
             gauss_markov(10, 200.0, std, tau, rng)
         with pytest.raises(ConfigError, match='slow accelerometer error'):
@@ -58,7 +58,8 @@ def test_the_slow_error_is_added_to_the_accelerometer_alone() -> None:
     # the white noise, biases, vibration and gyro are the same draw
     np.testing.assert_array_equal(slow.imu.gyro, base.imu.gyro)
     np.testing.assert_array_equal(slow.imu.accel_bias, base.imu.accel_bias)
-    # a slow error: it barely moves within a frame interval
+    # a slow error: it barely moves from one IMU sample to the next (5 ms; white noise of
+    # its size would)
     assert np.max(np.abs(np.diff(c, axis=0))) < 0.01
     assert 0.005 < np.max(np.abs(c)) < 0.3
 
@@ -114,7 +115,7 @@ def test_simulate_writes_the_slow_error_into_the_imu_and_the_truth(
     imu = [s for s in open_dataset(out).stream() if isinstance(s, ImuSample)]
     plain = [s for s in open_dataset(tmp_path / 'plain').stream() if isinstance(s, ImuSample)]
     diff = np.array([a.accel - b.accel for a, b in zip(imu, plain, strict=True)])
-    np.testing.assert_allclose(diff, c, atol=1e-6)  # the CSV's precision
+    np.testing.assert_allclose(diff, c, atol=1e-12)
     assert main([*argv[:-1], str(tmp_path / 'bad'), '--accel-markov', '0.05', '0']) == 1
     assert 'needs std >= 0 and tau > 0' in caplog.text
 
@@ -158,8 +159,22 @@ def test_the_bench_checks_its_slow_error_in_one_line(
 ) -> None:
     assert main(['bench', '--accel-markov', '0.05', '5', '--out', str(tmp_path)]) == 1
     assert '--accel-markov needs --simulate' in caplog.text
-    for values in (['-0.1', '5'], ['0.05', '0']):
+    for values in (['-0.1', '5'], ['0.05', '0'], ['0.05', 'inf']):
         caplog.clear()
         argv = ['bench', '--simulate', '--accel-markov', *values, '--out', str(tmp_path)]
         assert main(argv) == 1
         assert 'give a std >= 0 [m/s^2] and a time > 0 [s]' in caplog.text
+
+
+def test_simrun_checks_its_slow_error_and_seeds(capsys: pytest.CaptureFixture[str]) -> None:
+    from adf_vio.eval import simrun
+
+    for argv, want in (
+        (['--accel-markov', '0.05', '0'], 'give a std >= 0 [m/s^2] and a time > 0 [s]'),
+        (['--accel-markov', '0.05', 'inf'], 'give a std >= 0 [m/s^2] and a time > 0 [s]'),
+        (['--imu-seeds', '-1'], 'give seeds of 0 or more'),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            simrun.main(argv)
+        assert exc.value.code == 2
+        assert want in capsys.readouterr().err

@@ -51,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=('STD', 'TAU'),
         help='with --simulate, also each synthetic sequence (hard variants and IMU draws '
         'included) with a slow accelerometer error on its IMU (<name>_gm, <name>_gm_imuK; the '
-        "plain images): the Gauss-Markov process of the filter's noise.accel_markov_* "
-        '(e.g. 0.05 5)',
+        'plain images; columns of the table like the hard variants, the draws in imu_spread.md): '
+        "the Gauss-Markov process of the filter's noise.accel_markov_* (e.g. 0.05 5)",
     )
     parser.add_argument(
         '--semi-real',
@@ -154,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')
     import logging
+    import math
 
     from adf_vio.errors import ConfigError
     from adf_vio.eval.bench import (
@@ -185,7 +186,11 @@ def run(args: argparse.Namespace) -> int:
     if args.accel_markov and not args.simulate:
         msg = '--accel-markov needs --simulate (it adds variants of the synthetic sequences)'
         raise ConfigError(msg)
-    if args.accel_markov and not (args.accel_markov[0] >= 0.0 and args.accel_markov[1] > 0.0):
+    if args.accel_markov and not (
+        args.accel_markov[0] >= 0.0
+        and args.accel_markov[1] > 0.0
+        and all(math.isfinite(v) for v in args.accel_markov)
+    ):
         std, tau = args.accel_markov
         msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
         raise ConfigError(msg)

@@ -8,7 +8,8 @@ Writes into ``--out DIR``:
   ``/cam0/image_raw``, ``/cam1/image_raw`` (sensor_msgs/Image mono8), ``/imu0``
   (sensor_msgs/Imu) and the ground truth (nav_msgs/Odometry); ``--ros1`` writes
   ``DIR/<name>.bag`` instead, ``--no-bag`` none;
-- ``DIR/truth.npz``: the true scene (room, boxes), camera poses per frame and IMU biases.
+- ``DIR/truth.npz``: the true scene (room, boxes), camera poses per frame and IMU biases
+  (and ``accel_markov``, the slow accelerometer error of ``--accel-markov``).
 
 ``<name>`` is the trajectory file's stem, or ``procedural`` for the built-in flight.
 
@@ -59,7 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--ros1', action='store_true', help='write a ROS 1 .bag instead')
     parser.add_argument('--no-bag', action='store_true', help='write only the ASL folder')
     parser.add_argument(
-        '--no-imu-noise', action='store_true', help='exact IMU (no white noise, no bias walk)'
+        '--no-imu-noise',
+        action='store_true',
+        help='exact IMU (no white noise, no bias walk, no vibration; an --accel-markov error '
+        'is still added)',
     )
     parser.add_argument(
         '--no-vibration',

@@ -223,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
         nargs='+',
         default=[None],
         metavar='K',
-        help='draws of the synthetic IMU error along each flight (default: the standard one)',
+        help='draws of the synthetic IMU error along each flight (default: the standard one, '
+        'which is draw 1: the simulator seed of these runs)',
     )
     parser.add_argument(
         '--set',
@@ -237,6 +238,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(
             '--accel-markov and --imu-seeds draw a synthetic IMU; --semi-real uses a real one'
         )
+    if args.accel_markov and not (
+        args.accel_markov[0] >= 0.0
+        and args.accel_markov[1] > 0.0
+        and all(np.isfinite(args.accel_markov))
+    ):
+        parser.error('--accel-markov STD TAU: give a std >= 0 [m/s^2] and a time > 0 [s]')
+    if any(k is not None and k < 0 for k in args.imu_seeds):
+        parser.error('--imu-seeds: give seeds of 0 or more')
     import yaml
 
     from adf_vio.vio.options import options_from_flat
@@ -258,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         runs = [(gt_dir / n, s, None, k) for n, s in WINDOWS for k in args.imu_seeds]
     markov = tuple(args.accel_markov) if args.accel_markov else None
+    slow = (
+        '' if markov is None else f' with a slow accel error {markov[0]:g} m/s^2, {markov[1]:g} s'
+    )
     for gt_file, start, imu, imu_seed in runs:
         seq = None
         for pred in args.predictions:
@@ -281,7 +293,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(seq.alignment.summary())
             print(
                 f'{gt_file.stem}{" (real IMU)" if imu else ""}'
-                f'{"" if imu_seed is None else f" IMU draw {imu_seed}"} from {start:g} s, '
+                f'{"" if imu_seed is None else f" IMU draw {imu_seed}"}'
+                f'{slow}'
+                f' from {start:g} s, '
                 f'{args.duration:g} s, prediction {pred}, update '
                 f'{args.update}: RMS ATE {r.ate_rmse:.4f} m, NEES position '
                 f'{r.nees_position:.2f} orientation {r.nees_orientation:.2f}, resets '

@@ -112,9 +112,14 @@ def gauss_markov(
         The process, shape (n, 3).
 
     Raises:
-        ValueError: ``std`` negative or ``tau`` / ``rate_hz`` not positive.
+        ValueError: ``std`` negative, ``tau`` / ``rate_hz`` not positive, or one not finite.
     """
-    if not (std >= 0.0 and time_constant_s > 0.0 and rate_hz > 0.0):
+    if not (
+        std >= 0.0
+        and time_constant_s > 0.0
+        and rate_hz > 0.0
+        and np.isfinite(std + time_constant_s + rate_hz)
+    ):
         msg = (
             f'gauss_markov: needs std >= 0, tau > 0 and a positive rate, got {std}, '
             f'{time_constant_s}, {rate_hz}'

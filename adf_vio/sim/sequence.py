@@ -409,7 +409,8 @@ def make_sequence(
         duration: Window length [s].
         seed: Seed of the IMU noise, biases, scene layout, textures and the procedural flight.
         calibration: Camera + IMU calibration; default the packaged EuRoC calibration.
-        imu_noise: Add EuRoC's white noise and bias random walks (and the vibration).
+        imu_noise: Add EuRoC's white noise and bias random walks (and the vibration); an
+            ``accel_markov`` error is added either way.
         initial_bias: Start from random biases (sigma ``GYRO_BIAS_SIGMA``,
             ``ACCEL_BIAS_SIGMA``); False: zero initial biases.
         photometric: Image noise, exposure changes, motion blur (default none).
@@ -436,8 +437,9 @@ def make_sequence(
     Raises:
         DataError: the trajectory file is unreadable or the window lies outside it (or, with
             ``imu``, outside the recording).
-        ConfigError: the calibration's IMU is not the body frame, or ``imu`` without a
-            trajectory.
+        ConfigError: the calibration's IMU is not the body frame, ``imu`` without a
+            trajectory, or ``accel_markov`` with ``imu`` or with a negative std, a time that
+            is not positive, or either not finite.
     """
     if calibration is None:
         from adf_vio.io.calibration import default_calibration
