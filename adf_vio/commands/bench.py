@@ -154,7 +154,6 @@ def run(args: argparse.Namespace) -> int:
     for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')
     import logging
-    import math
 
     from adf_vio.errors import ConfigError
     from adf_vio.eval.bench import (
@@ -186,14 +185,13 @@ def run(args: argparse.Namespace) -> int:
     if args.accel_markov and not args.simulate:
         msg = '--accel-markov needs --simulate (it adds variants of the synthetic sequences)'
         raise ConfigError(msg)
-    if args.accel_markov and not (
-        args.accel_markov[0] >= 0.0
-        and args.accel_markov[1] > 0.0
-        and all(math.isfinite(v) for v in args.accel_markov)
-    ):
-        std, tau = args.accel_markov
-        msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
-        raise ConfigError(msg)
+    if args.accel_markov:
+        from adf_vio.sim.imu import markov_parameters_ok
+
+        if not markov_parameters_ok(*args.accel_markov):
+            std, tau = args.accel_markov
+            msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
+            raise ConfigError(msg)
     if args.imu_seeds and not args.simulate:
         msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
         raise ConfigError(msg)

@@ -238,11 +238,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(
             '--accel-markov and --imu-seeds draw a synthetic IMU; --semi-real uses a real one'
         )
-    if args.accel_markov and not (
-        args.accel_markov[0] >= 0.0
-        and args.accel_markov[1] > 0.0
-        and all(np.isfinite(args.accel_markov))
-    ):
+    from adf_vio.sim.imu import markov_parameters_ok
+
+    if args.accel_markov and not markov_parameters_ok(*args.accel_markov):
         parser.error('--accel-markov STD TAU: give a std >= 0 [m/s^2] and a time > 0 [s]')
     if any(k is not None and k < 0 for k in args.imu_seeds):
         parser.error('--imu-seeds: give seeds of 0 or more')

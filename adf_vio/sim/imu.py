@@ -92,6 +92,13 @@ def synthesize_imu(
     return ImuData(t, omega + bg + ng, force + ba + na, bg, ba)
 
 
+def markov_parameters_ok(std: float, time_constant_s: float) -> bool:
+    """Whether ``(std, tau)`` make a Gauss-Markov process: std >= 0 and tau > 0, both finite."""
+    return bool(
+        std >= 0.0 and time_constant_s > 0.0 and np.isfinite(std) and np.isfinite(time_constant_s)
+    )
+
+
 def gauss_markov(
     n: int, rate_hz: float, std: float, time_constant_s: float, rng: np.random.Generator
 ) -> FloatArray:
@@ -114,12 +121,7 @@ def gauss_markov(
     Raises:
         ValueError: ``std`` negative, ``tau`` / ``rate_hz`` not positive, or one not finite.
     """
-    if not (
-        std >= 0.0
-        and time_constant_s > 0.0
-        and rate_hz > 0.0
-        and np.isfinite(std + time_constant_s + rate_hz)
-    ):
+    if not (markov_parameters_ok(std, time_constant_s) and rate_hz > 0.0):
         msg = (
             f'gauss_markov: needs std >= 0, tau > 0 and a positive rate, got {std}, '
             f'{time_constant_s}, {rate_hz}'

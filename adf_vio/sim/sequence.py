@@ -458,8 +458,10 @@ def make_sequence(
         if imu is not None:
             msg = 'simulate: a slow accelerometer error is for a synthetic IMU, not a recorded one'
             raise ConfigError(msg)
+        from adf_vio.sim.imu import markov_parameters_ok
+
         std, tau = (float(v) for v in accel_markov)
-        if not (std >= 0.0 and tau > 0.0 and np.isfinite(std + tau)):
+        if not markov_parameters_ok(std, tau):
             msg = (
                 'simulate: the slow accelerometer error needs std >= 0 and tau > 0, got '
                 f'{std:g} and {tau:g}'
