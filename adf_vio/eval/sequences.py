@@ -191,8 +191,8 @@ def _params(spec: StandardSequence, source: Path) -> dict[str, Any]:
     for key in ('imu_seed', 'accel_markov'):
         if params[key] is None:
             del params[key]
-        elif key == 'accel_markov':
-            params[key] = [float(v) for v in params[key]]  # as JSON reads it back
+    if spec.accel_markov is not None:
+        params['accel_markov'] = [float(v) for v in spec.accel_markov]  # as JSON reads it back
     return params
 
 
