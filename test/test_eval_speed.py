@@ -118,3 +118,18 @@ def test_the_sweep_runs_each_configuration_against_the_baseline_checkout(
     assert main([*args, '--baseline', str(fake)]) == 1
     err = capsys.readouterr().err
     assert f'adf-vio run failed (exit 3) in {fake}' in err
+
+
+def test_an_options_column_names_each_rows_options_file() -> None:
+    text = table([{**ROW, 'options': 'default'}, {**ROW, 'options': 'fast'}])
+    assert '| tracking | options | front end [ms/frame] |' in text
+    assert '| one process | default | 5.0 |' in text
+    assert '| one process | fast | 5.0 |' in text
+    assert 'options' not in table([ROW])
+
+
+def test_options_must_be_files_or_default(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([str(tmp_path), '--options', 'default', str(tmp_path / 'nope.yaml')])
+    assert exc.value.code == 2
+    assert f'--options {tmp_path / "nope.yaml"}: no such file' in capsys.readouterr().err

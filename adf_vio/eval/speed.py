@@ -14,10 +14,14 @@ with the median wall real-time factor, the range of the N beside it. With ``--ba
 CHECKOUT`` (a source checkout of another version, e.g. ``git worktree add ../base REV``)
 each run is followed by the same run of that version, and each row gets the baseline's
 median wall real-time factor and the ratio (a slow spell of the machine then falls on both
-versions alike, which two tables made an hour apart do not give). ::
+versions alike, which two tables made an hour apart do not give). With ``--options
+default YAML...`` each configuration also runs with each options file (``adf-vio run
+--config``; ``default``: the built-in options), and the table gets an options column (e.g.
+the speed preset ``config/fast.yaml`` beside the defaults). ::
 
     python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
-        [--modes serial process] [--repeat N] [--baseline CHECKOUT] [--readme README.md]
+        [--modes serial process] [--options default YAML...] [--repeat N] \\
+        [--baseline CHECKOUT] [--readme README.md]
 
 ``SEQ_DIR`` is a folder written by ``adf-vio simulate`` (``mav0/`` and ``<name>_bag/``) or an
 ASL folder; with ``--readme`` the table replaces the block between ``<!-- speed-table:start
@@ -47,6 +51,9 @@ MODES: dict[str, tuple[str, list[str]]] = {
     'serial': ('one process', []),
     'process': ('second process', ['--track-process']),
 }
+
+#: ``--options`` name of the built-in options (no ``--config``).
+DEFAULT_OPTIONS = 'default'
 
 MARK_START = '<!-- speed-table:start -->'
 MARK_END = '<!-- speed-table:end -->'
@@ -104,14 +111,19 @@ def run_one(
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    """The markdown table of the runs."""
+    """The markdown table of the runs (an options column when a row names its options)."""
     baseline = any('baseline_realtime_factor' in r for r in rows)
+    with_options = any('options' in r for r in rows)
     head = (
-        '| sequence | source | prediction | tracking | front end [ms/frame] '
+        '| sequence | source | prediction | tracking '
+        + ('| options ' if with_options else '')
+        + '| front end [ms/frame] '
         '| prediction [ms/frame] | update [ms/frame] | real-time factor wall '
         + ('| baseline wall | ratio ' if baseline else '')
         + '| real-time factor CPU | peak RSS [MB] | RMS ATE [m] |\n'
-        '|:---|:---|:---|:---|---:|---:|---:|---:|'
+        '|:---|:---|:---|:---|'
+        + (':---|' if with_options else '')
+        + '---:|---:|---:|---:|'
         + ('---:|---:|' if baseline else '')
         + '---:|---:|---:|\n'
     )
@@ -131,7 +143,8 @@ def table(rows: list[dict[str, Any]]) -> str:
                 wall += f' | {base:.2f}x | {r["realtime_factor"] / base:.2f}'
         lines.append(
             f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {MODES[r["mode"]][0]} '
-            f'| {st.get("frontend", 0):.1f} '
+            + (f'| {r.get("options", DEFAULT_OPTIONS)} ' if with_options else '')
+            + f'| {st.get("frontend", 0):.1f} '
             f'| {st.get("predict", 0):.1f} | {st.get("update", 0):.1f} '
             f'| {wall} | {r["realtime_factor_cpu"]:.2f}x '
             f'| {r["peak_rss_mb"]:.0f} | {"n/a" if ate is None else f"{ate:.4f}"} |'
@@ -184,6 +197,11 @@ def main(argv: list[str] | None = None) -> int:
         help='one process, and/or reading and tracking in a second one (--track-process)',
     )  # fmt: skip
     parser.add_argument(
+        '--options', nargs='+', default=None, metavar='YAML',
+        help=f'run each configuration with each of these options files (adf-vio run --config; '
+        f'{DEFAULT_OPTIONS!r}: the built-in options) and add an options column',
+    )  # fmt: skip
+    parser.add_argument(
         '--repeat', type=int, default=1, metavar='N',
         help='run the whole sweep N times; each row is the median run (default 1)',
     )  # fmt: skip
@@ -201,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--repeat must be at least 1, got {args.repeat}')
     if args.baseline is not None and (problem := checkout_problem(args.baseline)):
         parser.error(f'--baseline {args.baseline}: {problem}')
+    for name in args.options or []:
+        if name != DEFAULT_OPTIONS and not Path(name).is_file():
+            parser.error(f'--options {name}: no such file')
     try:
         return _sweep(args)
     except RunFailedError as exc:
@@ -212,29 +233,41 @@ def _sweep(args: argparse.Namespace) -> int:
     extra = ['--track-ahead', str(args.track_ahead)] if args.track_ahead else []
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
-    configs: list[tuple[Path, str, Path, str, str]] = []
+    options = args.options or [None]
+    configs: list[tuple[Path, str, Path, str, str, str | None]] = []
     for seq in args.sequences:
         found = sources(seq, args.kinds)
         if not found:
             print(f'{seq}: no bag or ASL folder found; skipped', file=sys.stderr)
         for kind, src in found:
-            configs += [(seq, kind, src, p, m) for p in args.predictions for m in args.modes]
+            configs += [
+                (seq, kind, src, p, m, o)
+                for p in args.predictions
+                for m in args.modes
+                for o in options
+            ]
     rounds: list[list[dict[str, Any]]] = []
     base_rounds: list[list[dict[str, Any]]] = []
     for k in range(args.repeat):
         runs = []
         base_runs = []
-        for seq, kind, src, pred, mode in configs:
+        for seq, kind, src, pred, mode, opt in configs:
             flags = extra + MODES[mode][1]
+            if opt is not None and opt != DEFAULT_OPTIONS:
+                flags += ['--config', str(Path(opt).resolve())]
             summary = run_one(src, pred, flags)
             summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
+            if opt is not None:
+                summary['options'] = Path(opt).stem if opt != DEFAULT_OPTIONS else opt
             runs.append(summary)
             if args.baseline is not None:
                 base_runs.append(run_one(src, pred, flags, args.baseline))
             st = summary['stage_ms']
             label = f'round {k + 1}/{args.repeat} ' if args.repeat > 1 else ''
+            named = f' {summary["options"]}' if opt is not None else ''
             print(
-                f'{label}{seq.name} {kind} {pred} {mode}: front end {st.get("frontend", 0):.1f}, '
+                f'{label}{seq.name} {kind} {pred} {mode}{named}: '
+                f'front end {st.get("frontend", 0):.1f}, '
                 f'prediction {st.get("predict", 0):.1f}, update {st.get("update", 0):.1f} '
                 f'ms/frame; {summary["realtime_factor"]:.2f}x wall, '
                 f'{summary["realtime_factor_cpu"]:.2f}x CPU, '
