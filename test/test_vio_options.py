@@ -107,3 +107,19 @@ def test_the_run_log_lists_only_the_options_that_differ_from_the_defaults() -> N
         '  prediction: ekf (default ukf)',
         '  visual.pixel_sigma: 2.5 (default 1.5)',
     ]
+
+
+def test_the_speed_preset_changes_only_the_front_end_knobs_it_documents() -> None:
+    preset = CONFIG.parent / 'fast.yaml'
+    changed = {
+        k: v
+        for k, v in options_to_flat(load_options(preset)).items()
+        if v != options_to_flat(Options())[k]
+    }
+    assert changed == {
+        'frontend.max_features': 120,
+        'frontend.lk_levels': 3,
+        'frontend.stereo_lk_window_px': 15,
+    }
+    text = preset.read_text()
+    assert all(f'{k.split(".")[1]}: {v}' in text for k, v in changed.items())
