@@ -133,3 +133,20 @@ def test_options_must_be_files_or_default(tmp_path: Path, capsys: pytest.Capture
         main([str(tmp_path), '--options', 'default', str(tmp_path / 'nope.yaml')])
     assert exc.value.code == 2
     assert f'--options {tmp_path / "nope.yaml"}: no such file' in capsys.readouterr().err
+
+
+def test_the_sweep_runs_each_configuration_with_each_options_file(
+    sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / 'runs.json'
+    fast = REPO / 'config' / 'fast.yaml'
+    args = [str(sim_bag.parent), '--kinds', 'bag', '--predictions', 'ukf', '--modes', 'serial']
+    assert main([*args, '--options', 'default', str(fast), '--json', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert '| one process | default |' in printed
+    assert '| one process | fast |' in printed
+    runs = json.loads(out.read_text())
+    assert [r['options'] for r in runs] == ['default', 'fast']
+    assert all(r['poses'] > 0 for r in runs)
+    # the preset reached the run: at most 120 tracks instead of 180
+    assert runs[1]['mean_tracks'] <= 120 < runs[0]['mean_tracks']
