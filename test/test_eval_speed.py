@@ -12,6 +12,7 @@ from adf_vio.eval.speed import (
     MARK_START,
     main,
     median_runs,
+    option_labels,
     replace_block,
     sources,
     table,
@@ -125,7 +126,21 @@ def test_an_options_column_names_each_rows_options_file() -> None:
     assert '| tracking | options | front end [ms/frame] |' in text
     assert '| one process | default | 5.0 |' in text
     assert '| one process | fast | 5.0 |' in text
+    lines = text.splitlines()
+    assert lines[0].count('|') == lines[1].count('|') == lines[2].count('|')
     assert 'options' not in table([ROW])
+
+
+def test_options_are_named_by_their_stem_unless_that_is_ambiguous() -> None:
+    assert option_labels(['default', 'config/fast.yaml']) == {
+        'default': 'default',
+        'config/fast.yaml': 'fast',
+    }
+    assert option_labels(['a/fast.yaml', 'b/fast.yaml']) == {
+        'a/fast.yaml': 'a/fast.yaml',
+        'b/fast.yaml': 'b/fast.yaml',
+    }
+    assert option_labels(['default', 'x/default.yaml'])['x/default.yaml'] == 'x/default.yaml'
 
 
 def test_options_must_be_files_or_default(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -133,6 +148,13 @@ def test_options_must_be_files_or_default(tmp_path: Path, capsys: pytest.Capture
         main([str(tmp_path), '--options', 'default', str(tmp_path / 'nope.yaml')])
     assert exc.value.code == 2
     assert f'--options {tmp_path / "nope.yaml"}: no such file' in capsys.readouterr().err
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('frontend:\n  max_featurez: 120\n')
+    with pytest.raises(SystemExit) as exc:
+        main([str(tmp_path), '--options', str(bad)])
+    assert exc.value.code == 2
+    assert f'--options {bad}: ' in (err := capsys.readouterr().err)
+    assert 'max_featurez' in err
 
 
 def test_the_sweep_runs_each_configuration_with_each_options_file(

@@ -40,6 +40,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from adf_vio.errors import ConfigError
+from adf_vio.vio.options import load_options
+
 #: The comparison figure quoted beside ours (measured by the issue's author, not here).
 PEER = (
     'Python S-MSCKF port on a 40 s ASL sequence of this machine: 1.09x real time '
@@ -79,6 +82,17 @@ def checkout_problem(checkout: Path) -> str | None:
     if not (checkout / 'adf_vio' / 'cli.py').is_file():
         return 'not a source checkout (no adf_vio/cli.py)'
     return None
+
+
+def option_labels(names: list[str]) -> dict[str, str]:
+    """The table's name of each ``--options`` entry: the file's stem, or the path as given
+    where stems collide or a stem reads as the built-in options."""
+    stems = [Path(n).stem if n != DEFAULT_OPTIONS else n for n in names]
+    if len(set(stems)) == len(stems) and all(
+        st != DEFAULT_OPTIONS or n == DEFAULT_OPTIONS for n, st in zip(names, stems, strict=True)
+    ):
+        return dict(zip(names, stems, strict=True))
+    return {n: n for n in names}
 
 
 def run_one(
@@ -220,8 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.baseline is not None and (problem := checkout_problem(args.baseline)):
         parser.error(f'--baseline {args.baseline}: {problem}')
     for name in args.options or []:
-        if name != DEFAULT_OPTIONS and not Path(name).is_file():
+        if name == DEFAULT_OPTIONS:
+            continue
+        if not Path(name).is_file():
             parser.error(f'--options {name}: no such file')
+        try:  # a bad key fails here, not minutes into the sweep
+            load_options(name)
+        except ConfigError as exc:
+            parser.error(f'--options {name}: {exc}')
     try:
         return _sweep(args)
     except RunFailedError as exc:
@@ -234,6 +254,7 @@ def _sweep(args: argparse.Namespace) -> int:
     load_before = _load()
     print(f'{os.cpu_count()} CPUs, load average {load_before}', flush=True)
     options = args.options or [None]
+    labels = option_labels(args.options or [])
     configs: list[tuple[Path, str, Path, str, str, str | None]] = []
     for seq in args.sequences:
         found = sources(seq, args.kinds)
@@ -258,7 +279,7 @@ def _sweep(args: argparse.Namespace) -> int:
             summary = run_one(src, pred, flags)
             summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
             if opt is not None:
-                summary['options'] = Path(opt).stem if opt != DEFAULT_OPTIONS else opt
+                summary['options'] = labels[opt]
             runs.append(summary)
             if args.baseline is not None:
                 base_runs.append(run_one(src, pred, flags, args.baseline))
