@@ -10,7 +10,11 @@ HELP = 'run the estimator offline on an ASL folder or a bag'
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
     parser.add_argument('source', help='EuRoC ASL folder, ROS 2 bag folder or ROS 1 .bag')
-    parser.add_argument('--config', help='options YAML (default: the built-in defaults)')
+    parser.add_argument(
+        '--config',
+        help='options YAML (default: the built-in defaults; config/fast.yaml: the speed preset, '
+        '1.15-1.20x the speed from bags for an RMS ATE about 7 %% higher)',
+    )
     parser.add_argument(
         '--calibration',
         help="calibration YAML or EuRoC mav0 folder (default: the source's own sensor.yaml)",
