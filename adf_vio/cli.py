@@ -57,8 +57,14 @@ def _logging_options(*, default: object) -> argparse.ArgumentParser:
     return common
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the parser with every subcommand registered."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Build the parser with every subcommand registered.
+
+    Args:
+        only: Register the arguments of this subcommand alone (the others keep their name and
+            help): some subcommands' arguments import heavy modules (``study``'s import
+            ``adf_vio.eval.study``, about 0.5 s), which a run of another one does not need.
+    """
     common = _logging_options(default=False)
     sub_common = _logging_options(default=argparse.SUPPRESS)
     parser = argparse.ArgumentParser(
@@ -71,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(f'adf_vio.commands.{module_name}')
         cmd = sub.add_parser(name, help=module.HELP, description=module.HELP, parents=[sub_common])
-        module.add_arguments(cmd)
+        if only is None or only == name:
+            module.add_arguments(cmd)
         cmd.set_defaults(_run=module.run)
     return parser
 
@@ -89,8 +96,11 @@ def _setup_logging(args: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``adf-vio``; returns the process exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    # the subcommand is the first word that is not a top-level flag (none of them takes a value)
+    command = next((w for w in words if not w.startswith('-')), None)
+    parser = build_parser(command if command in COMMANDS else None)
+    args = parser.parse_args(words)
     _setup_logging(args)
     try:
         code: int = args._run(args)

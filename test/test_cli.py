@@ -34,6 +34,9 @@ def test_known_errors_become_one_line_and_exit_code_one(
     args = argparse.Namespace(debug=False, quiet=False, verbose=False, _run=boom)
 
     class Parser:
+        def __init__(self, only: str | None = None) -> None:
+            pass
+
         def parse_args(self, argv: object = None) -> argparse.Namespace:
             return args
 
@@ -51,3 +54,22 @@ def test_logging_flags_work_before_and_after_the_subcommand(argv: list[str]) -> 
     args = cli.build_parser().parse_args(argv)
     assert args.quiet is True
     assert args.debug is False
+
+
+def test_a_subcommand_builds_only_its_own_arguments() -> None:
+    # `study`'s arguments import adf_vio.eval.study (about 0.5 s); `run` does not need them
+    code = (
+        'import sys\n'
+        'from adf_vio import cli\n'
+        'try:\n'
+        "    cli.main(['-q', 'run', '--help'])\n"
+        'except SystemExit:\n'
+        '    pass\n'
+        "print('adf_vio.eval.study' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
+    assert done.stdout.splitlines()[-1] == 'False'
+    assert '--track-process' in done.stdout  # run's own help was printed
+    # every subcommand still parses its own arguments, and the full parser has them all
+    assert cli.build_parser('study').parse_args(['study', '--out', 'x']).out == 'x'
+    assert cli.build_parser().parse_args(['study', '--out', 'x']).out == 'x'
