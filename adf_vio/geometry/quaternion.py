@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation
 
 Array = npt.NDArray[np.float64]
 
@@ -239,6 +238,8 @@ def d_normalize(q: Array) -> Array:
 
 def quat_from_rot(R: Array) -> Array:
     """Unit quaternion (w >= 0) of rotation matrices, (..., 3, 3) -> (..., 4) (scipy)."""
+    from scipy.spatial.transform import Rotation  # not at import: 0.27 s and ~6 MB
+
     R = np.asarray(R, dtype=np.float64)
     xyzw = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
     q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
