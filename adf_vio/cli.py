@@ -58,12 +58,14 @@ def _logging_options(*, default: object) -> argparse.ArgumentParser:
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """Build the parser with every subcommand registered.
+    """Build the parser: every subcommand's name and help, and the arguments of all or one.
 
     Args:
-        only: Register the arguments of this subcommand alone (the others keep their name and
-            help): some subcommands' arguments import heavy modules (``study``'s import
-            ``adf_vio.eval.study``, about 0.5 s), which a run of another one does not need.
+        only: Register the arguments of this subcommand alone (``''``: of none; the others
+            keep their name and help): some subcommands' arguments import heavy modules
+            (``study``'s import ``adf_vio.eval.study``, about 0.5 s), which a run of another
+            one does not need. :func:`main` finds it as the first word that is not a flag,
+            which holds while no top-level option takes a value and no subcommand has aliases.
     """
     common = _logging_options(default=False)
     sub_common = _logging_options(default=argparse.SUPPRESS)
@@ -99,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     # the subcommand is the first word that is not a top-level flag (none of them takes a value)
     command = next((w for w in words if not w.startswith('-')), None)
-    parser = build_parser(command if command in COMMANDS else None)
+    parser = build_parser(command if command in COMMANDS else '')  # '': only names and help
     args = parser.parse_args(words)
     _setup_logging(args)
     try:

@@ -67,7 +67,9 @@ def test_a_subcommand_builds_only_its_own_arguments() -> None:
         '    pass\n'
         "print('adf_vio.eval.study' in sys.modules)\n"
     )
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, check=True, timeout=120
+    )
     assert done.stdout.splitlines()[-1] == 'False'
     assert '--track-process' in done.stdout  # run's own help was printed
     # every subcommand still parses its own arguments, and the full parser has them all
