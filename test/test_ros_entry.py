@@ -42,18 +42,19 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
         out, _ = proc.communicate()
         pytest.fail(f'SIGINT after {delay_s} s: still running 60 s later\n{out.decode()}')
     text = out.decode(errors='replace')
+    if 'Traceback' in text:
+        # Only a signal that came before the entry module ran (the interpreter's own start,
+        # the package's __init__: on a loaded machine with a fresh clone that can take over
+        # 0.05 s) ends in Python's KeyboardInterrupt; no handler of ours exists yet there.
+        # Python then exits by the signal (-SIGINT), so this is checked first.
+        assert text.rstrip().endswith('KeyboardInterrupt'), text
+        assert 'adf_vio/ros/' not in text, text
+        return
     if proc.returncode == -signal.SIGINT and delay_s < 0.8:
         # A signal before the interpreter installed any handler (the first milliseconds, or
         # longer on a loaded machine: the ROS wheels' start-up re-executes Python) ends the
         # process by the signal's default action, silently, as a shell's Ctrl-C does.
         assert text == '', text
-        return
-    if 'Traceback' in text:
-        # Only a signal that came before the entry module ran (the interpreter's own start,
-        # the package's __init__: on a loaded machine with a fresh clone that can take over
-        # 0.05 s) ends in Python's KeyboardInterrupt; no handler of ours exists yet there.
-        assert text.rstrip().endswith('KeyboardInterrupt'), text
-        assert 'adf_vio/ros/' not in text, text
         return
     # 130 while the modules load ("interrupted while starting"), 0 once rclpy handles SIGINT
     assert proc.returncode in (0, 130), text
