@@ -15,7 +15,13 @@ from adf_vio.errors import DataError
 from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator
-from adf_vio.vio.frontend import FrontEnd, FrontEndOptions, PreparedFrame, prepare_ahead
+from adf_vio.vio.frontend import (
+    FrontEnd,
+    FrontEndOptions,
+    PreparedFrame,
+    prepare_ahead,
+    prepare_in_reader,
+)
 from adf_vio.vio.options import Options
 from adf_vio.vio.runner import RunResult, run_stream
 
@@ -66,6 +72,35 @@ def test_equalising_ahead_equals_it_through_a_reset_and_a_bad_frame(euroc_micro:
     assert len(inline.resets) == 1
     assert inline.extra['skipped_frames'] == 1
     _assert_same(ahead, inline)
+
+
+def test_frames_prepared_in_the_asl_reader_give_the_same_run(
+    sim_bag: Path, tmp_path: Path
+) -> None:
+    from adf_vio.io.asl import AslWriter
+
+    src = open_dataset(sim_bag)
+    root = tmp_path / 'asl'
+    with AslWriter(root, src.calibration) as w:
+        for it in src.stream():
+            if isinstance(it, StereoFrame):
+                w.write_stereo(it)
+            else:
+                w.write_imu(it)
+    sorted((root / 'mav0' / 'cam1' / 'data').iterdir())[5].write_bytes(b'not a png')
+    runs, kinds = [], []
+    for ahead in (2, 0):  # decoded and prepared in the reader's thread / tracked as decoded
+        ds = open_dataset(root)
+        est = Estimator(Options(frontend=FrontEndOptions(equalize_ahead=ahead)), ds.calibration)
+        assert prepare_in_reader(est.frontend, ds) == (ahead > 0)
+        assert (ds.prepare_frame is not None) == (ahead > 0)
+        items = list(ds.stream())
+        assert ds.defects.counts == {'unreadable_image': 1}  # counted either way, in order
+        kinds.append({type(x) for x in items if isinstance(x, StereoFrame)})
+        runs.append(run_stream(est, items, progress=False))
+    assert kinds == [{PreparedFrame}, {StereoFrame}]
+    assert len(runs[0].trajectory) > 10
+    _assert_same(*runs)
 
 
 def test_prepare_ahead_keeps_the_order_and_raises_the_source_error_in_its_turn(

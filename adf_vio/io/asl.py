@@ -198,6 +198,8 @@ def read_camera_csv(folder: Path, defects: DefectReport) -> list[tuple[int, Path
 class AslDataset(Dataset):
     """An EuRoC ASL folder, indexed when opened (see :func:`adf_vio.io.open_dataset`)."""
 
+    prepares_frames = True  # in its PNG-decoding thread
+
     def __init__(
         self,
         mav0: Path,
@@ -278,6 +280,25 @@ class AslDataset(Dataset):
     def _decode_pair(self, left: Path, right: Path) -> tuple[NDArray[np.uint8] | str, ...]:
         return self._decode(left), self._decode(right)
 
+    def _decode_ahead(
+        self, entry: tuple[int, Path, Path]
+    ) -> tuple[tuple[NDArray[np.uint8] | str, ...], StereoFrame | None]:
+        """In the reading thread: the decoded pair, and ``prepare_frame`` of it (None when
+        unset, when an image is bad, or when it raises DataError; :meth:`_frame` then checks
+        the pair and counts its defects in the stream's thread, in order)."""
+        stamp, left, right = entry
+        pair = self._decode_pair(left, right)
+        img_l, img_r = pair
+        prepare = self.prepare_frame
+        if prepare is None or isinstance(img_l, str) or isinstance(img_r, str):
+            return pair, None
+        if img_l.shape != img_r.shape:
+            return pair, None
+        try:
+            return pair, prepare(StereoFrame(stamp_ns=stamp, left=img_l, right=img_r))
+        except DataError:
+            return pair, None
+
     def _frame(
         self,
         stamp: int,
@@ -302,22 +323,17 @@ class AslDataset(Dataset):
     def _items(self) -> Iterator[Item]:
         stamps, values = self._imu_stamps, self._imu_values
         i, n = 0, len(stamps)
-        # the PNGs of the next frames are decoded in a thread (cv2.imread releases the GIL)
-        # while the caller works; the defects are still counted here, in order
-        decoded = map_ahead(
-            lambda f: self._decode_pair(f[1], f[2]),
-            self._frames,
-            PREFETCH_FRAMES,
-            name='adf_vio_png',
-        )
+        # the PNGs of the next frames are decoded (and prepared, with prepare_frame) in a thread
+        # (OpenCV releases the GIL) while the caller works; the defects are counted here, in order
+        decoded = map_ahead(self._decode_ahead, self._frames, PREFETCH_FRAMES, name='adf_vio_png')
         try:
-            for (stamp, left, right), pair in zip(self._frames, decoded, strict=True):
+            for (stamp, left, right), (pair, prepared) in zip(self._frames, decoded, strict=True):
                 while i < n and stamps[i] <= stamp:
                     yield ImuSample(int(stamps[i]), values[i, :3].copy(), values[i, 3:].copy())
                     i += 1
                 frame = self._frame(stamp, left, right, pair)
                 if frame is not None:
-                    yield frame
+                    yield frame if prepared is None else prepared
         finally:
             decoded.close()
         while i < n:

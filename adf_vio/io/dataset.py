@@ -19,7 +19,7 @@ import copy
 import logging
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
@@ -133,7 +133,15 @@ class Dataset(ABC):
         calibration: Stereo + IMU calibration.
         defects: Defects found so far (at open, plus those of the latest :meth:`stream`).
         open_args: The arguments ``open_dataset`` opened it with, or None.
+        prepare_frame: Where the reader decodes images ahead in a thread of its own (ASL
+            folders), it also applies this to each decoded stereo frame there and yields the
+            result (:meth:`~adf_vio.vio.frontend.FrontEnd.prepare`: one thread then decodes
+            and equalises, which measured faster than one thread for each; a
+            :class:`~adf_vio.errors.DataError` of it keeps the frame as decoded). None: nothing.
     """
+
+    #: Whether the reader applies :attr:`prepare_frame` (in a reading thread of its own).
+    prepares_frames = False
 
     def __init__(self, path: Path, name: str, calibration: Calibration) -> None:
         self.path = path
@@ -142,6 +150,7 @@ class Dataset(ABC):
         self.defects = DefectReport(str(path))
         self._open_defects: DefectReport | None = None
         self.open_args: tuple[tuple[Any, ...], dict[str, Any]] | None = None
+        self.prepare_frame: Callable[[StereoFrame], StereoFrame] | None = None
 
     @property
     @abstractmethod

@@ -61,6 +61,7 @@ __all__ = [
     'PreparedFrame',
     'draw_tracks',
     'prepare_ahead',
+    'prepare_in_reader',
     'remove_shading',
 ]
 
@@ -976,6 +977,30 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
     return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U), dtype=np.uint8)
 
 
+def _ahead_depth(frontend: Any, depth: int | None) -> int:
+    """How far :func:`prepare_ahead` prepares (0: not at all)."""
+    equalizes = isinstance(frontend, FrontEnd) and (
+        frontend.options.equalize != 'none' or frontend.options.shading_sigma_px > 0
+    )
+    if not equalizes:
+        return 0
+    return frontend.options.equalize_ahead if depth is None else depth
+
+
+def prepare_in_reader(frontend: Any, dataset: Any) -> bool:
+    """Let ``dataset`` prepare its frames with ``frontend`` in its own reading thread, where
+    it has one (``Dataset.prepare_frame``, ``Dataset.prepares_frames``: ASL folders, which
+    decode their PNGs ahead), when :func:`prepare_ahead` would prepare them. Returns whether
+    it does: the caller then needs no :func:`prepare_ahead` (which would pass those frames as
+    they are, but read up to its buffer ahead). Decoding and equalising in that one thread
+    measured faster than one thread for each (README, *Speed*): the two threads beside the
+    filter's slowed its prediction down. The frames, and so the results, are the same."""
+    if _ahead_depth(frontend, None) <= 0 or not getattr(dataset, 'prepares_frames', False):
+        return False
+    dataset.prepare_frame = frontend.prepare
+    return True
+
+
 def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:
     """``items`` with each stereo frame made a :class:`PreparedFrame` up to ``depth`` ahead.
 
@@ -987,15 +1012,11 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     ``equalize_ahead``), without equalisation and shading removal, or for another kind of
     front end (e.g. the simulator's projections, which take no images).
     """
-    equalizes = isinstance(frontend, FrontEnd) and (
-        frontend.options.equalize != 'none' or frontend.options.shading_sigma_px > 0
-    )
-    if depth is None:
-        depth = frontend.options.equalize_ahead if equalizes else 0
-    if not equalizes or depth <= 0:
+    if _ahead_depth(frontend, depth) <= 0:
         yield from items
         return
     fe: FrontEnd = frontend
+    depth = _ahead_depth(frontend, depth)
 
     def prepare(frame: StereoFrame) -> StereoFrame:
         try:
@@ -1007,7 +1028,11 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
         prepare,
         items,
         depth,
-        when=lambda item: isinstance(item, StereoFrame),
+        # frames a reader prepared already (prepare_in_reader) pass as they are
+        when=lambda item: (
+            isinstance(item, StereoFrame)
+            and not (isinstance(item, PreparedFrame) and item.equalize == fe._equalize_key)
+        ),
         max_buffer=64 * depth,
         name='adf_vio_equalize',
     )

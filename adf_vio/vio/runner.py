@@ -24,7 +24,7 @@ import numpy.typing as npt
 from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.frontend import prepare_ahead
+from adf_vio.vio.frontend import prepare_ahead, prepare_in_reader
 from adf_vio.vio.options import Options, format_changed_options
 from adf_vio.vio.pipeline import tracked_stream
 from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
@@ -161,6 +161,7 @@ def run_stream(
     source: str = 'stream',
     track_ahead: int = 0,
     tracked: Iterator[tuple[ImuSample | StereoFrame, Output | DataError | None]] | None = None,
+    prepare_frames: bool = True,
 ) -> RunResult:
     """Feed a time-ordered stream into the estimator and collect the frame outputs.
 
@@ -181,6 +182,9 @@ def run_stream(
             less wall time on 2 cores (the two threads contend for the GIL).
         tracked: A stream that feeds the estimator itself and yields ``(item, result)``
             (:func:`~adf_vio.vio.process_pipeline.process_stream`); ``items`` is then unused.
+        prepare_frames: Check and equalise the frames ahead in one more thread
+            (:func:`~adf_vio.vio.frontend.prepare_ahead`); False where the reader prepares
+            them (:func:`~adf_vio.vio.frontend.prepare_in_reader`).
 
     Returns:
         The :class:`RunResult`.
@@ -198,7 +202,8 @@ def run_stream(
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
     stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else tracked
     if stream is None:
-        stream = _serial(estimator, prepare_ahead(estimator.frontend, items))
+        ahead = prepare_ahead(estimator.frontend, items) if prepare_frames else items
+        stream = _serial(estimator, ahead)
     try:
         for it, res in stream:
             stamp = it.stamp_ns
@@ -303,6 +308,7 @@ def run_dataset(
             peak_rss_mb=res.peak_rss_mb + usage.get('peak_rss_mb', 0.0),
             extra=extra,
         )
+    in_reader = prepare_in_reader(est.frontend, dataset)
     return run_stream(
         est,
         dataset.stream(),
@@ -310,6 +316,7 @@ def run_dataset(
         progress=progress,
         source=source,
         track_ahead=track_ahead,
+        prepare_frames=not in_reader,
     )
 
 
