@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from adf_vio.vio.frontend import (
     prepare_in_reader,
 )
 from adf_vio.vio.options import Options
-from adf_vio.vio.runner import RunResult, run_stream
+from adf_vio.vio.runner import RunResult, run_dataset, run_stream
 
 
 def _run(calibration: Any, items: list[Any], ahead: int) -> RunResult:
@@ -101,6 +102,34 @@ def test_frames_prepared_in_the_asl_reader_give_the_same_run(
     assert kinds == [{PreparedFrame}, {StereoFrame}]
     assert len(runs[0].trajectory) > 10
     _assert_same(*runs)
+    # through run_dataset: the reader prepares, no equalising thread starts, the hook is
+    # cleared after the run; a wrapper that forwards attributes gets no hook
+    ds = open_dataset(root)
+    threads: set[str] = set()
+    real = FrontEnd.prepare
+
+    def prepare(self: FrontEnd, frame: StereoFrame) -> PreparedFrame:
+        threads.add(threading.current_thread().name)
+        return real(self, frame)
+
+    FrontEnd.prepare = prepare  # type: ignore[method-assign]
+    try:
+        res = run_dataset(ds, Options(), progress=False)
+    finally:
+        FrontEnd.prepare = real  # type: ignore[method-assign]
+    assert threads
+    assert all(t.startswith('adf_vio_png') for t in threads), threads
+    assert ds.prepare_frame is None
+    _assert_same(res, runs[0])
+
+    class Forwarding:
+        def __init__(self, inner: Any) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.inner, name)
+
+    assert not prepare_in_reader(FrontEnd(ds.calibration), Forwarding(ds))
 
 
 def test_prepare_ahead_keeps_the_order_and_raises_the_source_error_in_its_turn(

@@ -165,7 +165,9 @@ class FrontEndOptions:
             more thread, where a stream is read (:func:`prepare_ahead`: ``adf-vio run`` and
             its tracking process; not vio_node, whose frames arrive as messages); 0: in the
             tracking thread. The results are the same: CLAHE releases the GIL (60 s bags, idle
-            machine: 1.08x the speed in one process and with ``--track-process``).
+            machine: 1.08x the speed in one process and with ``--track-process``). ASL folders
+            do it in their PNG-decoding thread instead (:func:`prepare_in_reader`), as far
+            ahead as that thread decodes; any value above 0 turns it on there.
     """
 
     max_features: int = 180
@@ -995,7 +997,9 @@ def prepare_in_reader(frontend: Any, dataset: Any) -> bool:
     they are, but read up to its buffer ahead). Decoding and equalising in that one thread
     measured faster than one thread for each (README, *Speed*): the two threads beside the
     filter's slowed its prediction down. The frames, and so the results, are the same."""
-    if _ahead_depth(frontend, None) <= 0 or not getattr(dataset, 'prepares_frames', False):
+    # the class's own flag: a wrapper that forwards attributes to a reader (the bench's
+    # FirstSeconds, CorruptedDataset) would take the hook itself, and nothing would prepare
+    if _ahead_depth(frontend, None) <= 0 or not getattr(type(dataset), 'prepares_frames', False):
         return False
     dataset.prepare_frame = frontend.prepare
     return True

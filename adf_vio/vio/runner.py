@@ -184,7 +184,8 @@ def run_stream(
             (:func:`~adf_vio.vio.process_pipeline.process_stream`); ``items`` is then unused.
         prepare_frames: Check and equalise the frames ahead in one more thread
             (:func:`~adf_vio.vio.frontend.prepare_ahead`); False where the reader prepares
-            them (:func:`~adf_vio.vio.frontend.prepare_in_reader`).
+            them (:func:`~adf_vio.vio.frontend.prepare_in_reader`). Only for the one-thread
+            loop (``track_ahead`` 0 and no ``tracked``).
 
     Returns:
         The :class:`RunResult`.
@@ -309,15 +310,19 @@ def run_dataset(
             extra=extra,
         )
     in_reader = prepare_in_reader(est.frontend, dataset)
-    return run_stream(
-        est,
-        dataset.stream(),
-        total=total,
-        progress=progress,
-        source=source,
-        track_ahead=track_ahead,
-        prepare_frames=not in_reader,
-    )
+    try:
+        return run_stream(
+            est,
+            dataset.stream(),
+            total=total,
+            progress=progress,
+            source=source,
+            track_ahead=track_ahead,
+            prepare_frames=not in_reader,
+        )
+    finally:
+        if in_reader:  # a later stream of the dataset yields its frames as read
+            dataset.prepare_frame = None
 
 
 def groundtruth_of(dataset: Any) -> Trajectory | None:
