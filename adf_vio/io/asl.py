@@ -292,7 +292,7 @@ class AslDataset(Dataset):
         prepare = self.prepare_frame
         if prepare is None or isinstance(img_l, str) or isinstance(img_r, str):
             return pair, None
-        if img_l.shape != img_r.shape:
+        if img_l.shape != img_r.shape:  # _frame skips and counts it
             return pair, None
         try:
             return pair, prepare(StereoFrame(stamp_ns=stamp, left=img_l, right=img_r))

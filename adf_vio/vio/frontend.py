@@ -993,10 +993,9 @@ def prepare_in_reader(frontend: Any, dataset: Any) -> bool:
     """Let ``dataset`` prepare its frames with ``frontend`` in its own reading thread, where
     it has one (``Dataset.prepare_frame``, ``Dataset.prepares_frames``: ASL folders, which
     decode their PNGs ahead), when :func:`prepare_ahead` would prepare them. Returns whether
-    it does: the caller then needs no :func:`prepare_ahead` (which would pass those frames as
-    they are, but read up to its buffer ahead). Decoding and equalising in that one thread
-    measured faster than one thread for each (README, *Speed*): the two threads beside the
-    filter's slowed its prediction down. The frames, and so the results, are the same."""
+    it does: the caller then skips :func:`prepare_ahead`. Decoding and equalising in that one
+    thread measured faster than one thread for each (README, *Speed*): the two threads beside
+    the filter's slowed its prediction down. The frames, and so the results, are the same."""
     # the class's own flag: a wrapper that forwards attributes to a reader (the bench's
     # FirstSeconds, CorruptedDataset) would take the hook itself, and nothing would prepare
     if _ahead_depth(frontend, None) <= 0 or not getattr(type(dataset), 'prepares_frames', False):
@@ -1016,11 +1015,11 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
     ``equalize_ahead``), without equalisation and shading removal, or for another kind of
     front end (e.g. the simulator's projections, which take no images).
     """
-    if _ahead_depth(frontend, depth) <= 0:
+    depth = _ahead_depth(frontend, depth)
+    if depth <= 0:
         yield from items
         return
     fe: FrontEnd = frontend
-    depth = _ahead_depth(frontend, depth)
 
     def prepare(frame: StereoFrame) -> StereoFrame:
         try:
@@ -1032,11 +1031,7 @@ def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None)
         prepare,
         items,
         depth,
-        # frames a reader prepared already (prepare_in_reader) pass as they are
-        when=lambda item: (
-            isinstance(item, StereoFrame)
-            and not (isinstance(item, PreparedFrame) and item.equalize == fe._equalize_key)
-        ),
+        when=lambda item: isinstance(item, StereoFrame),
         max_buffer=64 * depth,
         name='adf_vio_equalize',
     )
