@@ -519,37 +519,6 @@ def test_shading_removal_divides_out_a_vignette() -> None:
             FrontEndOptions(shading_sigma_px=bad)
 
 
-def _shading_by_resize(img: np.ndarray, sigma_px: float) -> np.ndarray:
-    """remove_shading as first written: cv2.resize to and from the coarse grid by the
-    non-integer factor W / (W // step) (0.8 ms more per image)."""
-    h, w = img.shape
-    step = int(min(8.0, max(1.0, sigma_px / 4.0)))
-    small = cv2.resize(img, (w // step, h // step), interpolation=cv2.INTER_AREA)
-    mean = cv2.GaussianBlur(small.astype(np.float32), (0, 0), sigma_px / step)
-    gain = cv2.resize(128.0 / np.maximum(mean, 32.0), (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U))
-
-
-@pytest.mark.parametrize('sigma_px', [30.0, 12.0, 40.0])
-def test_shading_removal_by_whole_blocks_matches_the_resize_to_a_gray_level(
-    sigma_px: float,
-) -> None:
-    # 752 x 480 is no multiple of the 7 px blocks at 30 px (nor of 3 px at 12 px): the last
-    # columns and rows lie outside the blocks; at 40 px the 8 px blocks tile the image
-    img = _vignette(_crop(_texture(5)))
-    got = remove_shading(img, sigma_px).astype(int)
-    ref = _shading_by_resize(img, sigma_px).astype(int)
-    diff = np.abs(got - ref)
-    assert got.shape == (H, W)
-    assert diff.mean() < 0.3
-    assert np.percentile(diff, 99) <= 2
-    # the strips outside the blocks, where the 60 % vignette is steepest, within 2 levels
-    assert np.abs(got[:, -3:].mean() - ref[:, -3:].mean()) < 2.0
-    assert np.abs(got[-4:, :].mean() - ref[-4:, :].mean()) < 2.0
-    tiny = np.full((5, 3), 100, dtype=np.uint8)  # smaller than one block
-    np.testing.assert_array_equal(remove_shading(tiny, 30.0), np.full((5, 3), 128))
-
-
 def test_shading_removal_alone_is_still_done_ahead() -> None:
     tex = _vignette(_crop(_texture(3)))
     front = FrontEnd(_pinhole_stereo(), FrontEndOptions(equalize='none'))

@@ -960,10 +960,7 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
     The local mean (a Gaussian of std ``sigma_px``) is computed at up to 1/8 of the resolution
     (``sigma_px / 4`` at most, so the coarse grid still resolves the Gaussian) and its inverse
     interpolated bilinearly; the floor (32 gray levels) bounds the gain at 4, so a dark area
-    and its noise are stretched at most 4x and a black one stays black. The coarse grid holds
-    the means of whole ``step x step`` blocks from the top-left corner (OpenCV's fast integer
-    ``INTER_AREA``; by a non-integer factor it took 0.8 of the 1.1 ms per 752x480 image); the
-    last ``< step`` columns and rows, outside the blocks, take the gain at the nearest block.
+    and its noise are stretched at most 4x and a black one stays black.
 
     Args:
         img: An 8-bit mono image, shape (H, W).
@@ -974,20 +971,10 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
     """
     h, w = img.shape
     step = int(min(8.0, max(1.0, sigma_px / 4.0)))
-    step = min(step, h, w)
-    sw, sh = w // step, h // step
-    small = cv2.resize(img[: sh * step, : sw * step], (sw, sh), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(img, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_AREA)
     mean = cv2.GaussianBlur(small.astype(np.float32), (0, 0), sigma_px / step)
-    # bilinear from block centres: full-image pixel x samples the coarse grid at
-    # (x + 0.5) / step - 0.5, as cv2.resize by the factor step would, into one (h, w) buffer
-    offset = 0.5 / step - 0.5
-    to_small = np.array([[1.0 / step, 0.0, offset], [0.0, 1.0 / step, offset]])
-    gain = cv2.warpAffine(
-        128.0 / np.maximum(mean, _SHADING_FLOOR),
-        to_small,
-        (w, h),
-        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_REPLICATE,
+    gain = cv2.resize(
+        128.0 / np.maximum(mean, _SHADING_FLOOR), (w, h), interpolation=cv2.INTER_LINEAR
     )
     return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U), dtype=np.uint8)
 
