@@ -13,6 +13,8 @@ import pytest
 from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
 
 from adf_vio.errors import DataError
+from adf_vio.eval.bench import FirstSeconds
+from adf_vio.eval.corrupt import CorruptedDataset
 from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.vio.estimator import Estimator
@@ -21,7 +23,7 @@ from adf_vio.vio.frontend import (
     FrontEndOptions,
     PreparedFrame,
     prepare_ahead,
-    prepare_in_reader,
+    reader_stream,
 )
 from adf_vio.vio.options import Options
 from adf_vio.vio.runner import RunResult, run_dataset, run_stream
@@ -93,17 +95,19 @@ def test_frames_prepared_in_the_asl_reader_give_the_same_run(
     for ahead in (2, 0):  # decoded and prepared in the reader's thread / tracked as decoded
         ds = open_dataset(root)
         est = Estimator(Options(frontend=FrontEndOptions(equalize_ahead=ahead)), ds.calibration)
-        assert prepare_in_reader(est.frontend, ds) == (ahead > 0)
-        assert (ds.prepare_frame is not None) == (ahead > 0)
-        items = list(ds.stream())
+        stream, in_reader = reader_stream(est.frontend, ds)
+        assert in_reader == (ahead > 0)
+        items = list(stream)
         assert ds.defects.counts == {'unreadable_image': 1}  # counted either way, in order
         kinds.append({type(x) for x in items if isinstance(x, StereoFrame)})
         runs.append(run_stream(est, items, progress=False))
     assert kinds == [{PreparedFrame}, {StereoFrame}]
     assert len(runs[0].trajectory) > 10
     _assert_same(*runs)
-    # through run_dataset: the reader prepares, no equalising thread starts, the hook is
-    # cleared after the run; a wrapper that forwards attributes gets no hook
+    # a later stream of the same reader yields the frames as decoded
+    assert {type(x) for x in ds.stream() if isinstance(x, StereoFrame)} == {StereoFrame}
+    # through run_dataset, also through the bench's wrappers: the reader prepares, and no
+    # equalising thread starts
     ds = open_dataset(root)
     threads: set[str] = set()
     real = FrontEnd.prepare
@@ -112,24 +116,35 @@ def test_frames_prepared_in_the_asl_reader_give_the_same_run(
         threads.add(threading.current_thread().name)
         return real(self, frame)
 
-    FrontEnd.prepare = prepare  # type: ignore[method-assign]
-    try:
-        res = run_dataset(ds, Options(), progress=False)
-    finally:
-        FrontEnd.prepare = real  # type: ignore[method-assign]
-    assert threads
-    assert all(t.startswith('adf_vio_png') for t in threads), threads
-    assert ds.prepare_frame is None
-    _assert_same(res, runs[0])
+    for dataset in (ds, FirstSeconds(CorruptedDataset(ds, 1.0), 1e6)):
+        threads.clear()
+        FrontEnd.prepare = prepare  # type: ignore[method-assign]
+        try:
+            res = run_dataset(dataset, Options(), progress=False)
+        finally:
+            FrontEnd.prepare = real  # type: ignore[method-assign]
+        assert threads
+        assert all(t.startswith('adf_vio_png') for t in threads), threads
+        _assert_same(res, runs[0])
+    assert FirstSeconds(ds, 1.0).prepares_frames
+    assert not FirstSeconds(open_dataset(sim_bag), 1.0).prepares_frames
+    with pytest.raises(TypeError, match='no decoding thread'):
+        next(open_dataset(sim_bag).stream(prepare=FrontEnd(ds.calibration).prepare))
 
-    class Forwarding:
+    class Forwarding:  # forwards prepares_frames, but its stream() takes no prepare
         def __init__(self, inner: Any) -> None:
             self.inner = inner
 
         def __getattr__(self, name: str) -> Any:
             return getattr(self.inner, name)
 
-    assert not prepare_in_reader(FrontEnd(ds.calibration), Forwarding(ds))
+        def stream(self) -> Iterator[Any]:
+            return iter(self.inner.stream())
+
+    assert Forwarding(ds).prepares_frames
+    stream, in_reader = reader_stream(FrontEnd(ds.calibration), Forwarding(ds))
+    assert not in_reader
+    assert {type(x) for x in stream if isinstance(x, StereoFrame)} == {StereoFrame}
 
 
 def test_prepare_ahead_keeps_the_order_and_raises_the_source_error_in_its_turn(

@@ -28,7 +28,8 @@ from numpy.typing import NDArray
 
 from adf_vio.errors import AdfVioError, ConfigError
 from adf_vio.eval.divergence import DivergenceCriteria, divergence_reason
-from adf_vio.io.types import Trajectory
+from adf_vio.io.dataset import ForwardingDataset
+from adf_vio.io.types import StereoFrame, Trajectory
 
 _log = logging.getLogger(__name__)
 
@@ -112,7 +113,7 @@ class BenchTask:
     groundtruth_path: str | None = None
 
 
-class FirstSeconds:
+class FirstSeconds(ForwardingDataset):
     """A dataset cut to its first ``seconds`` (stream and duration; the rest is the dataset's).
 
     Args:
@@ -124,11 +125,8 @@ class FirstSeconds:
         if not seconds > 0:
             msg = f'the run window must be positive, got {seconds:g} s'
             raise ConfigError(msg)
-        self._dataset = dataset
+        super().__init__(dataset)
         self.seconds = float(seconds)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._dataset, name)
 
     @property
     def duration_s(self) -> float:
@@ -140,10 +138,10 @@ class FirstSeconds:
         """Unknown after the cut (no progress total)."""
         return None
 
-    def stream(self) -> Iterator[Any]:
+    def stream(self, prepare: Callable[[StereoFrame], StereoFrame] | None = None) -> Iterator[Any]:
         """The dataset's items up to ``seconds`` after the first one."""
         end = None
-        for item in self._dataset.stream():
+        for item in self._inner_stream(prepare):
             if end is None:
                 end = item.stamp_ns + round(self.seconds * 1e9)
             if item.stamp_ns > end:

@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import numpy as np
 
 from adf_vio.errors import ConfigError
-from adf_vio.io.types import ImuCalibration, ImuSample
+from adf_vio.io.dataset import ForwardingDataset
+from adf_vio.io.types import ImuCalibration, ImuSample, StereoFrame
 from adf_vio.vio.frontend import FrameFeatures
 
 
@@ -117,7 +118,7 @@ def inflate_imu(
     )
 
 
-class CorruptedDataset:
+class CorruptedDataset(ForwardingDataset):
     """A dataset whose IMU samples carry inflated noise; everything else is the dataset's.
 
     Args:
@@ -127,18 +128,15 @@ class CorruptedDataset:
     """
 
     def __init__(self, dataset: Any, imu_factor: float, seed: int = 0) -> None:
-        self._dataset = dataset
+        super().__init__(dataset)
         self._std = imu_noise_std(dataset.calibration.imu, imu_factor)
         self._seed = seed
         self.imu_factor = imu_factor
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._dataset, name)
-
-    def stream(self) -> Iterator[Any]:
+    def stream(self, prepare: Callable[[StereoFrame], StereoFrame] | None = None) -> Iterator[Any]:
         """The dataset's stream with noisier IMU samples (same seed: same noise)."""
         rng = np.random.default_rng(self._seed)
-        for item in self._dataset.stream():
+        for item in self._inner_stream(prepare):
             if isinstance(item, ImuSample) and self.imu_factor > 1.0:
                 yield inflate_imu(item, *self._std, rng)
             else:

@@ -8,9 +8,10 @@ sensor.yaml files, so that EuRoC tools and this reader read the result.
 
 from __future__ import annotations
 
+import functools
 import logging
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import TextIO
@@ -198,7 +199,7 @@ def read_camera_csv(folder: Path, defects: DefectReport) -> list[tuple[int, Path
 class AslDataset(Dataset):
     """An EuRoC ASL folder, indexed when opened (see :func:`adf_vio.io.open_dataset`)."""
 
-    prepares_frames = True  # in its PNG-decoding thread
+    prepares_frames = True  # in its PNG-decoding thread: stream(prepare=...)
 
     def __init__(
         self,
@@ -281,15 +282,16 @@ class AslDataset(Dataset):
         return self._decode(left), self._decode(right)
 
     def _decode_ahead(
-        self, entry: tuple[int, Path, Path]
+        self,
+        entry: tuple[int, Path, Path],
+        prepare: Callable[[StereoFrame], StereoFrame] | None = None,
     ) -> tuple[tuple[NDArray[np.uint8] | str, ...], StereoFrame | None]:
-        """In the reading thread: the decoded pair, and ``prepare_frame`` of it (None when
-        unset, when an image is bad, or when it raises DataError; :meth:`_frame` then checks
-        the pair and counts its defects in the stream's thread, in order)."""
+        """In the reading thread: the decoded pair, and ``prepare`` of it (None without one,
+        when an image is bad, or when it raises DataError; :meth:`_frame` then checks the
+        pair and counts its defects in the stream's thread, in order)."""
         stamp, left, right = entry
         pair = self._decode_pair(left, right)
         img_l, img_r = pair
-        prepare = self.prepare_frame
         if prepare is None or isinstance(img_l, str) or isinstance(img_r, str):
             return pair, None
         if img_l.shape != img_r.shape:  # _frame skips and counts it
@@ -321,11 +323,17 @@ class AslDataset(Dataset):
         return StereoFrame(stamp_ns=stamp, left=img_l, right=img_r)
 
     def _items(self) -> Iterator[Item]:
+        return self._prepared_items(None)
+
+    def _prepared_items(
+        self, prepare: Callable[[StereoFrame], StereoFrame] | None
+    ) -> Iterator[Item]:
         stamps, values = self._imu_stamps, self._imu_values
         i, n = 0, len(stamps)
-        # the PNGs of the next frames are decoded (and prepared, with prepare_frame) in a thread
+        # the PNGs of the next frames are decoded (and prepared, with prepare) in a thread
         # (OpenCV releases the GIL) while the caller works; the defects are counted here, in order
-        decoded = map_ahead(self._decode_ahead, self._frames, PREFETCH_FRAMES, name='adf_vio_png')
+        decode = functools.partial(self._decode_ahead, prepare=prepare)
+        decoded = map_ahead(decode, self._frames, PREFETCH_FRAMES, name='adf_vio_png')
         try:
             for (stamp, left, right), (pair, prepared) in zip(self._frames, decoded, strict=True):
                 while i < n and stamps[i] <= stamp:

@@ -133,14 +133,10 @@ class Dataset(ABC):
         calibration: Stereo + IMU calibration.
         defects: Defects found so far (at open, plus those of the latest :meth:`stream`).
         open_args: The arguments ``open_dataset`` opened it with, or None.
-        prepare_frame: Where the reader decodes images ahead in a thread of its own (ASL
-            folders), it also applies this to each decoded stereo frame there and yields the
-            result (:meth:`~adf_vio.vio.frontend.FrontEnd.prepare`: one thread then decodes
-            and equalises, which measured faster than one thread for each; a
-            :class:`~adf_vio.errors.DataError` of it keeps the frame as decoded). None: nothing.
     """
 
-    #: Whether the reader applies :attr:`prepare_frame` (in a reading thread of its own).
+    #: Whether :meth:`stream` takes ``prepare``: the reader decodes its images ahead in a
+    #: thread of its own (ASL folders) and can prepare each frame there.
     prepares_frames = False
 
     def __init__(self, path: Path, name: str, calibration: Calibration) -> None:
@@ -150,7 +146,6 @@ class Dataset(ABC):
         self.defects = DefectReport(str(path))
         self._open_defects: DefectReport | None = None
         self.open_args: tuple[tuple[Any, ...], dict[str, Any]] | None = None
-        self.prepare_frame: Callable[[StereoFrame], StereoFrame] | None = None
 
     @property
     @abstractmethod
@@ -171,6 +166,12 @@ class Dataset(ABC):
     def _items(self) -> Iterator[Item]:
         """The stream itself (subclasses); add defects to ``self.defects``."""
 
+    def _prepared_items(self, prepare: Callable[[StereoFrame], StereoFrame]) -> Iterator[Item]:
+        """:meth:`_items` with ``prepare`` applied in the reader's decoding thread (readers
+        with :attr:`prepares_frames` override it)."""
+        msg = f'{type(self).__name__} has no decoding thread to prepare its frames in'
+        raise TypeError(msg)
+
     def _opened(self) -> None:
         """Subclasses call this at the end of ``__init__``: defects so far belong to open."""
         self._open_defects = copy.deepcopy(self.defects)
@@ -186,22 +187,33 @@ class Dataset(ABC):
         self._open_defects = copy.deepcopy(report)
         self.defects = copy.deepcopy(report)
 
-    def stream(self) -> Iterator[Item]:
+    def stream(
+        self, prepare: Callable[[StereoFrame], StereoFrame] | None = None
+    ) -> Iterator[Item]:
         """Yield IMU samples and stereo frames in stamp order (IMU first at equal stamps).
 
         Defects met on the way are skipped, counted in :attr:`defects` (which restarts from the
         open-time defects on each call) and summarised in the log at the end.
+
+        Args:
+            prepare: Only for a reader with :attr:`prepares_frames`: applied to each decoded
+                stereo frame in the reader's decoding thread, and its result yielded instead
+                (:meth:`~adf_vio.vio.frontend.FrontEnd.prepare`: one thread then decodes and
+                equalises, which measured faster than one thread for each). A
+                :class:`~adf_vio.errors.DataError` of it yields the frame as decoded.
 
         Yields:
             :class:`ImuSample` and :class:`StereoFrame` items, stamps non-decreasing.
 
         Raises:
             DataError: The source becomes unreadable (e.g. a truncated bag).
+            TypeError: ``prepare`` given to a reader without :attr:`prepares_frames`.
         """
         if self._open_defects is not None:
             self.defects = copy.deepcopy(self._open_defects)
         last = None
-        for item in self._items():
+        items = self._items() if prepare is None else self._prepared_items(prepare)
+        for item in items:
             if last is not None and item.stamp_ns < last:  # pragma: no cover - invariant
                 msg = f'{self.path}: internal error, stream not in time order'
                 raise DataError(msg)
@@ -215,6 +227,46 @@ class Dataset(ABC):
             f'{type(self).__name__}({str(self.path)!r}, imu={c.imu}, stereo={c.stereo}, '
             f'duration_s={self.duration_s:.3f})'
         )
+
+
+def reader_prepares(dataset: Any) -> bool:
+    """Whether ``dataset.stream(prepare=...)`` prepares the frames in a decoding thread of the
+    reader's (:attr:`Dataset.prepares_frames`). Only a class that declares the flag counts:
+    a wrapper that forwards its attributes to a reader gets the reader's flag, but its own
+    ``stream()`` would not take ``prepare``."""
+    declared = any('prepares_frames' in vars(c) for c in type(dataset).__mro__)
+    return declared and bool(dataset.prepares_frames)
+
+
+class ForwardingDataset:
+    """A base for a dataset wrapper: the wrapped dataset's attributes, its ``prepare``.
+
+    Subclasses change :meth:`stream` (through :meth:`_inner_stream`) and the attributes that
+    it changes (e.g. ``duration_s``); everything else is the wrapped dataset's.
+
+    Args:
+        dataset: An opened dataset, or another wrapper.
+    """
+
+    def __init__(self, dataset: Any) -> None:
+        self._dataset = dataset
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._dataset, name)
+
+    @property
+    def prepares_frames(self) -> bool:
+        """Whether :meth:`stream` takes ``prepare``: the wrapped reader's."""
+        return reader_prepares(self._dataset)
+
+    def _inner_stream(self, prepare: Callable[[StereoFrame], StereoFrame] | None) -> Iterator[Any]:
+        if prepare is None:
+            return iter(self._dataset.stream())
+        return iter(self._dataset.stream(prepare=prepare))
+
+    def stream(self, prepare: Callable[[StereoFrame], StereoFrame] | None = None) -> Iterator[Any]:
+        """The wrapped dataset's stream (see :meth:`Dataset.stream`)."""
+        return self._inner_stream(prepare)
 
 
 def _has_sensor_yamls(folder: Path) -> bool:

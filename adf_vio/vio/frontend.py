@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
 from adf_vio.io.ahead import map_ahead
+from adf_vio.io.dataset import reader_prepares
 from adf_vio.io.types import Calibration, StereoFrame
 
 logger = logging.getLogger(__name__)
@@ -61,7 +62,7 @@ __all__ = [
     'PreparedFrame',
     'draw_tracks',
     'prepare_ahead',
-    'prepare_in_reader',
+    'reader_stream',
     'remove_shading',
 ]
 
@@ -166,7 +167,7 @@ class FrontEndOptions:
             its tracking process; not vio_node, whose frames arrive as messages); 0: in the
             tracking thread. The results are the same: CLAHE releases the GIL (60 s bags, idle
             machine: 1.08x the speed in one process and with ``--track-process``). ASL folders
-            do it in their PNG-decoding thread instead (:func:`prepare_in_reader`), as far
+            do it in their PNG-decoding thread instead (:func:`reader_stream`), as far
             ahead as that thread decodes; any value above 0 turns it on there.
     """
 
@@ -989,19 +990,17 @@ def _ahead_depth(frontend: Any, depth: int | None) -> int:
     return frontend.options.equalize_ahead if depth is None else depth
 
 
-def prepare_in_reader(frontend: Any, dataset: Any) -> bool:
-    """Let ``dataset`` prepare its frames with ``frontend`` in its own reading thread, where
-    it has one (``Dataset.prepare_frame``, ``Dataset.prepares_frames``: ASL folders, which
-    decode their PNGs ahead), when :func:`prepare_ahead` would prepare them. Returns whether
-    it does: the caller then skips :func:`prepare_ahead`. Decoding and equalising in that one
-    thread measured faster than one thread for each (README, *Speed*): the two threads beside
-    the filter's slowed its prediction down. The frames, and so the results, are the same."""
-    # the class's own flag: a wrapper that forwards attributes to a reader (the bench's
-    # FirstSeconds, CorruptedDataset) would take the hook itself, and nothing would prepare
-    if _ahead_depth(frontend, None) <= 0 or not getattr(type(dataset), 'prepares_frames', False):
-        return False
-    dataset.prepare_frame = frontend.prepare
-    return True
+def reader_stream(frontend: Any, dataset: Any) -> tuple[Iterator[Any], bool]:
+    """``dataset``'s stream, its frames prepared by ``frontend`` in the reader's own decoding
+    thread where it has one (``Dataset.stream(prepare=...)``, :func:`~adf_vio.io.dataset.
+    reader_prepares`: ASL folders and wrappers of them) and :func:`prepare_ahead` would
+    prepare them; and whether they are (the caller then skips :func:`prepare_ahead`).
+    Decoding and equalising in that one thread measured faster than one thread for each
+    (docs/SPEED.md): the two threads beside the filter's slowed its prediction down. The
+    frames, and so the results, are the same."""
+    if _ahead_depth(frontend, None) > 0 and reader_prepares(dataset):
+        return iter(dataset.stream(prepare=frontend.prepare)), True
+    return iter(dataset.stream()), False
 
 
 def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:

@@ -24,7 +24,7 @@ import numpy.typing as npt
 from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.frontend import prepare_ahead, prepare_in_reader
+from adf_vio.vio.frontend import prepare_ahead, reader_stream
 from adf_vio.vio.options import Options, format_changed_options
 from adf_vio.vio.pipeline import tracked_stream
 from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
@@ -184,7 +184,7 @@ def run_stream(
             (:func:`~adf_vio.vio.process_pipeline.process_stream`); ``items`` is then unused.
         prepare_frames: Check and equalise the frames ahead in one more thread
             (:func:`~adf_vio.vio.frontend.prepare_ahead`); False where the reader prepares
-            them (:func:`~adf_vio.vio.frontend.prepare_in_reader`). Only for the one-thread
+            them (:func:`~adf_vio.vio.frontend.reader_stream`). Only for the one-thread
             loop (``track_ahead`` 0 and no ``tracked``).
 
     Returns:
@@ -309,20 +309,16 @@ def run_dataset(
             peak_rss_mb=res.peak_rss_mb + usage.get('peak_rss_mb', 0.0),
             extra=extra,
         )
-    in_reader = prepare_in_reader(est.frontend, dataset)
-    try:
-        return run_stream(
-            est,
-            dataset.stream(),
-            total=total,
-            progress=progress,
-            source=source,
-            track_ahead=track_ahead,
-            prepare_frames=not in_reader,
-        )
-    finally:
-        if in_reader:  # a later stream of the dataset yields its frames as read
-            dataset.prepare_frame = None
+    items, in_reader = reader_stream(est.frontend, dataset)
+    return run_stream(
+        est,
+        items,
+        total=total,
+        progress=progress,
+        source=source,
+        track_ahead=track_ahead,
+        prepare_frames=not in_reader,
+    )
 
 
 def groundtruth_of(dataset: Any) -> Trajectory | None:

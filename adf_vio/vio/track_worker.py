@@ -60,7 +60,7 @@ def worker_main(
     import signal
 
     from adf_vio.io import open_dataset
-    from adf_vio.vio.frontend import FrontEnd, prepare_ahead, prepare_in_reader
+    from adf_vio.vio.frontend import FrontEnd, prepare_ahead, reader_stream
     from adf_vio.vio.threads import apply_thread_options
 
     # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
@@ -84,8 +84,8 @@ def worker_main(
         if open_defects is not None:
             dataset.use_open_defects(open_defects)
         frontend = FrontEnd(calibration, options.frontend)
-        stream = dataset.stream()
-        if not prepare_in_reader(frontend, dataset):
+        stream, in_reader = reader_stream(frontend, dataset)
+        if not in_reader:
             stream = prepare_ahead(frontend, stream)
         source: Iterator[tuple[int, Item]] = enumerate(stream)
     except DataError as exc:
