@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import threading
 from collections.abc import Iterator
@@ -127,6 +128,10 @@ def test_frames_prepared_in_the_asl_reader_give_the_same_run(
         assert all(t.startswith('adf_vio_png') for t in threads), threads
         _assert_same(res, runs[0])
     assert FirstSeconds(ds, 1.0).prepares_frames
+    # a wrapper is not reopened by a tracking process (that would drop its cut), and copies
+    assert ds.open_args is not None
+    assert FirstSeconds(ds, 1.0).open_args is None
+    assert copy.copy(FirstSeconds(ds, 1.0)).seconds == 1.0
     assert not FirstSeconds(open_dataset(sim_bag), 1.0).prepares_frames
     with pytest.raises(TypeError, match='no decoding thread'):
         next(open_dataset(sim_bag).stream(prepare=FrontEnd(ds.calibration).prepare))

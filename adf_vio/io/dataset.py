@@ -242,16 +242,23 @@ class ForwardingDataset:
     """A base for a dataset wrapper: the wrapped dataset's attributes, its ``prepare``.
 
     Subclasses change :meth:`stream` (through :meth:`_inner_stream`) and the attributes that
-    it changes (e.g. ``duration_s``); everything else is the wrapped dataset's.
+    it changes (e.g. ``duration_s``); everything else is the wrapped dataset's, except
+    ``open_args``: a second tracking process reopens a dataset from them
+    (``--track-process``), which would lose what the wrapper changes, so a wrapped dataset
+    is tracked in the calling process.
 
     Args:
         dataset: An opened dataset, or another wrapper.
     """
 
+    open_args = None
+
     def __init__(self, dataset: Any) -> None:
         self._dataset = dataset
 
     def __getattr__(self, name: str) -> Any:
+        if name == '_dataset' or name.startswith('__'):  # copy and pickle look these up first
+            raise AttributeError(name)
         return getattr(self._dataset, name)
 
     @property
