@@ -137,3 +137,44 @@ def test_the_worker_opens_without_ground_truth_and_the_report_keeps_its_defects(
     process = run_dataset(other, Options(), progress=False, track_process=True)
     _assert_same(process, serial)
     assert other.defects.counts == ds.defects.counts == {'out_of_order_stamp': 5}
+
+
+def test_the_process_run_of_an_asl_folder_equals_the_serial_run(
+    sim_bag: Path, tmp_path: Path
+) -> None:
+    # the worker's reader decodes and prepares the frames in its PNG thread
+    # (frontend.reader_stream); one unreadable PNG is counted in both runs
+    from adf_vio.io.asl import AslWriter
+
+    src = open_dataset(sim_bag)
+    root = tmp_path / 'asl'
+    with AslWriter(root, src.calibration) as w:
+        for it in src.stream():
+            if isinstance(it, StereoFrame):
+                w.write_stereo(it)
+            else:
+                w.write_imu(it)
+    sorted((root / 'mav0' / 'cam0' / 'data').iterdir())[7].write_bytes(b'not a png')
+    ds = open_dataset(root)
+    serial = run_dataset(ds, Options(), progress=False)
+    other = open_dataset(root)
+    process = run_dataset(other, Options(), progress=False, track_process=True)
+    _assert_same(process, serial)
+    assert process.extra['worker_cpu_s'] > 0.0
+    assert len(serial.trajectory) >= 15
+    assert other.defects.counts == ds.defects.counts == {'unreadable_image': 1}
+
+
+def test_a_wrapped_dataset_is_tracked_in_the_calling_process_with_its_cut(sim_bag: Path) -> None:
+    from adf_vio.eval.bench import FirstSeconds
+
+    ds = open_dataset(sim_bag)
+    full = run_dataset(ds, Options(), progress=False)
+    cut = FirstSeconds(open_dataset(sim_bag), 0.6)
+    assert not can_track_in_process(cut)  # a worker would reopen the whole bag
+    res = run_dataset(cut, Options(), progress=False, track_process=True)
+    assert 'worker_cpu_s' not in res.extra
+    assert 0 < res.frames < full.frames
+    _assert_same(
+        res, run_dataset(FirstSeconds(open_dataset(sim_bag), 0.6), Options(), progress=False)
+    )
