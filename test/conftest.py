@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -51,18 +52,38 @@ def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     Session-scoped: rendering it takes tens of seconds on a loaded machine.
     """
     from adf_vio.io.bag import BagWriter
-    from adf_vio.io.types import StereoFrame
     from adf_vio.sim.sequence import make_sequence
 
     seq = make_sequence(duration=1.0, seed=3)
     bag = tmp_path_factory.mktemp('sim') / 'seq_bag'
     with BagWriter(bag, calibration=seq.calibration) as w:
-        for item in seq.stream():
-            if isinstance(item, StereoFrame):
-                w.write_stereo(item)
-            else:
-                w.write_imu(item)
+        _write_items(w, seq.stream())
     return bag
+
+
+def _write_items(writer: Any, items: Any) -> None:
+    """Each item through a bag or ASL writer: stereo frames and IMU samples."""
+    from adf_vio.io.types import StereoFrame
+
+    for item in items:
+        if isinstance(item, StereoFrame):
+            writer.write_stereo(item)
+        else:
+            writer.write_imu(item)
+
+
+@pytest.fixture
+def sim_asl(sim_bag: Path, tmp_path: Path) -> Path:
+    """:func:`sim_bag` written as an ASL folder of this test's own (PNG images; a test may
+    damage them)."""
+    from adf_vio.io import open_dataset
+    from adf_vio.io.asl import AslWriter
+
+    src = open_dataset(sim_bag)
+    root = tmp_path / 'asl'
+    with AslWriter(root, src.calibration) as w:
+        _write_items(w, src.stream())
+    return root
 
 
 @pytest.fixture

@@ -78,19 +78,8 @@ def test_equalising_ahead_equals_it_through_a_reset_and_a_bad_frame(euroc_micro:
     _assert_same(ahead, inline)
 
 
-def test_frames_prepared_in_the_asl_reader_give_the_same_run(
-    sim_bag: Path, tmp_path: Path
-) -> None:
-    from adf_vio.io.asl import AslWriter
-
-    src = open_dataset(sim_bag)
-    root = tmp_path / 'asl'
-    with AslWriter(root, src.calibration) as w:
-        for it in src.stream():
-            if isinstance(it, StereoFrame):
-                w.write_stereo(it)
-            else:
-                w.write_imu(it)
+def test_frames_prepared_in_the_asl_reader_give_the_same_run(sim_bag: Path, sim_asl: Path) -> None:
+    root = sim_asl
     sorted((root / 'mav0' / 'cam1' / 'data').iterdir())[5].write_bytes(b'not a png')
     runs, kinds = [], []
     for ahead in (2, 0):  # decoded and prepared in the reader's thread / tracked as decoded

@@ -139,21 +139,10 @@ def test_the_worker_opens_without_ground_truth_and_the_report_keeps_its_defects(
     assert other.defects.counts == ds.defects.counts == {'out_of_order_stamp': 5}
 
 
-def test_the_process_run_of_an_asl_folder_equals_the_serial_run(
-    sim_bag: Path, tmp_path: Path
-) -> None:
+def test_the_process_run_of_an_asl_folder_equals_the_serial_run(sim_asl: Path) -> None:
     # the worker's reader decodes and prepares the frames in its PNG thread
     # (frontend.reader_stream); one unreadable PNG is counted in both runs
-    from adf_vio.io.asl import AslWriter
-
-    src = open_dataset(sim_bag)
-    root = tmp_path / 'asl'
-    with AslWriter(root, src.calibration) as w:
-        for it in src.stream():
-            if isinstance(it, StereoFrame):
-                w.write_stereo(it)
-            else:
-                w.write_imu(it)
+    root = sim_asl
     sorted((root / 'mav0' / 'cam0' / 'data').iterdir())[7].write_bytes(b'not a png')
     ds = open_dataset(root)
     serial = run_dataset(ds, Options(), progress=False)
