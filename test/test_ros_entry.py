@@ -1,12 +1,15 @@
-"""``ros2 run adf_vio vio_node``: a Ctrl-C at any time during start-up exits without traceback."""
+"""``ros2 run adf_vio vio_node``: a Ctrl-C at any time during start-up exits without traceback,
+and OpenCV's thread pool is set up before OpenCV loads."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 import pytest
 
@@ -60,3 +63,52 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
     assert proc.returncode in (0, 130), text
     if proc.returncode == 130:
         assert 'interrupted while starting' in text
+
+
+# Records the OpenCV pool variables at the moment cv2 is first imported, then runs the entry
+# with a calibration that does not exist (the node stops with a configuration error).
+PROBE = """
+import json, os, sys
+NAMES = ('OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER', 'OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN')
+seen = {}
+class Probe:
+    def find_spec(self, name, path=None, target=None):
+        if name == 'cv2' and not seen:
+            seen.update({k: os.environ.get(k) for k in NAMES})
+        return None
+sys.meta_path.insert(0, Probe())
+from adf_vio.ros.entry import vio_node
+code = vio_node()
+print('PROBE', json.dumps(seen), code)
+"""
+
+
+@pytest.mark.parametrize(
+    ('preset', 'expected'),
+    [({}, ['0', '0']), ({'OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER': '2000'}, ['2000', '0'])],
+)
+def test_entry_sets_the_opencv_pool_before_opencv_loads(
+    ros_domain: int, tmp_path: Any, preset: dict[str, str], expected: list[str]
+) -> None:
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith('OPENCV_THREAD_POOL_ACTIVE_WAIT')
+    }
+    env.update(preset, ROS_DOMAIN_ID=str(ros_domain))
+    missing = tmp_path / 'missing.yaml'
+    proc = subprocess.run(
+        [sys.executable, '-c', PROBE, '--ros-args', '-p', f'calibration:={missing}'],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=False,
+    )
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith('PROBE ')]
+    assert line, proc.stdout + proc.stderr
+    seen, code = line[0].removeprefix('PROBE ').rsplit(' ', 1)
+    assert code == '1', proc.stdout + proc.stderr  # the configuration error: the node ran
+    values = json.loads(seen)
+    assert [
+        values['OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER'],
+        values['OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN'],
+    ] == expected

@@ -58,7 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     calib = args.calibration
     if calib is None and (args.bag / 'calibration.yaml').is_file():
         calib = str(args.bag / 'calibration.yaml')
-    node_cmd = [sys.executable, '-m', 'adf_vio.ros.node', '--ros-args']
+    # through the entry point of `ros2 run adf_vio vio_node`, which sets up the process as a
+    # user's node runs (adf_vio.ros.entry)
+    entry = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
+    node_cmd = [sys.executable, '-c', entry, '--ros-args']
     if calib:
         node_cmd += ['-p', f'calibration:={calib}']
     for p in args.params:
