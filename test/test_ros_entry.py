@@ -65,8 +65,9 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
         assert 'interrupted while starting' in text
 
 
-# Records the OpenCV pool variables at the moment cv2 is first imported, then runs the entry
-# with a calibration that does not exist (the node stops with a configuration error).
+# Records the OpenCV pool variables at the moment cv2 is first imported, then starts the node
+# through an entry point (ENTRY_CALLS) with a calibration that does not exist: the node stops
+# with a configuration error that names the file.
 PROBE = """
 import json, os, sys
 NAMES = ('OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER', 'OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN')
@@ -77,37 +78,49 @@ class Probe:
             seen.update({k: os.environ.get(k) for k in NAMES})
         return None
 sys.meta_path.insert(0, Probe())
-from adf_vio.ros.entry import vio_node
-code = vio_node()
+%s
 print('PROBE', json.dumps(seen), code)
 """
+ENTRY_CALLS = {
+    'vio_node': 'from adf_vio.ros.entry import vio_node; code = vio_node()',
+    'adf-vio node': 'from adf_vio.cli import main; code = main(sys.argv[1:])',
+}
 
 
+@pytest.mark.parametrize('entry', sorted(ENTRY_CALLS))
 @pytest.mark.parametrize(
     ('preset', 'expected'),
     [({}, ['0', '0']), ({'OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER': '2000'}, ['2000', '0'])],
 )
 def test_entry_sets_the_opencv_pool_before_opencv_loads(
-    ros_domain: int, tmp_path: Any, preset: dict[str, str], expected: list[str]
+    ros_domain: int, tmp_path: Any, entry: str, preset: dict[str, str], expected: list[str]
 ) -> None:
     env = {
         k: v for k, v in os.environ.items() if not k.startswith('OPENCV_THREAD_POOL_ACTIVE_WAIT')
     }
     env.update(preset, ROS_DOMAIN_ID=str(ros_domain))
     missing = tmp_path / 'missing.yaml'
-    proc = subprocess.run(
-        [sys.executable, '-c', PROBE, '--ros-args', '-p', f'calibration:={missing}'],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-        check=False,
-    )
+    ros_args = ['--ros-args', '-p', f'calibration:={missing}']
+    argv = ros_args if entry == 'vio_node' else ['node', *ros_args]
+    try:
+        proc = subprocess.run(
+            [sys.executable, '-c', PROBE % ENTRY_CALLS[entry], *argv],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+            check=False,
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f'{entry}: still running after 120 s\n{exc.stdout!r}\n{exc.stderr!r}')
+    out = proc.stdout + proc.stderr
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith('PROBE ')]
-    assert line, proc.stdout + proc.stderr
+    assert line, out
     seen, code = line[0].removeprefix('PROBE ').rsplit(' ', 1)
-    assert code == '1', proc.stdout + proc.stderr  # the configuration error: the node ran
+    assert code == '1', out  # the configuration error: the node ran ...
+    assert 'missing.yaml' in out, out  # ... and stopped on the calibration
     values = json.loads(seen)
+    assert values, f'cv2 was not imported before the configuration error\n{out}'
     assert [
         values['OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER'],
         values['OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN'],

@@ -6,7 +6,7 @@ the start). Here SIGINT means "exit 130, say so" while the modules load; Python'
 handler is back before ``main`` runs (rclpy's, installed by ``rclpy.init``, calls the one it
 found).
 
-``vio_node`` also tells OpenCV's thread pool to let its idle threads sleep
+``vio_node`` (and ``adf-vio node``) also tells OpenCV's thread pool to let its idle threads sleep
 (:data:`OPENCV_POOL_ENV`), before the node's modules load OpenCV, which reads these variables
 once, when it loads. By default each worker spins (pause instructions and ``sched_yield``)
 for about 2000 rounds after every parallel call: in the node that was 6 s of CPU per minute
@@ -29,6 +29,13 @@ OPENCV_POOL_ENV = {
 }
 
 
+def quiet_opencv_pool() -> None:
+    """Set :data:`OPENCV_POOL_ENV` where the environment does not set it already; effective only
+    before the process first imports cv2 (the node's entry points call it first thing)."""
+    for name, value in OPENCV_POOL_ENV.items():
+        os.environ.setdefault(name, value)
+
+
 def _interrupted(_signum: int, _frame: FrameType | None) -> None:
     # Exit at once: an exception raised here surfaces wherever the import is, and inside a C
     # extension's import (numpy's, a CI run) it came out as an ImportError with a traceback.
@@ -41,8 +48,7 @@ def _interrupted(_signum: int, _frame: FrameType | None) -> None:
 def vio_node() -> int:
     """``ros2 run adf_vio vio_node``: :func:`adf_vio.ros.node.main`."""
     signal.signal(signal.SIGINT, _interrupted)
-    for name, value in OPENCV_POOL_ENV.items():
-        os.environ.setdefault(name, value)
+    quiet_opencv_pool()
     from adf_vio.ros.node import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
