@@ -140,8 +140,9 @@ def test_the_worker_opens_without_ground_truth_and_the_report_keeps_its_defects(
 
 
 def test_the_process_run_of_an_asl_folder_equals_the_serial_run(sim_asl: Path) -> None:
-    # the worker's reader decodes and prepares the frames in its PNG thread
-    # (frontend.reader_stream); one unreadable PNG is counted in both runs
+    # the worker's reader decodes in its PNG thread and prepare_ahead equalises in another,
+    # the serial run's reader does both in its PNG thread (frontend.reader_stream); one
+    # unreadable PNG is counted in both runs
     root = sim_asl
     sorted((root / 'mav0' / 'cam0' / 'data').iterdir())[7].write_bytes(b'not a png')
     ds = open_dataset(root)

@@ -167,8 +167,9 @@ class FrontEndOptions:
             its tracking process; not vio_node, whose frames arrive as messages); 0: in the
             tracking thread. The results are the same: CLAHE releases the GIL (60 s bags, idle
             machine: 1.08x the speed in one process and with ``--track-process``). ASL folders
-            do it in their PNG-decoding thread instead (:func:`reader_stream`), as far
-            ahead as that thread decodes; any value above 0 turns it on there.
+            tracked in the calling process do it in their PNG-decoding thread instead
+            (:func:`reader_stream`), as far ahead as that thread decodes; any value above 0
+            turns it on there.
     """
 
     max_features: int = 180

@@ -60,7 +60,7 @@ def worker_main(
     import signal
 
     from adf_vio.io import open_dataset
-    from adf_vio.vio.frontend import FrontEnd, prepare_ahead, reader_stream
+    from adf_vio.vio.frontend import FrontEnd, prepare_ahead
     from adf_vio.vio.threads import apply_thread_options
 
     # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
@@ -84,9 +84,11 @@ def worker_main(
         if open_defects is not None:
             dataset.use_open_defects(open_defects)
         frontend = FrontEnd(calibration, options.frontend)
-        stream, in_reader = reader_stream(frontend, dataset)
-        if not in_reader:
-            stream = prepare_ahead(frontend, stream)
+        # Equalised in a thread of its own, also for an ASL folder, whose reader decodes in
+        # another: no filter runs in this process, so the one-process reason to prepare in
+        # the reader's thread (frontend.reader_stream) does not hold here, and preparing
+        # there measured 3 % slower (median of 12 interleaved pairs, docs/SPEED.md).
+        stream = prepare_ahead(frontend, dataset.stream())
         source: Iterator[tuple[int, Item]] = enumerate(stream)
     except DataError as exc:
         batches.put((END, epoch, [], exc, (None, usage())))
