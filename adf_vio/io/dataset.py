@@ -199,7 +199,7 @@ class Dataset(ABC):
             prepare: Only for a reader with :attr:`prepares_frames`: applied to each decoded
                 stereo frame in the reader's decoding thread, and its result yielded instead
                 (:meth:`~adf_vio.vio.frontend.FrontEnd.prepare`: one thread then decodes and
-                equalises, which measured faster than one thread for each). A
+                equalises, which measured faster than one thread for each in one process). A
                 :class:`~adf_vio.errors.DataError` of it yields the frame as decoded.
 
         Yields:
