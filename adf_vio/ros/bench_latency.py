@@ -35,8 +35,21 @@ def _percentiles(values: list[float]) -> str:
     return f'p50 {p50:.1f}  p95 {p95:.1f}  p99 {p99:.1f}  max {v.max():.1f} ms (n={len(v)})'
 
 
+def _node_failed(node_proc: subprocess.Popen[bytes], log_path: Path, when: str) -> int:
+    """Say in one line that the node ended (or never came up) ``when``, with its last error
+    line and its log; returns 2."""
+    code = node_proc.poll()
+    lines = [ln.strip() for ln in log_path.read_text(errors='replace').splitlines() if ln.strip()]
+    errors = [ln for ln in lines if 'ERROR' in ln or 'Error' in ln]
+    last = (errors or lines or ['(no output)'])[-1]
+    state = 'did not start' if code is None else f'exited with code {code}'
+    print(f'bench_latency: vio_node {state} {when}: {last} (log: {log_path})', file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark; returns 0, or 1 when frames were dropped or latency p95 > 50 ms."""
+    """Run the benchmark; returns 0, 1 when frames were dropped or latency p95 > 50 ms, or 2
+    when the node did not start or ended during the replay."""
     parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.bench_latency')
     parser.add_argument('bag', type=Path)
     parser.add_argument('--rate', type=float, default=1.0)
@@ -101,10 +114,16 @@ def main(argv: list[str] | None = None) -> int:
     replayer = Replayer(
         replay_node, options, on_frame=published.__setitem__, on_imu=imu_published.__setitem__
     )
+    started = False
     try:
         deadline = time.monotonic() + 30
         while listener.count_publishers('/vio/odometry') == 0 and time.monotonic() < deadline:
+            if node_proc.poll() is not None:
+                break  # the node is gone: no point in waiting, nor in replaying
             time.sleep(0.05)
+        started = node_proc.poll() is None and listener.count_publishers('/vio/odometry') > 0
+        if not started:
+            return _node_failed(node_proc, log_path, 'before it published /vio/odometry')
         replayer.wait_for_subscribers()
         time.sleep(0.5)
         t0 = time.monotonic()
@@ -123,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
 
     text = log_path.read_text(errors='replace')
+    if node_proc.returncode not in (0, -signal.SIGINT) and 'summary: counts' not in text:
+        return _node_failed(node_proc, log_path, 'during the replay')
     summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})(?:, cpu (\{.*?\}))?', text)
     node_counts, drops, node_cpu = (
         ({}, {}, {}) if summary is None else (json.loads(g) if g else {} for g in summary.groups())
