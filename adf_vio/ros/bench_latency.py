@@ -114,15 +114,13 @@ def main(argv: list[str] | None = None) -> int:
     replayer = Replayer(
         replay_node, options, on_frame=published.__setitem__, on_imu=imu_published.__setitem__
     )
-    started = False
     try:
         deadline = time.monotonic() + 30
         while listener.count_publishers('/vio/odometry') == 0 and time.monotonic() < deadline:
             if node_proc.poll() is not None:
                 break  # the node is gone: no point in waiting, nor in replaying
             time.sleep(0.05)
-        started = node_proc.poll() is None and listener.count_publishers('/vio/odometry') > 0
-        if not started:
+        if node_proc.poll() is not None or listener.count_publishers('/vio/odometry') == 0:
             return _node_failed(node_proc, log_path, 'before it published /vio/odometry')
         replayer.wait_for_subscribers()
         time.sleep(0.5)
@@ -142,9 +140,9 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
 
     text = log_path.read_text(errors='replace')
-    if node_proc.returncode not in (0, -signal.SIGINT) and 'summary: counts' not in text:
-        return _node_failed(node_proc, log_path, 'during the replay')
     summary = re.search(r'summary: counts (\{.*?\}), drops (\{.*?\})(?:, cpu (\{.*?\}))?', text)
+    if summary is None and node_proc.returncode not in (0, -signal.SIGINT):
+        return _node_failed(node_proc, log_path, 'during the replay')
     node_counts, drops, node_cpu = (
         ({}, {}, {}) if summary is None else (json.loads(g) if g else {} for g in summary.groups())
     )
