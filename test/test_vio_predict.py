@@ -61,6 +61,21 @@ def test_scalar_mean_propagation_equals_the_batched_mechanization() -> None:
         assert np.allclose(imu.propagate_mean(x, u), ref, atol=1e-15, rtol=1e-13)
 
 
+def test_batched_mechanization_equals_the_scalar_one_row_by_row() -> None:
+    # a batch that mixes rows with a small rotation increment (the series branch) and not
+    X = np.stack([random_imu_block() for _ in range(6)])
+    u = imu.ImuStep(np.array([0.3, -0.2, 0.5]), np.array([0.5, 0.2, 9.7]), 0.005, G, 0.99)
+    X[[1, 4], 16:19] = u.gyro + np.array([1e-7, 0.0, -1e-7]) / u.dt  # b_w: |theta| ~ 1e-7
+    E = np.zeros((6, imu.D_NOISE))
+    out = imu.propagate(X, E, u)
+    for x, y in zip(X, out, strict=True):
+        assert np.allclose(y, imu.propagate_mean(x, u), atol=1e-15, rtol=1e-13)
+    # the column layout that the moment-matching prediction uses gives the same numbers
+    E = 1e-3 * RNG.standard_normal((6, imu.D_NOISE))
+    cols = imu.propagate_columns(np.ascontiguousarray(X.T), np.ascontiguousarray(E.T), u)
+    assert np.array_equal(cols.T, imu.propagate(X, E, u))
+
+
 @pytest.mark.parametrize('kind', ['ekf', 'ukf'])
 def test_dead_reckoning_on_noiseless_imu_reproduces_the_trajectory(kind: str) -> None:
     seq = trajectory(10.0)

@@ -90,10 +90,6 @@ class ImuStep(NamedTuple):
 def propagate(X: Array, E: Array, u: ImuStep) -> Array:
     """The mechanization, vectorised over rows.
 
-    The rotation and the quaternion product are written as products with constant maps
-    (``R(q) |q|^2`` is linear in ``q q^T``, ``q * e = L(q) e`` with ``L`` linear in ``q``):
-    a few large numpy operations instead of many per-component ones.
-
     Args:
         X: IMU blocks, shape (N, 22).
         E: Noise increments, shape (N, 15).
@@ -102,30 +98,55 @@ def propagate(X: Array, E: Array, u: ImuStep) -> Array:
     Returns:
         Propagated IMU blocks, shape (N, 22).
     """
+    return propagate_columns(X.T, E.T, u).T
+
+
+def propagate_columns(XT: Array, ET: Array, u: ImuStep) -> Array:
+    """:func:`propagate` on blocks stored as columns: ``XT`` (22, N), ``ET`` (15, N).
+
+    The moment-matching prediction's 75 sigma points per IMU sample are small arrays, where
+    each numpy call's overhead counts more than its arithmetic: stored as columns, every
+    component is one contiguous row, and the rotation and the quaternion product are
+    products with constant maps (``R(q) |q|^2 d`` is linear in ``q q^T (x) d``, ``q * e`` in
+    ``q (x) e``), a few numpy calls in all.
+
+    Returns:
+        The propagated blocks, shape (22, N).
+    """
     gyro, accel, dt, g, decay = u
-    N = X.shape[0]
-    out = X.copy()
-    q = X[:, 6:10]
+    N = XT.shape[1]
+    out = XT.copy()
+    q = XT[6:10]
     # velocity increment (T_a a - b_a - c_a) dt + e_v in the body, rotated by R(q / |q|)
-    d = (X[:, 10:13] * accel - X[:, 13:16] - X[:, 19:22]) * dt + E[:, 0:3]
-    qq = (q[:, :, None] * q[:, None, :]).reshape(N, 16)
-    Rn = (qq @ _ROT_QQ).reshape(N, 3, 3)  # R(q) |q|^2
-    n2 = qq[:, 0] + qq[:, 5] + qq[:, 10] + qq[:, 15]
-    out[:, 0:3] += X[:, 3:6] * dt
-    out[:, 3:6] += (Rn @ d[:, :, None])[:, :, 0] / n2[:, None]
-    out[:, 5] -= g * dt
+    d = XT[10:13] * np.reshape(accel, (3, 1))
+    d -= XT[13:16]
+    d -= XT[19:22]
+    d *= dt
+    d += ET[0:3]
+    qq = (q[:, None, :] * q[None, :, :]).reshape(16, N)
+    n2 = qq[0] + qq[5] + qq[10] + qq[15]
+    out[0:3] += XT[3:6] * dt
+    out[3:6] += (_ROT_QQD @ (qq[:, None, :] * d[None, :, :]).reshape(48, N)) / n2
+    out[5] -= g * dt
     # q' = q * exp((omega - b_w) dt + e_th)
-    th = (gyro - X[:, 16:19]) * dt + E[:, 3:6]
-    a2 = np.einsum('ij,ij->i', th, th)
+    th = np.reshape(gyro, (3, 1)) - XT[16:19]
+    th *= dt
+    th += ET[3:6]
+    a2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
     a = np.sqrt(a2)
-    small = a < SMALL_ANGLE
-    safe = np.where(small, 1.0, a)
-    e = np.empty((N, 4))
-    e[:, 0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
-    e[:, 1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe)[:, None] * th
-    out[:, 6:10] = ((q @ _LEFT_Q).reshape(N, 4, 4) @ e[:, :, None])[:, :, 0]
-    out[:, 13:19] += E[:, 6:12]
-    out[:, 19:22] = decay * X[:, 19:22] + E[:, 12:15]
+    e = np.empty((4, N))
+    if a.min() < SMALL_ANGLE:
+        small = a < SMALL_ANGLE
+        safe = np.where(small, 1.0, a)
+        e[0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
+        e[1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe) * th
+    else:
+        half = 0.5 * a
+        np.cos(half, out=e[0])
+        np.multiply(np.sin(half) / a, th, out=e[1:])
+    out[6:10] = _LEFT_QE @ (q[:, None, :] * e[None, :, :]).reshape(16, N)
+    out[13:19] += ET[6:12]
+    out[19:22] = decay * XT[19:22] + ET[12:15]
     return out
 
 
@@ -247,7 +268,9 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
 
 
 def _constant_maps() -> tuple[Array, Array]:
-    """``(M (16, 9), B (4, 16))`` with ``vec(R(q)) |q|^2 = vec(q q^T) M``, ``vec(L(q)) = q B``.
+    """``(M (3, 48), B (4, 16))`` with ``R(q) |q|^2 d = M vec(q q^T (x) d)`` and
+    ``q * e = L(q) e = B vec(q (x) e)`` (row-major ``vec``, as :func:`propagate_columns`
+    forms them).
 
     From the scalar helpers by polarisation of the quadratic form (exact: small integers).
     """
@@ -256,14 +279,14 @@ def _constant_maps() -> tuple[Array, Array]:
     def rq(v: Array) -> Array:
         return _rot1(v) * float(v @ v)
 
-    M = np.zeros((4, 4, 9))
+    M = np.zeros((4, 4, 3, 3))  # [a, b, k, i]: the coefficient of q_a q_b d_k in output i
     for a in range(4):
-        M[a, a] = rq(eye[a]).reshape(-1)
+        M[a, a] = rq(eye[a]).T
         for b in range(a + 1, 4):
-            h = 0.5 * (rq(eye[a] + eye[b]) - rq(eye[a]) - rq(eye[b])).reshape(-1)
-            M[a, b] = M[b, a] = h
-    B = np.stack([_left1(eye[a]).reshape(-1) for a in range(4)])
-    return M.reshape(16, 9), B
+            h = 0.5 * (rq(eye[a] + eye[b]) - rq(eye[a]) - rq(eye[b]))
+            M[a, b] = M[b, a] = h.T
+    B = np.stack([_left1(eye[a]).T for a in range(4)])  # [a, c, i]: q_a e_c in output i
+    return M.reshape(48, 3).T.copy(), B.reshape(16, 4).T.copy()
 
 
-_ROT_QQ, _LEFT_Q = _constant_maps()
+_ROT_QQD, _LEFT_QE = _constant_maps()

@@ -47,7 +47,14 @@ from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.gaussian.linalg import cholesky_psd
-from adf_vio.vio.imu import D_NOISE, ImuStep, jacobians, propagate, propagate_mean
+from adf_vio.vio.imu import (
+    D_NOISE,
+    ImuStep,
+    jacobians,
+    propagate,
+    propagate_columns,
+    propagate_mean,
+)
 from adf_vio.vio.state import D_IMU, Q_, FilterState
 
 Array = npt.NDArray[np.float64]
@@ -59,6 +66,10 @@ Array = npt.NDArray[np.float64]
 UKF_JITTER = 1e-14
 
 _EYE4 = np.eye(4)
+
+# flat indices of the noise points' nonzero entries in the (15, 75) noise columns
+_NOISE_POS = np.arange(D_NOISE) * (2 * (D_IMU + D_NOISE) + 1) + 2 * D_IMU + np.arange(D_NOISE)
+_NOISE_NEG = _NOISE_POS + D_NOISE
 
 
 def normalize_quaternion(state: FilterState) -> None:
@@ -111,33 +122,36 @@ def ukf_moments(
     """
     d, s = D_IMU, D_NOISE
     n = d + d_trail + s
-    r = np.sqrt(float(n))
+    r = math.sqrt(n)
     Pj = P_ii.copy()
     Pj.flat[:: d + 1] += jitter
     L, info = _potrf(Pj, lower=1, clean=1)
     if info != 0:  # not PD or not finite: the careful factorisation (or its error)
         L = cholesky_psd(Pj, 'IMU-block covariance')
-    X = np.repeat(m_i[None, :], 2 * (d + s) + 1, axis=0)
-    E = np.zeros((2 * (d + s) + 1, s))
-    rL = r * L.T
-    X[:d] += rL
-    X[d : 2 * d] -= rL
+    # the sigma points as columns (imu.propagate_columns): m +- r L e_j, then the noise
+    # points m with eps = +- r sqrt(Qd_jj) e_j, then m itself
+    X = np.empty((d, 2 * (d + s) + 1))
+    X[:] = m_i[:, None]
+    rL = r * L
+    X[:, :d] += rL
+    X[:, d : 2 * d] -= rL
+    E = np.zeros((s, 2 * (d + s) + 1))
     rq = r * np.sqrt(Qd.diagonal())
-    np.einsum('ii->i', E[2 * d : 2 * d + s])[:] = rq  # the diagonal of that block (a view)
-    np.einsum('ii->i', E[2 * d + s : 2 * (d + s)])[:] = -rq
+    E.flat[_NOISE_POS] = rq
+    E.flat[_NOISE_NEG] = -rq
     # one hemisphere for the sigma-point quaternions
-    flip = X[:, 6:10] @ m_i[6:10] < 0.0
+    flip = m_i[6:10] @ X[6:10] < 0.0
     if flip.any():
-        X[flip, 6:10] *= -1.0
-    Y = propagate(X, E, u)
+        X[6:10, flip] *= -1.0
+    Y = propagate_columns(X, E, u)
     w = 1.0 / (2 * n)
     w0 = d_trail / n
-    mu = w * Y[:-1].sum(axis=0) + w0 * Y[-1]
-    dY = Y - mu[None, :]
-    P = w * dY[:-1].T @ dY[:-1] + w0 * np.outer(dY[-1], dY[-1])
-    D = Y[:d] - Y[d : 2 * d]  # (d, d): row j = f_{+j} - f_{-j}
-    # A = D^T L^-1 / (2 r):  solve L^T A^T = D / (2 r)
-    At, _ = _trtrs(L, D / (2.0 * r), lower=1, trans=1)
+    mu = w * Y[:, :-1].sum(axis=1) + w0 * Y[:, -1]
+    dY = Y - mu[:, None]
+    P = w * (dY[:, :-1] @ dY[:, :-1].T) + w0 * np.outer(dY[:, -1], dY[:, -1])
+    # A = D^T L^-1 / (2 r), D[j] = f_{+j} - f_{-j}:  solve L^T A^T = D / (2 r)
+    Dt = Y[:, :d] - Y[:, d : 2 * d]
+    At, _ = _trtrs(L, Dt.T / (2.0 * r), lower=1, trans=1)
     return mu, 0.5 * (P + P.T), At.T
 
 
