@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -423,17 +422,22 @@ def gate_threshold(dof: int, prob: float) -> float:
     return chi2_threshold(dof, prob)
 
 
+@functools.lru_cache(maxsize=8)
+def _quaternion_index(n_slots: int) -> npt.NDArray[np.intp]:
+    """State indices of the IMU block's quaternion and of every slot's, shape (n_slots + 1, 4)."""
+    slots = D_IMU + D_SLOT * np.arange(n_slots)[:, None] + np.arange(3, 7)
+    return np.concatenate([np.arange(6, 10)[None, :], slots]).astype(np.intp)
+
+
 def normalize_all_quaternions(state: FilterState) -> None:
     """Renormalise the mean quaternion of the IMU block and of every slot.
 
     The update's correction of a quaternion is tangential (the Jacobians are projected on the
     tangent space), so the norm changes at second order only and the covariance is kept.
     """
-    x = state.x
-    q = x[6:10]
-    q /= math.sqrt(float(q @ q))
-    qs = x[D_IMU:].reshape(state.n_slots, D_SLOT)[:, 3:]
-    qs /= np.sqrt(np.einsum('ij,ij->i', qs, qs))[:, None]
+    idx = _quaternion_index(state.n_slots)
+    q = state.x[idx]
+    state.x[idx] = q / np.sqrt(np.einsum('ij,ij->i', q, q))[:, None]
 
 
 def drift_noise(
