@@ -338,7 +338,7 @@ class Estimator:
         """
         gyro = np.asarray(sample.gyro, dtype=np.float64)
         accel = np.asarray(sample.accel, dtype=np.float64)
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        if not (np.isfinite(gyro).all() and np.isfinite(accel).all()):
             log.warning('IMU sample at %d ns is not finite: skipped', sample.stamp_ns)
             return None
         if self._last is not None and sample.stamp_ns <= self._last.stamp_ns:

@@ -77,7 +77,8 @@ def normalize_quaternion(state: FilterState) -> None:
     q = state.x[Q_]
     n = math.sqrt(float(q @ q))
     qn = q / n
-    J = (_EYE4 - np.outer(qn, qn)) / n  # d(q / |q|) / dq
+    J = _EYE4 - qn[:, None] * qn  # d(q / |q|) / dq = (I - qn qn^T) / |q|
+    J /= n
     state.x[Q_] = qn
     P = state.P
     P[Q_, :D_IMU] = J @ P[Q_, :D_IMU]

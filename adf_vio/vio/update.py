@@ -389,8 +389,7 @@ def linearize_tracks(
         slots = np.sort(sl[:, :Jg], axis=1)  # the left observations' slots are distinct
         local = np.argmax(sl[:, :, None] == slots[:, None, :], axis=2)  # (G, K)
         Hx5 = np.zeros((G, K, 2, Jg, D_SLOT))
-        gi = np.repeat(np.arange(G), K)
-        kk = np.tile(np.arange(K), G)
+        gi, kk = np.divmod(np.arange(G * K), K)  # (track, observation) of each row
         lj = local.reshape(-1)
         Hx5[gi, kk, :, lj, 0:3] = -Hf[g, :K].reshape(G * K, 2, 3)
         Hx5[gi, kk, :, lj, 3:7] = Hq[g, :K].reshape(G * K, 2, 4)
