@@ -10,9 +10,11 @@ import pytest
 from adf_vio.eval.speed import (
     MARK_END,
     MARK_START,
+    baseline_first,
     main,
     median_runs,
     option_labels,
+    pair_ratios,
     replace_block,
     sources,
     table,
@@ -89,6 +91,22 @@ def test_a_baseline_adds_its_wall_factor_and_the_ratio_to_each_row() -> None:
     assert '| 5.12x | 4.00x | 1.28 | 4.20x |' in lines[2]
     assert '| 5.12x | n/a | n/a | 4.20x |' in lines[3]
     assert 'baseline' not in table([ROW])
+
+
+def test_the_ratio_is_the_median_of_the_pairs_ratios_with_the_order_alternating() -> None:
+    # three rounds of one configuration: (this version, baseline) wall factors per round
+    pairs = [(3.0, 2.0), (2.0, 2.5), (2.6, 2.6)]
+    runs = [[{**ROW, 'realtime_factor': a}] for a, _ in pairs]
+    base = [[{**ROW, 'realtime_factor': b}] for _, b in pairs]
+    rows = median_runs(runs)
+    pair_ratios(rows, runs, base)
+    row = rows[0]
+    assert row['baseline_realtime_factor'] == 2.5
+    # the pairs' own ratios 1.5, 0.8, 1.0: median 1.0, not 2.6 / 2.5 of the two medians
+    assert row['ratio'] == pytest.approx(1.0)
+    assert row['ratio_range'] == pytest.approx((0.8, 1.5))
+    assert '| 2.60x (2.00-3.00) | 2.50x | 1.00 (0.80-1.50) |' in table(rows)
+    assert [baseline_first(k) for k in range(4)] == [False, True, False, True]
 
 
 def test_baseline_must_be_a_source_checkout(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -12,9 +12,10 @@ command. With ``--repeat N`` the whole sweep runs N times, one round after the o
 slow spell of the machine then falls on every configuration alike), and each row is the run
 with the median wall real-time factor, the range of the N beside it. With ``--baseline
 CHECKOUT`` (a source checkout of another version, e.g. ``git worktree add ../base REV``)
-each run is followed by the same run of that version, and each row gets the baseline's
-median wall real-time factor and the ratio (a slow spell of the machine then falls on both
-versions alike, which two tables made an hour apart do not give). With ``--options
+each run is paired with the same run of that version, the baseline's first in every second
+round, and each row gets the baseline's median wall real-time factor and the median of the
+pairs' ratios with their range (a slow spell of the machine then falls on both versions
+alike, which two tables made an hour apart do not give). With ``--options
 default YAML...`` each configuration also runs with each options file (``adf-vio run
 --config``; ``default``: the built-in options), and the table gets an options column (e.g.
 the speed preset ``config/fast.yaml`` beside the defaults). ::
@@ -154,7 +155,10 @@ def table(rows: list[dict[str, Any]]) -> str:
             if base is None:
                 wall += ' | n/a | n/a'
             else:
-                wall += f' | {base:.2f}x | {r["realtime_factor"] / base:.2f}'
+                ratio = r.get('ratio', r['realtime_factor'] / base)
+                wall += f' | {base:.2f}x | {ratio:.2f}'
+                if (rr := r.get('ratio_range')) is not None:
+                    wall += f' ({rr[0]:.2f}-{rr[1]:.2f})'
         lines.append(
             f'| {r["sequence"]} | {r["kind"]} | {r["prediction"]} | {MODES[r["mode"]][0]} '
             + (f'| {r.get("options", DEFAULT_OPTIONS)} ' if with_options else '')
@@ -181,6 +185,39 @@ def median_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
             row['realtime_factor_range'] = (min(values), max(values))
         rows.append(row)
     return rows
+
+
+def baseline_first(round_index: int) -> bool:
+    """Whether the baseline's run comes first in this round's pairs (every second round).
+
+    Two runs of the same code back to back differ by up to 10 % here, and the first of the
+    pair won 6 of 9 such pairs on 22 Dec: alternating the order keeps such a bias out of the
+    ratios' median.
+    """
+    return round_index % 2 == 1
+
+
+def pair_ratios(
+    rows: list[dict[str, Any]],
+    runs: list[list[dict[str, Any]]],
+    base_runs: list[list[dict[str, Any]]],
+) -> None:
+    """Give each row its baseline's median wall real-time factor and the pairs' ratios.
+
+    ``runs[k][i]`` and ``base_runs[k][i]`` are configuration i's pair of round k. Each row
+    gets ``baseline_realtime_factor`` (the median baseline run's), ``ratio`` (the median of
+    the rounds' ratios this / baseline, each pair's own) and, with more than one round,
+    ``ratio_range`` (min, max).
+    """
+    for i, (row, base) in enumerate(zip(rows, median_runs(base_runs), strict=True)):
+        ratios = [
+            this[i]['realtime_factor'] / other[i]['realtime_factor']
+            for this, other in zip(runs, base_runs, strict=True)
+        ]
+        row['baseline_realtime_factor'] = base['realtime_factor']
+        row['ratio'] = statistics.median(ratios)
+        if len(ratios) > 1:
+            row['ratio_range'] = (min(ratios), max(ratios))
 
 
 def replace_block(text: str, block: str) -> str:
@@ -222,9 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--baseline', type=Path, metavar='CHECKOUT',
         help='a source checkout of another version (e.g. git worktree add ../base REV): each '
-        "run is followed by the same run of that version's adf_vio, and each row gets the "
-        "baseline's median wall real-time factor and the ratio (interleaved runs: a slow "
-        'spell of the machine falls on both)',
+        "run is paired with the same run of that version's adf_vio (the baseline first in "
+        "every second round), and each row gets the baseline's median wall real-time factor "
+        "and the median of the pairs' ratios (a slow spell of the machine falls on both)",
     )  # fmt: skip
     parser.add_argument('--readme', type=Path, help='write the table into this README')
     parser.add_argument('--json', type=Path, help='write every run summary here')
@@ -276,12 +313,15 @@ def _sweep(args: argparse.Namespace) -> int:
             flags = extra + MODES[mode][1]
             if opt is not None and opt != DEFAULT_OPTIONS:
                 flags += ['--config', str(Path(opt).resolve())]
+            base_first = args.baseline is not None and baseline_first(k)
+            if base_first:
+                base_runs.append(run_one(src, pred, flags, args.baseline))
             summary = run_one(src, pred, flags)
             summary.update({'sequence': seq.name, 'kind': kind, 'prediction': pred, 'mode': mode})
             if opt is not None:
                 summary['options'] = labels[opt]
             runs.append(summary)
-            if args.baseline is not None:
+            if args.baseline is not None and not base_first:
                 base_runs.append(run_one(src, pred, flags, args.baseline))
             st = summary['stage_ms']
             label = f'round {k + 1}/{args.repeat} ' if args.repeat > 1 else ''
@@ -306,8 +346,7 @@ def _sweep(args: argparse.Namespace) -> int:
         base_rounds.append(base_runs)
     rows = median_runs(rounds)
     if args.baseline is not None:
-        for row, base in zip(rows, median_runs(base_rounds), strict=True):
-            row['baseline_realtime_factor'] = base['realtime_factor']
+        pair_ratios(rows, rounds, base_rounds)
     load_after = _load()
     text = table(rows)
     median = (
@@ -317,8 +356,11 @@ def _sweep(args: argparse.Namespace) -> int:
     )
     if args.baseline is not None:
         median += (
-            f'Baseline: {args.baseline}, each of its runs right after the same run of this '
-            "version (ratio: this version's wall real-time factor over the baseline's). "
+            f'Baseline: {args.baseline}, each of its runs next to the same run of this version, '
+            'the baseline first in every second round (ratio: the median over the rounds of '
+            "this version's wall real-time factor over the baseline's in the same pair"
+            + (', its range in brackets' if args.repeat > 1 else '')
+            + '). '
         )
     block = (
         f'{text}\n{median}{os.cpu_count()} CPUs, load average {load_before} before and '
