@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import SMALL_ANGLE, d_quat_exp, quat_exp
+from adf_vio.geometry.quaternion import SMALL_ANGLE
 from adf_vio.vio.state import D_IMU
 
 Array = npt.NDArray[np.float64]
@@ -233,6 +233,43 @@ def _d_rotate_dq1(q: Array, v: Array) -> Array:
     )
 
 
+def _quat_exp1(theta: Array) -> tuple[Array, Array]:
+    """``quat_exp(theta)`` of one rotation vector and its Jacobian (4, 3) (scalar code)."""
+    t0, t1, t2 = (float(c) for c in theta)
+    a2 = t0 * t0 + t1 * t1 + t2 * t2
+    a = math.sqrt(a2)
+    if a < SMALL_ANGLE:
+        s, c = 0.5 - a2 / 48.0, 1.0 - a2 / 8.0
+    else:
+        s, c = math.sin(0.5 * a) / a, math.cos(0.5 * a)
+    if a < 1e-4:  # as d_quat_exp: the series of (d s / d a) / a
+        s_j, ds = 0.5 - a2 / 48.0, -1.0 / 24.0 + a2 / 960.0
+    else:
+        s_j, ds = s, (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a2 * a)
+    J = np.array(
+        [
+            [-0.5 * s_j * t0, -0.5 * s_j * t1, -0.5 * s_j * t2],
+            [s_j + ds * t0 * t0, ds * t0 * t1, ds * t0 * t2],
+            [ds * t1 * t0, s_j + ds * t1 * t1, ds * t1 * t2],
+            [ds * t2 * t0, ds * t2 * t1, s_j + ds * t2 * t2],
+        ]
+    )
+    return np.array([c, s * t0, s * t1, s * t2]), J
+
+
+def _jacobian_templates() -> tuple[Array, Array]:
+    """The constant parts of :func:`jacobians`' ``F`` (the identity) and ``G`` (the biases')."""
+    G = np.zeros((D_IMU, D_NOISE))
+    G[13:22, 6:15] = np.eye(9)
+    return np.eye(D_IMU), G
+
+
+_F0, _G0 = _jacobian_templates()
+#: Flat indices in F of the diagonals of its blocks dp/dv and dc_a/dc_a.
+_F_DT = np.array([0 * D_IMU + 3, 1 * D_IMU + 4, 2 * D_IMU + 5])
+_F_DECAY = np.array([19 * D_IMU + 19, 20 * D_IMU + 20, 21 * D_IMU + 21])
+
+
 def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     """Jacobians of :func:`propagate` at ``(x, eps = 0)``.
 
@@ -241,29 +278,25 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     """
     gyro, accel, dt, _, decay = u
     q = x[6:10]
-    Ta, ba, bw = x[10:13], x[13:16], x[16:19]
-    at = Ta * accel - ba - x[19:22]
+    at = x[10:13] * accel - x[13:16] - x[19:22]
     R = _rot1(q)
     n2 = float(q @ q)
     Ra = R @ at
-    F = np.eye(D_IMU)
-    F[0:3, 3:6] = dt * np.eye(3)
+    Rdt = R * dt
+    F = _F0.copy()
+    F.flat[_F_DT] = dt
     F[3:6, 6:10] = (_d_rotate_dq1(q, at) / n2 - 2.0 * np.outer(Ra, q) / n2) * dt
-    F[3:6, 10:13] = R * (accel * dt)[None, :]
-    F[3:6, 13:16] = -R * dt
-    F[3:6, 19:22] = -R * dt
-    F[19:22, 19:22] = decay * np.eye(3)
-    theta = (gyro - bw) * dt
-    dq = quat_exp(theta)
+    F[3:6, 10:13] = R * (accel * dt)
+    F[3:6, 13:16] = -Rdt
+    F[3:6, 19:22] = -Rdt
+    F.flat[_F_DECAY] = decay
+    dq, dexp = _quat_exp1((gyro - x[16:19]) * dt)
     F[6:10, 6:10] = _omega1(dq)
-    Jq = _left1(q) @ d_quat_exp(theta)  # d(q * exp(theta)) / d theta, (4, 3)
+    Jq = _left1(q) @ dexp  # d(q * exp(theta)) / d theta, (4, 3)
     F[6:10, 16:19] = -Jq * dt
-    G = np.zeros((D_IMU, D_NOISE))
+    G = _G0.copy()
     G[3:6, 0:3] = R
     G[6:10, 3:6] = Jq
-    G[13:16, 6:9] = np.eye(3)
-    G[16:19, 9:12] = np.eye(3)
-    G[19:22, 12:15] = np.eye(3)
     return F, G
 
 
