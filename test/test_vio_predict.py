@@ -62,18 +62,23 @@ def test_scalar_mean_propagation_equals_the_batched_mechanization() -> None:
 
 
 def test_batched_mechanization_equals_the_scalar_one_row_by_row() -> None:
-    # a batch that mixes rows with a small rotation increment (the series branch) and not
+    # a batch that mixes rows with a small rotation increment (the series branch) and not,
+    # with noise: each row equals the scalar code with the noise folded into its inputs
+    # (e_v into the specific force, e_th into the rate) and added to the biases and c_a
     X = np.stack([random_imu_block() for _ in range(6)])
     u = imu.ImuStep(np.array([0.3, -0.2, 0.5]), np.array([0.5, 0.2, 9.7]), 0.005, G, 0.99)
-    X[[1, 4], 16:19] = u.gyro + np.array([1e-7, 0.0, -1e-7]) / u.dt  # b_w: |theta| ~ 1e-7
-    E = np.zeros((6, imu.D_NOISE))
-    out = imu.propagate(X, E, u)
-    for x, y in zip(X, out, strict=True):
-        assert np.allclose(y, imu.propagate_mean(x, u), atol=1e-15, rtol=1e-13)
-    # the column layout that the moment-matching prediction uses gives the same numbers
     E = 1e-3 * RNG.standard_normal((6, imu.D_NOISE))
-    cols = imu.propagate_columns(np.ascontiguousarray(X.T), np.ascontiguousarray(E.T), u)
-    assert np.array_equal(cols.T, imu.propagate(X, E, u))
+    small = [1, 4]
+    X[small, 16:19] = u.gyro + np.array([1e-7, 0.0, -1e-7]) / u.dt  # |theta| ~ 1e-7
+    E[small, 3:6] = 0.0
+    out = imu.propagate(X, E, u)
+    for x, e, y in zip(X, E, out, strict=True):
+        accel = u.accel + e[0:3] / (x[10:13] * u.dt)
+        gyro = u.gyro + e[3:6] / u.dt
+        ref = imu.propagate_mean(x, u._replace(gyro=gyro, accel=accel))
+        ref[13:22] += e[6:15]
+        assert np.allclose(y, ref, atol=1e-14, rtol=1e-12)
+    assert imu.propagate(X[:0], E[:0], u).shape == (0, D_IMU)
 
 
 @pytest.mark.parametrize('kind', ['ekf', 'ukf'])

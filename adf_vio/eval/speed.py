@@ -190,7 +190,7 @@ def median_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 def baseline_first(round_index: int) -> bool:
     """Whether the baseline's run comes first in this round's pairs (every second round).
 
-    Two runs of the same code back to back differ by up to 10 % here, and the first of the
+    Two runs of the same code back to back differ by up to 14 % here, and the first of the
     pair won 6 of 9 such pairs on 22 Dec: alternating the order keeps such a bias out of the
     ratios' median.
     """

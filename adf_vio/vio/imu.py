@@ -135,8 +135,8 @@ def propagate_columns(XT: Array, ET: Array, u: ImuStep) -> Array:
     a2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
     a = np.sqrt(a2)
     e = np.empty((4, N))
-    if a.min() < SMALL_ANGLE:
-        small = a < SMALL_ANGLE
+    small = a < SMALL_ANGLE
+    if small.any():
         safe = np.where(small, 1.0, a)
         e[0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
         e[1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe) * th
@@ -246,22 +246,27 @@ def _quat_exp1(theta: Array) -> tuple[Array, Array]:
         s_j, ds = 0.5 - a2 / 48.0, -1.0 / 24.0 + a2 / 960.0
     else:
         s_j, ds = s, (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a2 * a)
+    h = -0.5 * s_j  # the products grouped as d_quat_exp's: s I + ds (theta theta^T)
     J = np.array(
         [
-            [-0.5 * s_j * t0, -0.5 * s_j * t1, -0.5 * s_j * t2],
-            [s_j + ds * t0 * t0, ds * t0 * t1, ds * t0 * t2],
-            [ds * t1 * t0, s_j + ds * t1 * t1, ds * t1 * t2],
-            [ds * t2 * t0, ds * t2 * t1, s_j + ds * t2 * t2],
+            [h * t0, h * t1, h * t2],
+            [s_j + ds * (t0 * t0), ds * (t0 * t1), ds * (t0 * t2)],
+            [ds * (t1 * t0), s_j + ds * (t1 * t1), ds * (t1 * t2)],
+            [ds * (t2 * t0), ds * (t2 * t1), s_j + ds * (t2 * t2)],
         ]
     )
     return np.array([c, s * t0, s * t1, s * t2]), J
 
 
 def _jacobian_templates() -> tuple[Array, Array]:
-    """The constant parts of :func:`jacobians`' ``F`` (the identity) and ``G`` (the biases')."""
+    """The constant parts of :func:`jacobians`' ``F`` (the identity) and ``G`` (the identity
+    blocks of the bias and ``c_a`` noises), read-only: :func:`jacobians` fills copies."""
+    F = np.eye(D_IMU)
     G = np.zeros((D_IMU, D_NOISE))
     G[13:22, 6:15] = np.eye(9)
-    return np.eye(D_IMU), G
+    F.setflags(write=False)
+    G.setflags(write=False)
+    return F, G
 
 
 _F0, _G0 = _jacobian_templates()
