@@ -51,6 +51,10 @@ def test_analytic_jacobians_match_central_differences() -> None:
     )
     for th in (RNG.standard_normal(3), np.array([1e-6, -2e-6, 3e-7])):
         check_jacobian(qt.quat_exp, qt.d_quat_exp(th), th, name='dexp')
+    for th in (RNG.standard_normal(3), np.array([1e-5, 0.0, 2e-5]), np.array([1e-8, 0.0, 0.0])):
+        q, J = qt.quat_exp_with_jacobian(th)
+        assert np.allclose(q, qt.quat_exp(th), atol=1e-16, rtol=1e-15)
+        check_jacobian(qt.quat_exp, J, th, name='dexp')
     check_jacobian(qt.quat_normalize, qt.d_normalize(q), q, name='dnormalize')
 
 

@@ -13,6 +13,8 @@ input may be off the unit sphere).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -191,21 +193,38 @@ def quat_exp(theta: Array) -> Array:
     return np.concatenate([c[..., None], s[..., None] * theta], axis=-1)
 
 
+def quat_exp_with_jacobian(theta: Array) -> tuple[Array, Array]:
+    """:func:`quat_exp` of one rotation vector (3,) and its Jacobian, shapes (4,) and (4, 3).
+
+    Scalar code (one vector: several times faster than the batched functions), with the same
+    arithmetic as :func:`quat_exp` for the quaternion.
+    """
+    t0, t1, t2 = (float(c) for c in theta)
+    a2 = t0 * t0 + t1 * t1 + t2 * t2
+    a = math.sqrt(a2)
+    if a < SMALL_ANGLE:
+        s, c = 0.5 - a2 / 48.0, 1.0 - a2 / 8.0
+    else:
+        s, c = math.sin(0.5 * a) / a, math.cos(0.5 * a)
+    if a < 1e-4:  # the series of s and of (d s / d a) / a
+        s_j, ds = 0.5 - a2 / 48.0, -1.0 / 24.0 + a2 / 960.0
+    else:
+        s_j, ds = s, (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a2 * a)
+    h = -0.5 * s_j  # J = [-s theta^T / 2; s I + ds theta theta^T]
+    J = np.array(
+        [
+            [h * t0, h * t1, h * t2],
+            [s_j + ds * (t0 * t0), ds * (t0 * t1), ds * (t0 * t2)],
+            [ds * (t1 * t0), s_j + ds * (t1 * t1), ds * (t1 * t2)],
+            [ds * (t2 * t0), ds * (t2 * t1), s_j + ds * (t2 * t2)],
+        ]
+    )
+    return np.array([c, s * t0, s * t1, s * t2]), J
+
+
 def d_quat_exp(theta: Array) -> Array:
     """Jacobian of :func:`quat_exp` at ``theta``, shape (4, 3) for one ``theta`` (3,)."""
-    theta = np.asarray(theta, dtype=np.float64)
-    a2 = float(theta @ theta)
-    a = np.sqrt(a2)
-    if a < 1e-4:
-        s = 0.5 - a2 / 48.0
-        ds_over_a = -1.0 / 24.0 + a2 / 960.0
-    else:
-        s = np.sin(0.5 * a) / a
-        ds_over_a = (0.5 * np.cos(0.5 * a) * a - np.sin(0.5 * a)) / (a2 * a)
-    J = np.empty((4, 3))
-    J[0] = -0.5 * s * theta
-    J[1:] = s * np.eye(3) + ds_over_a * np.outer(theta, theta)
-    return J
+    return quat_exp_with_jacobian(theta)[1]
 
 
 def quat_log(q: Array) -> Array:

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import SMALL_ANGLE
+from adf_vio.geometry.quaternion import SMALL_ANGLE, quat_exp_with_jacobian
 from adf_vio.vio.state import D_IMU
 
 Array = npt.NDArray[np.float64]
@@ -233,31 +233,6 @@ def _d_rotate_dq1(q: Array, v: Array) -> Array:
     )
 
 
-def _quat_exp1(theta: Array) -> tuple[Array, Array]:
-    """``quat_exp(theta)`` of one rotation vector and its Jacobian (4, 3) (scalar code)."""
-    t0, t1, t2 = (float(c) for c in theta)
-    a2 = t0 * t0 + t1 * t1 + t2 * t2
-    a = math.sqrt(a2)
-    if a < SMALL_ANGLE:
-        s, c = 0.5 - a2 / 48.0, 1.0 - a2 / 8.0
-    else:
-        s, c = math.sin(0.5 * a) / a, math.cos(0.5 * a)
-    if a < 1e-4:  # as d_quat_exp: the series of (d s / d a) / a
-        s_j, ds = 0.5 - a2 / 48.0, -1.0 / 24.0 + a2 / 960.0
-    else:
-        s_j, ds = s, (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a2 * a)
-    h = -0.5 * s_j  # the products grouped as d_quat_exp's: s I + ds (theta theta^T)
-    J = np.array(
-        [
-            [h * t0, h * t1, h * t2],
-            [s_j + ds * (t0 * t0), ds * (t0 * t1), ds * (t0 * t2)],
-            [ds * (t1 * t0), s_j + ds * (t1 * t1), ds * (t1 * t2)],
-            [ds * (t2 * t0), ds * (t2 * t1), s_j + ds * (t2 * t2)],
-        ]
-    )
-    return np.array([c, s * t0, s * t1, s * t2]), J
-
-
 def _jacobian_templates() -> tuple[Array, Array]:
     """The constant parts of :func:`jacobians`' ``F`` (the identity) and ``G`` (the identity
     blocks of the bias and ``c_a`` noises), read-only: :func:`jacobians` fills copies."""
@@ -295,7 +270,7 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     F[3:6, 13:16] = -Rdt
     F[3:6, 19:22] = -Rdt
     F.flat[_F_DECAY] = decay
-    dq, dexp = _quat_exp1((gyro - x[16:19]) * dt)
+    dq, dexp = quat_exp_with_jacobian((gyro - x[16:19]) * dt)
     F[6:10, 6:10] = _omega1(dq)
     Jq = _left1(q) @ dexp  # d(q * exp(theta)) / d theta, (4, 3)
     F[6:10, 16:19] = -Jq * dt
