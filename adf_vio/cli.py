@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from adf_vio import __version__
 from adf_vio.errors import AdfVioError
+from adf_vio.vio.threads import quiet_opencv_pool
 
 log = logging.getLogger('adf_vio')
 
@@ -97,7 +98,13 @@ def _setup_logging(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``adf-vio``; returns the process exit code."""
+    """Run ``adf-vio``; returns the process exit code.
+
+    OpenCV's idle pool threads are told to sleep (:func:`~adf_vio.vio.threads.
+    quiet_opencv_pool`) before a subcommand loads OpenCV: less CPU for ``adf-vio run`` at the
+    same or a better speed (docs/SPEED.md), the same results.
+    """
+    quiet_opencv_pool()
     words = list(sys.argv[1:] if argv is None else argv)
     # the subcommand is the first word that is not a top-level flag (none of them takes a value)
     command = next((w for w in words if not w.startswith('-')), None)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +78,51 @@ def test_a_subcommand_builds_only_its_own_arguments() -> None:
     # every subcommand still parses its own arguments, and the full parser has them all
     assert cli.build_parser('study').parse_args(['study', '--out', 'x']).out == 'x'
     assert cli.build_parser().parse_args(['study', '--out', 'x']).out == 'x'
+
+
+# Records the OpenCV pool variables at the moment cv2 is first imported, then runs
+# `adf-vio run` through cli.main.
+PROBE = """
+import json, os, sys
+seen = {}
+class Probe:
+    def find_spec(self, name, path=None, target=None):
+        if name == 'cv2' and not seen:
+            seen.update({k: os.environ.get(k) for k in %r})
+        return None
+sys.meta_path.insert(0, Probe())
+from adf_vio.cli import main
+code = main(sys.argv[1:])
+print('PROBE', json.dumps(seen), code)
+"""
+
+
+@pytest.mark.parametrize(
+    ('preset', 'expected'),
+    [({}, ['0', '0']), ({'OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN': '10000'}, ['0', '10000'])],
+)
+def test_run_quiets_the_opencv_pool_before_opencv_loads(
+    sim_bag: Path, tmp_path: Path, preset: dict[str, str], expected: list[str]
+) -> None:
+    from adf_vio.vio.threads import OPENCV_POOL_ENV
+
+    names = tuple(OPENCV_POOL_ENV)  # WORKER, MAIN
+    env = {k: v for k, v in os.environ.items() if k not in names}
+    env.update(preset)
+    argv = ['-q', 'run', str(sim_bag), '--out', str(tmp_path / 'traj.tum'), '--no-progress']
+    done = subprocess.run(
+        [sys.executable, '-c', PROBE % (names,), *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )
+    out = done.stdout + done.stderr
+    line = [ln for ln in done.stdout.splitlines() if ln.startswith('PROBE ')]
+    assert line, out
+    seen, code = line[0].removeprefix('PROBE ').rsplit(' ', 1)
+    assert code == '0', out
+    assert (tmp_path / 'traj.tum').is_file(), out  # the run ran
+    values = json.loads(seen)
+    assert [values[n] for n in names] == expected, out

@@ -20,10 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Start the node; returns its exit code (0 after Ctrl-C)."""
-    from adf_vio.ros.entry import quiet_opencv_pool
-
-    quiet_opencv_pool()  # before the node's modules load OpenCV, as vio_node does
-    from adf_vio.ros.node import main
+    from adf_vio.ros.node import main  # OpenCV's pool is quiet already (cli.main)
 
     ros_args = [] if args.ros_args is None else ['--ros-args', *args.ros_args]
     code: int = main(['vio_node', *ros_args])

@@ -6,12 +6,13 @@ the start). Here SIGINT means "exit 130, say so" while the modules load; Python'
 handler is back before ``main`` runs (rclpy's, installed by ``rclpy.init``, calls the one it
 found).
 
-``vio_node`` (and ``adf-vio node``) also tells OpenCV's thread pool to let its idle threads sleep
-(:data:`OPENCV_POOL_ENV`), before the node's modules load OpenCV, which reads these variables
-once, when it loads. By default each worker spins (pause instructions and ``sched_yield``)
-for about 2000 rounds after every parallel call: in the node that was 6 s of CPU per minute
-of a bag at real time, outside the estimator's thread, for no change in latency
-(docs/SPEED.md, 22 Dec). A value already in the environment is kept.
+``vio_node`` (like every ``adf-vio`` subcommand) also tells OpenCV's thread pool to let its
+idle threads sleep (:data:`~adf_vio.vio.threads.OPENCV_POOL_ENV`), before the node's modules
+load OpenCV, which reads these variables once, when it loads. By default each worker spins
+(pause instructions and ``sched_yield``) for about 2000 rounds after every parallel call: in
+the node that was 6 s of CPU per minute of a bag at real time, outside the estimator's
+thread, for no change in latency (docs/SPEED.md, 22 Dec). A value already in the environment
+is kept.
 """
 
 from __future__ import annotations
@@ -21,19 +22,7 @@ import signal
 import sys
 from types import FrameType
 
-# OpenCV's thread pool settings (its parallel_impl.cpp): rounds of active wait of an idle
-# worker, and of the calling thread waiting for the workers; 0: sleep on a condition at once.
-OPENCV_POOL_ENV = {
-    'OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER': '0',
-    'OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN': '0',
-}
-
-
-def quiet_opencv_pool() -> None:
-    """Set :data:`OPENCV_POOL_ENV` where the environment does not set it already; effective only
-    before the process first imports cv2 (the node's entry points call it first thing)."""
-    for name, value in OPENCV_POOL_ENV.items():
-        os.environ.setdefault(name, value)
+from adf_vio.vio.threads import quiet_opencv_pool
 
 
 def _interrupted(_signum: int, _frame: FrameType | None) -> None:
