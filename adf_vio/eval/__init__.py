@@ -14,8 +14,8 @@ The bench (``adf_vio.eval.bench``: :func:`~adf_vio.eval.bench.run_tasks`,
 :func:`~adf_vio.eval.bench.write_report`), the robustness study (``adf_vio.eval.robustness``,
 ``adf_vio.eval.corrupt``), the synthetic sequences (``adf_vio.eval.sequences``), the plots
 (``adf_vio.eval.plots``), the filter benchmark on simulator projections
-(``adf_vio.eval.simrun``) and the front-end benchmark (``adf_vio.eval.frontend_bench``) are
-imported from their modules.
+(``adf_vio.eval.simrun``), the front-end benchmark (``adf_vio.eval.frontend_bench``) and the
+pacing benchmark (``adf_vio.eval.pacing``) are imported from their modules.
 """
 
 from adf_vio.eval.align import Alignment, align, umeyama
