@@ -41,21 +41,25 @@ def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(
             assert r['waited_s'] > 0.2
 
 
-def test_a_missing_source_fails_with_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ('source', 'extra', 'says'),
+    [
+        ('missing', [], 'no such file or folder'),
+        ('sim_bag', ['--skip-frames', '500'], 'need more than 500'),
+    ],
+)
+def test_bad_input_fails_with_one_line_naming_the_source(
+    source: str,
+    extra: list[str],
+    says: str,
+    *,
+    sim_bag: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    assert main([str(tmp_path / 'nope')]) == 1
+    path = sim_bag if source == 'sim_bag' else tmp_path / 'nope'
+    assert main([str(path), *extra]) == 1
     err = capsys.readouterr().err
-    assert err.startswith('error: ')
-    assert 'nope' in err
-    assert len(err.strip().splitlines()) == 1
-
-
-def test_too_short_a_source_fails_with_one_line(
-    sim_bag: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main([str(sim_bag), '--skip-frames', '500']) == 1
-    err = capsys.readouterr().err
-    assert err.startswith(f'error: {sim_bag}: ')
-    assert 'need more than 500' in err
+    assert err.startswith(f'error: {path}: ')
+    assert says in err
     assert len(err.strip().splitlines()) == 1
