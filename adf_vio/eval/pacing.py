@@ -13,15 +13,18 @@ filter, as in ``vio_node``'s estimator thread), in turn in three ways:
 Each run uses a fresh Estimator; the rounds alternate the order of the modes. Printed per run:
 the wall time and the thread CPU time of ``feed_stereo`` per frame (p50 / p95, after the first
 20 frames: ``--skip-frames``) and the load average. The work is the same in the three modes
-(the trajectories are identical), so a difference is what idling between frames costs on
-this machine: the node's processing time at 1x compares with ``sleep``, an offline run's
-with ``none``.
+(each run prints a digest of its output poses: they are the same), so a difference comes from
+the waiting: the node's processing time at 1x compares with ``sleep``. (``adf-vio run``
+equalises the images ahead in a thread of its own; here, as in the node, the estimator's
+thread does it.)
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -75,7 +78,8 @@ def run_paced(
     est = Estimator(Options() if options is None else options, calibration)
     wall: list[float] = []
     cpu: list[float] = []
-    last = None
+    poses: list[Any] = []
+    c_run = time.thread_time()
     t_first = items[0].stamp_ns if items else 0
     waited = 0.0
     t0 = time.perf_counter()
@@ -96,8 +100,11 @@ def run_paced(
         out = est.feed_stereo(item)
         wall.append(time.perf_counter() - w0)
         cpu.append(time.thread_time() - c0)
-        last = out if out is not None else last
+        if out is not None:
+            poses.append(np.concatenate([out.position, out.orientation_wxyz]))
     run_s = time.perf_counter() - t0
+    run_cpu_s = time.thread_time() - c_run
+    digest = hashlib.sha256(np.asarray(poses, dtype=np.float64).tobytes()).hexdigest()[:16]
     w = np.array(wall[skip:]) * 1e3
     c = np.array(cpu[skip:]) * 1e3
     if w.size == 0:
@@ -114,7 +121,9 @@ def run_paced(
         'cpu_s': round(float(c.sum()) / 1e3, 2),
         'run_s': round(run_s, 3),
         'waited_s': round(waited, 3),
-        'last_position': None if last is None else [round(float(v), 9) for v in last.position],
+        'run_cpu_s': round(run_cpu_s, 3),
+        'poses': len(poses),
+        'poses_sha256': digest,
         'load': [round(v, 2) for v in os.getloadavg()],
     }
 
@@ -138,8 +147,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--rounds must be at least 1, got {args.rounds}')
     if args.skip_frames < 0:
         parser.error(f'--skip-frames must be at least 0, got {args.skip_frames}')
-    if args.rate <= 0.0:
+    if not (math.isfinite(args.rate) and args.rate > 0.0):
         parser.error(f'--rate must be positive, got {args.rate}')
+    if args.json is not None and not args.json.parent.is_dir():
+        parser.error(f'--json {args.json}: no folder {args.json.parent}')
     try:
         options = None
         if args.config is not None:
@@ -169,19 +180,25 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"round {r + 1} {mode:5s}: wall p50 {res['wall_p50_ms']:.1f} "
                       f"p95 {res['wall_p95_ms']:.1f} ms, thread CPU p50 {res['cpu_p50_ms']:.1f} "
                       f"p95 {res['cpu_p95_ms']:.1f} ms a frame ({res['frames']} frames); "
-                      f"load {' '.join(f'{v:.1f}' for v in res['load'])}", flush=True)  # fmt: skip
+                      f"load {' '.join(f'{v:.1f}' for v in res['load'])}; "
+                      f"poses {res['poses_sha256']}", flush=True)  # fmt: skip
     except AdfVioError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
     if args.json is not None:
-        args.json.write_text(json.dumps(runs, indent=1) + '\n')
+        try:
+            args.json.write_text(json.dumps(runs, indent=1) + '\n')
+        except OSError as exc:
+            print(f'error: --json {args.json}: {exc.strerror or exc}', file=sys.stderr)
+            return 1
     return 0
 
 
 if __name__ == '__main__':
     if any(name not in os.environ for name in OPENCV_POOL_ENV):
-        # adf_vio.eval loaded OpenCV before this line: start again with its idle threads asleep,
-        # as in adf-vio and vio_node (OpenCV reads the variables once, when it loads)
+        # adf_vio.eval loaded OpenCV before this line: start again (the same interpreter flags
+        # and arguments) with its idle threads asleep, as in adf-vio and vio_node (OpenCV reads
+        # the variables once, when it loads); the variables are set now, so this runs once
         quiet_opencv_pool()
-        os.execv(sys.executable, [sys.executable, '-m', 'adf_vio.eval.pacing', *sys.argv[1:]])
+        os.execv(sys.executable, sys.orig_argv)
     sys.exit(main())
