@@ -14,7 +14,7 @@ def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(
     sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / 'runs.json'
-    argv = [str(sim_bag), '--rounds', '2', '--rate', '0.5', '--skip-frames', '2']
+    argv = [str(sim_bag), '--rounds', '2', '--rate', '0.25', '--skip-frames', '2']
     assert main([*argv, '--json', str(out)]) == 0
     printed = capsys.readouterr().out
     runs = json.loads(out.read_text())
@@ -36,13 +36,16 @@ def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(
         if r['mode'] == 'none':
             assert r['waited_s'] < 0.1  # no waiting beyond the timer calls
         else:
-            # a paced run lasts the data's span at 0.5x (the bag holds 1 s), not much longer,
-            # and it waited for the stamps (the frames take well under 2 s)
-            assert 1.99 <= r['run_s'] <= 2.5 + none_s
-            assert r['waited_s'] > 0.2
-    # the busy wait spends the thread's CPU while it waits, the sleep does not
-    cpu = {r['mode']: r['run_cpu_s'] for r in runs if r['round'] == 1}
-    assert cpu['spin'] > cpu['sleep'] + 0.3
+            # a paced run lasts the data's span at 0.25x (the bag's 1 s: 4 s), not much longer,
+            # and it waited for the stamps (its 20 frames take well under 4 s, even at load 12)
+            assert r['data_s'] / 0.25 - 0.01 <= r['run_s'] <= r['data_s'] / 0.25 + 0.5 + none_s
+            assert r['waited_s'] > 0.5
+        # the busy wait spends the thread's CPU while it waits (a share of a core, less on
+        # a busy machine), the sleep next to none
+        if r['mode'] == 'spin':
+            assert r['wait_cpu_s'] > 0.1
+        else:
+            assert r['wait_cpu_s'] < 0.05
 
 
 @pytest.mark.parametrize(
@@ -71,13 +74,21 @@ def test_bad_input_fails_with_one_line_naming_the_file(
     assert len(err.strip().splitlines()) == 1
 
 
-def test_a_json_path_in_a_missing_folder_fails_before_any_run(
-    sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ('args', 'says'),
+    [
+        (['--json', '{tmp}/no/runs.json'], '--json {tmp}/no/runs.json: no folder {tmp}/no'),
+        (['--json', '{tmp}'], '--json {tmp}: is a folder'),
+        (['--rate', '1e-9'], '--rate must be at least 0.01'),
+        (['--rate', 'nan'], '--rate must be at least 0.01'),
+    ],
+)
+def test_bad_arguments_fail_before_any_run(
+    args: list[str], says: str, sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    target = tmp_path / 'no' / 'runs.json'
     with pytest.raises(SystemExit) as exc:
-        main([str(sim_bag), '--json', str(target)])
+        main([str(sim_bag), *(a.format(tmp=tmp_path) for a in args)])
     assert exc.value.code == 2
     captured = capsys.readouterr()
     assert 'round ' not in captured.out  # nothing ran
-    assert f'--json {target}: no folder' in captured.err
+    assert says.format(tmp=tmp_path) in captured.err

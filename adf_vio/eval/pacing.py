@@ -42,6 +42,19 @@ if TYPE_CHECKING:
 MODES = ('none', 'sleep', 'spin')
 #: Frames left out of the figures at the start of each run (initialisation, warm-up).
 SKIP_FRAMES = 20
+#: The slowest pace (--rate): 100 times slower than real time.
+MIN_RATE = 0.01
+
+
+def _json_problem(path: Path) -> str:
+    """Why the runs could not be written to ``path`` ('' if they can), checked before them."""
+    if path.is_dir():
+        return 'is a folder'
+    if not path.parent.is_dir():
+        return f'no folder {path.parent}'
+    if not os.access(path.parent, os.W_OK):
+        return f'folder {path.parent} is not writable'
+    return ''
 
 
 def _load(source: str, seconds: float) -> tuple[Calibration, list[ImuSample | StereoFrame]]:
@@ -75,17 +88,20 @@ def run_paced(
     if mode not in MODES:
         msg = f'mode must be one of {MODES}, got {mode!r}'
         raise ValueError(msg)
+    if not (math.isfinite(rate) and rate >= MIN_RATE):
+        msg = f'rate must be at least {MIN_RATE}, got {rate}'
+        raise ValueError(msg)
     est = Estimator(Options() if options is None else options, calibration)
     wall: list[float] = []
     cpu: list[float] = []
     poses: list[Any] = []
     c_run = time.thread_time()
     t_first = items[0].stamp_ns if items else 0
-    waited = 0.0
+    waited = wait_cpu = 0.0
     t0 = time.perf_counter()
     for item in items:
         due = t0 + (item.stamp_ns - t_first) * 1e-9 / rate
-        before = time.perf_counter()
+        before, before_cpu = time.perf_counter(), time.thread_time()
         if mode == 'sleep':
             if due > before:
                 time.sleep(due - before)
@@ -93,6 +109,7 @@ def run_paced(
             while time.perf_counter() < due:
                 pass
         waited += time.perf_counter() - before
+        wait_cpu += time.thread_time() - before_cpu
         if isinstance(item, ImuSample):
             est.feed_imu(item)
             continue
@@ -119,8 +136,10 @@ def run_paced(
         'cpu_p95_ms': round(float(np.percentile(c, 95)), 2),
         'wall_s': round(float(w.sum()) / 1e3, 2),
         'cpu_s': round(float(c.sum()) / 1e3, 2),
+        'data_s': round((items[-1].stamp_ns - t_first) * 1e-9, 3),
         'run_s': round(run_s, 3),
         'waited_s': round(waited, 3),
+        'wait_cpu_s': round(wait_cpu, 3),
         'run_cpu_s': round(run_cpu_s, 3),
         'poses': len(poses),
         'poses_sha256': digest,
@@ -147,10 +166,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--rounds must be at least 1, got {args.rounds}')
     if args.skip_frames < 0:
         parser.error(f'--skip-frames must be at least 0, got {args.skip_frames}')
-    if not (math.isfinite(args.rate) and args.rate > 0.0):
-        parser.error(f'--rate must be positive, got {args.rate}')
-    if args.json is not None and not args.json.parent.is_dir():
-        parser.error(f'--json {args.json}: no folder {args.json.parent}')
+    if not (math.isfinite(args.rate) and args.rate >= MIN_RATE):
+        parser.error(f'--rate must be at least {MIN_RATE}, got {args.rate}')
+    if args.json is not None and (problem := _json_problem(args.json)):
+        parser.error(f'--json {args.json}: {problem}')
     try:
         options = None
         if args.config is not None:
