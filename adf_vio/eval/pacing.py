@@ -46,6 +46,13 @@ SKIP_FRAMES = 20
 MIN_RATE = 0.01
 
 
+def _rate_problem(rate: float) -> str:
+    """Why ``rate`` cannot pace a run ('' if it can)."""
+    if math.isfinite(rate) and rate >= MIN_RATE:
+        return ''
+    return f'must be at least {MIN_RATE}, got {rate}'
+
+
 def _json_problem(path: Path) -> str:
     """Why the runs could not be written to ``path`` ('' if they can), checked before them."""
     if path.is_dir():
@@ -88,8 +95,8 @@ def run_paced(
     if mode not in MODES:
         msg = f'mode must be one of {MODES}, got {mode!r}'
         raise ValueError(msg)
-    if not (math.isfinite(rate) and rate >= MIN_RATE):
-        msg = f'rate must be at least {MIN_RATE}, got {rate}'
+    if problem := _rate_problem(rate):
+        msg = f'rate {problem}'
         raise ValueError(msg)
     est = Estimator(Options() if options is None else options, calibration)
     wall: list[float] = []
@@ -166,8 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--rounds must be at least 1, got {args.rounds}')
     if args.skip_frames < 0:
         parser.error(f'--skip-frames must be at least 0, got {args.skip_frames}')
-    if not (math.isfinite(args.rate) and args.rate >= MIN_RATE):
-        parser.error(f'--rate must be at least {MIN_RATE}, got {args.rate}')
+    if problem := _rate_problem(args.rate):
+        parser.error(f'--rate {problem}')
     if args.json is not None and (problem := _json_problem(args.json)):
         parser.error(f'--json {args.json}: {problem}')
     try:
