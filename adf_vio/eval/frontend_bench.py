@@ -17,7 +17,8 @@ import numpy as np
 
 from adf_vio.errors import AdfVioError
 from adf_vio.io.types import Calibration, StereoFrame
-from adf_vio.vio.frontend import FrontEnd, FrontEndOptions
+from adf_vio.vio.frontend import FrontEnd
+from adf_vio.vio.options import FrontEndOptions
 
 
 def _load(source: str, max_frames: int) -> tuple[Calibration, list[StereoFrame]]:

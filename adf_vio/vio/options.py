@@ -16,11 +16,214 @@ from pathlib import Path
 from typing import Any
 
 from adf_vio.errors import ConfigError
-from adf_vio.vio.frontend import FrontEndOptions
 
 log = logging.getLogger(__name__)
 
 Scalar = bool | int | float | str | tuple[float, ...]
+
+
+_EQUALIZE = ('none', 'hist', 'clahe')
+#: The narrowest local mean of the shading removal [px]: about half the LK windows (15-21 px);
+#: a narrower one takes the tracked texture with it.
+_SHADING_MIN_SIGMA = 8.0
+
+
+@dataclass(frozen=True)
+class FrontEndOptions:
+    """Options of the visual front end (defaults tuned on EuRoC 752x480 at 20 Hz).
+
+    Attributes:
+        max_features: Target number of live tracks [-].
+        min_distance_px: Minimum distance between a new corner and any other track [px].
+        quality_level: Shi-Tomasi quality relative to the best corner of the image [-].
+        min_corner_eigenvalue: Absolute floor on the Shi-Tomasi score of a new corner, as
+            ``cv2.cornerMinEigenVal`` computes it on the detection image (8-bit input; 2e-4
+            keeps the carpet texture of EuRoC and rejects flat, black or blurred areas) [-].
+        block_size: Shi-Tomasi block size [px].
+        detect_level: Pyramid level the corners are detected on (0: full resolution, 1: half,
+            about 4x faster; the corners are then tracked at full resolution) [-].
+        grid_cols: Columns of the detection grid (bucketing) [-].
+        grid_rows: Rows of the detection grid (bucketing) [-].
+        detect_threshold: Detect new corners when fewer than this fraction of
+            ``max_features`` tracks are live [-] (1.0: every frame).
+        border_px: Tracks closer than this to the image border are dropped [px].
+        lk_window_px: Lucas-Kanade window side of the temporal tracking [px] (odd; 15 drifts
+            less than 21 on the synthetic flight, 0.94 vs 1.14 px at the 90th percentile after
+            3 frames, and costs ~20 % less).
+        lk_levels: Pyramid levels above the full image [-] (4: a 33 px image motion keeps 95 %
+            of the tracks without a rotation prior, 3 keeps 56 %).
+        lk_max_iterations: LK iterations per level [-].
+        lk_epsilon: LK convergence threshold on the update [px].
+        lk_min_eigenvalue: LK minimum eigenvalue of the spatial gradient matrix (OpenCV
+            ``minEigThreshold``, normalised by the window area) [-].
+        fb_threshold_px: Forward-backward error above which a temporal track is dropped [px].
+        fb_lk_levels: Pyramid levels of the backward LK pass, which starts at the track's
+            previous position (as VINS-Fusion's reverse check) [-].
+        ransac: Run the temporal 5-point RANSAC.
+        ransac_threshold_px: RANSAC inlier threshold (distance to the epipolar line, in
+            undistorted pixels) [px].
+        ransac_confidence: RANSAC confidence [-].
+        ransac_min_parallax_px: Skip RANSAC when the median track flow is smaller [px].
+        ransac_two_point: With a rotation prior, use the 2-point RANSAC on the translation
+            (HybVIO; robust when the motion is mostly rotation, where the 5-point solver is
+            degenerate); the 5-point solver remains the fallback.
+        ransac_two_point_hypotheses: Random pairs tried by the 2-point RANSAC [-].
+        stereo: Match tracks into cam1.
+        stereo_lk_levels: Pyramid levels of the stereo LK of tracks without a stereo depth,
+            run from each depth hypothesis in turn (a 1D search along the epipolar line; on
+            EuRoC 0 levels and several hypotheses match ~30% more points than 2-3 levels from
+            one seed, which get lost on the repeated texture) [-].
+        stereo_lk_levels_seeded: Pyramid levels of the stereo LK for tracks matched before,
+            whose seed is the projection at their last stereo depth [-].
+        stereo_lk_window_px: Window side of the stereo LK [px] (odd).
+        stereo_lk_max_iterations: Iterations per level of the stereo LK (its seed is close, and
+            the points that do not converge are occluded or out of view: capping the
+            iterations bounds their cost) [-].
+        stereo_depth_guess_m: Depth used to seed the stereo LK when nothing better is known [m].
+        stereo_depth_hypotheses_m: Further depths tried, in order, for a track without a
+            stereo depth that the median-depth seed did not match [m].
+        stereo_retry_interval: A track whose stereo matching failed in 2 or more consecutive
+            frames is only retried every this many frames (saves time on points occluded in or
+            out of cam1's view) [frames].
+        stereo_epipolar_threshold_px: Maximum distance of a cam1 match to the epipolar line of
+            its cam0 point, in undistorted cam1 pixels [px].
+        stereo_lr_threshold_px: Maximum left->right->left error [px].
+        stereo_min_depth_m: Matches triangulated closer than this are rejected [m].
+        equalize: Image equalisation before tracking, one of 'none', 'hist' (global), 'clahe'
+            (contrast-limited adaptive, 8x8 tiles, as VINS-Fusion's EuRoC configuration).
+            'clahe': Lucas-Kanade assumes constant brightness, and an auto-exposure step (or a
+            gain that differs between the cameras) shifts every track by pixels; on the bench's
+            hard V1_02_medium (15 % exposure steps) the tracks around a step were off by 5-47 px
+            RMS against the true poses and the run drifted (RMS ATE 0.079 m); CLAHE gives
+            0.7 px there, as on the plain images (0.044 m). It costs ~3 ms CPU per stereo frame.
+            'hist' equalises each image on its own histogram, which changes with the view, and
+            did worse (0.104 m).
+        clahe_clip_limit: CLAHE clip limit [-].
+        shading_sigma_px: Smooth shading removed before the equalisation: each image is divided
+            by its local mean brightness (a Gaussian of this std [px]; the gain at most 4) and
+            scaled to 128 (0: off). Vignetting and lens fall-off are fixed in the image while
+            the scene moves through them, so a tracked patch brightens or darkens from frame to
+            frame, and Lucas-Kanade (no gain in its model) slides; CLAHE's 8x8 tiles leave most
+            of it. On the bench's hard V1_02_medium (30 % extra corner darkening) dividing by
+            the simulator's known vignetting took the RMS ATE from 0.034 to 0.022 m (median of
+            5 IMU draws); this estimate of it from the image itself gives 0.028 m, and 0.027 ->
+            0.022 m on the plain images (30 px: larger than a tracked patch, smaller than the
+            shading; 20 px: 0.027 / 0.027 m hard / plain). At least 8 px (a narrower mean
+            takes the tracked texture with it). Computed at 1/7 of the
+            resolution at 30 px and interpolated: ~1.5 ms CPU per 752x480 image (the CLAHE
+            2.2 ms). It rescales the image, so with ``equalize='none'`` the absolute corner
+            and LK eigenvalue thresholds meet other values than on the raw image.
+        low_texture_std: Image intensity standard deviation below which a frame is flagged
+            ``low_texture`` (black, blank or blurred to nothing) [gray levels].
+        drop_frozen: A left image identical to the previous one (a frozen or duplicated
+            stream) gives no features and the tracks continue under new ids; False: it is
+            tracked like any other frame (zero flow), e.g. for noise-free renders at rest.
+        equalize_ahead: Stereo frames whose images are checked and equalised ahead, in one
+            more thread, where a stream is read (:func:`prepare_ahead`: ``adf-vio run`` and
+            its tracking process; not vio_node, whose frames arrive as messages); 0: in the
+            tracking thread. The results are the same: CLAHE releases the GIL (60 s bags, idle
+            machine: 1.08x the speed in one process and with ``--track-process``). ASL folders
+            tracked in the calling process do it in their PNG-decoding thread instead
+            (:func:`reader_stream`), as far ahead as that thread decodes; any value above 0
+            turns it on there.
+    """
+
+    max_features: int = 180
+    min_distance_px: float = 20.0
+    quality_level: float = 0.001
+    min_corner_eigenvalue: float = 2e-4
+    block_size: int = 3
+    detect_level: int = 1
+    grid_cols: int = 8
+    grid_rows: int = 5
+    detect_threshold: float = 0.95
+    border_px: int = 5
+    lk_window_px: int = 15
+    lk_levels: int = 4
+    lk_max_iterations: int = 20
+    lk_epsilon: float = 0.03
+    lk_min_eigenvalue: float = 1e-4
+    fb_threshold_px: float = 0.5
+    fb_lk_levels: int = 1
+    ransac: bool = True
+    ransac_threshold_px: float = 1.0
+    ransac_confidence: float = 0.99
+    ransac_min_parallax_px: float = 1.0
+    ransac_two_point: bool = True
+    ransac_two_point_hypotheses: int = 64
+    stereo: bool = True
+    stereo_lk_levels: int = 0
+    stereo_lk_levels_seeded: int = 0
+    stereo_lk_window_px: int = 21
+    stereo_lk_max_iterations: int = 10
+    stereo_depth_guess_m: float = 3.0
+    stereo_depth_hypotheses_m: tuple[float, ...] = (0.6, 1.2, 6.0)
+    stereo_retry_interval: int = 4
+    stereo_epipolar_threshold_px: float = 1.5
+    stereo_lr_threshold_px: float = 1.0
+    stereo_min_depth_m: float = 0.1
+    equalize: str = 'clahe'
+    clahe_clip_limit: float = 2.0
+    shading_sigma_px: float = 30.0
+    low_texture_std: float = 3.0
+    drop_frozen: bool = True
+    equalize_ahead: int = 2
+
+    def __post_init__(self) -> None:
+        """Validate the options.
+
+        Raises:
+            ConfigError: On a value out of range, naming the option.
+        """
+        checks = (
+            ('max_features', self.max_features >= 1),
+            ('min_distance_px', self.min_distance_px >= 0),
+            ('quality_level', 0 < self.quality_level < 1),
+            ('block_size', self.block_size >= 1),
+            ('detect_level', 0 <= self.detect_level <= 3),
+            ('stereo_lk_levels', 0 <= self.stereo_lk_levels <= 8),
+            ('stereo_lk_levels_seeded', 0 <= self.stereo_lk_levels_seeded <= 8),
+            (
+                'stereo_lk_window_px',
+                self.stereo_lk_window_px >= 3 and self.stereo_lk_window_px % 2 == 1,
+            ),
+            ('stereo_lk_max_iterations', self.stereo_lk_max_iterations >= 1),
+            ('grid_cols', self.grid_cols >= 1),
+            ('grid_rows', self.grid_rows >= 1),
+            ('detect_threshold', 0 < self.detect_threshold <= 1),
+            ('border_px', self.border_px >= 0),
+            ('lk_window_px', self.lk_window_px >= 3 and self.lk_window_px % 2 == 1),
+            ('lk_levels', 0 <= self.lk_levels <= 8),
+            ('lk_max_iterations', self.lk_max_iterations >= 1),
+            ('lk_epsilon', self.lk_epsilon > 0),
+            ('fb_threshold_px', self.fb_threshold_px > 0),
+            ('fb_lk_levels', 0 <= self.fb_lk_levels <= 8),
+            ('ransac_threshold_px', self.ransac_threshold_px > 0),
+            ('ransac_confidence', 0 < self.ransac_confidence < 1),
+            ('ransac_two_point_hypotheses', self.ransac_two_point_hypotheses >= 1),
+            ('stereo_depth_guess_m', self.stereo_depth_guess_m > 0),
+            ('stereo_depth_hypotheses_m', all(d > 0 for d in self.stereo_depth_hypotheses_m)),
+            ('stereo_retry_interval', self.stereo_retry_interval >= 1),
+            ('stereo_epipolar_threshold_px', self.stereo_epipolar_threshold_px > 0),
+            ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
+            ('equalize', self.equalize in _EQUALIZE),
+            ('clahe_clip_limit', self.clahe_clip_limit > 0),
+            (
+                'shading_sigma_px',
+                self.shading_sigma_px == 0
+                or _SHADING_MIN_SIGMA <= self.shading_sigma_px < float('inf'),
+            ),
+            ('equalize_ahead', self.equalize_ahead >= 0),
+        )
+        for name, ok in checks:
+            if not ok:
+                msg = f'front end option {name}={getattr(self, name)!r} is out of range'
+                if name == 'equalize':
+                    msg += f' (one of {", ".join(_EQUALIZE)})'
+                if name == 'shading_sigma_px':
+                    msg += f' (0: off, or finite and at least {_SHADING_MIN_SIGMA:g} px)'
+                raise ConfigError(msg)
+
 
 
 @dataclass(frozen=True)
@@ -253,7 +456,7 @@ class Options:
             a machine with no core to spare.
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
-        frontend: The front end's options (:class:`adf_vio.vio.frontend.FrontEndOptions`).
+        frontend: The front end's options (:class:`FrontEndOptions`).
     """
 
     prediction: str = 'ukf'
