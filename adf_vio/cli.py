@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from adf_vio import __version__
 from adf_vio.errors import AdfVioError
-from adf_vio.vio.threads import quiet_opencv_pool
+from adf_vio.threads import quiet_opencv_pool
 
 log = logging.getLogger('adf_vio')
 
@@ -64,7 +64,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     Args:
         only: Register the arguments of this subcommand alone (``''``: of none; the others
             keep their name and help): some subcommands' arguments import heavy modules
-            (``study``'s import ``adf_vio.eval.study``, about 0.5 s), which a run of another
+            (``study``'s import ``adf_vio.experiments.study``, about 0.5 s), which a run of another
             one does not need. :func:`main` finds it as the first word that is not a flag,
             which holds while no top-level option takes a value and no subcommand has aliases.
     """
@@ -100,7 +100,7 @@ def _setup_logging(args: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``adf-vio``; returns the process exit code.
 
-    OpenCV's idle pool threads are told to sleep (:func:`~adf_vio.vio.threads.
+    OpenCV's idle pool threads are told to sleep (:func:`~adf_vio.threads.
     quiet_opencv_pool`) before a subcommand loads OpenCV: less CPU for ``adf-vio run`` at the
     same or a better speed (docs/SPEED.md), the same results.
     """

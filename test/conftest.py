@@ -91,7 +91,7 @@ def plain_sim_flight(tmp_path: Path) -> tuple[object, Path]:
     """A 0.5 s bench sequence of a procedural flight written as a trajectory file, and its
     generated folder (``tmp_path / 'flight'``): the plain images that IMU draws and variants
     take."""
-    from adf_vio.eval.sequences import StandardSequence, generate
+    from adf_vio.experiments.sequences import StandardSequence, generate
     from adf_vio.io import write_tum
     from adf_vio.sim import make_sequence
 

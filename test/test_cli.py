@@ -60,7 +60,7 @@ def test_logging_flags_work_before_and_after_the_subcommand(argv: list[str]) -> 
 
 
 def test_a_subcommand_builds_only_its_own_arguments() -> None:
-    # `study`'s arguments import adf_vio.eval.study (about 0.5 s); `run` does not need them
+    # `study`'s arguments import adf_vio.experiments.study (about 0.5 s); `run` does not need them
     code = (
         'import sys\n'
         'from adf_vio import cli\n'
@@ -68,7 +68,7 @@ def test_a_subcommand_builds_only_its_own_arguments() -> None:
         "    cli.main(['-q', 'run', '--help'])\n"
         'except SystemExit:\n'
         '    pass\n'
-        "print('adf_vio.eval.study' in sys.modules)\n"
+        "print('adf_vio.experiments.study' in sys.modules)\n"
     )
     done = subprocess.run(
         [sys.executable, '-c', code], capture_output=True, text=True, check=True, timeout=120
@@ -104,7 +104,7 @@ print('PROBE', json.dumps(seen), code)
 def test_run_quiets_the_opencv_pool_before_opencv_loads(
     sim_bag: Path, tmp_path: Path, preset: dict[str, str], expected: list[str]
 ) -> None:
-    from adf_vio.vio.threads import OPENCV_POOL_ENV
+    from adf_vio.threads import OPENCV_POOL_ENV
 
     names = tuple(OPENCV_POOL_ENV)  # WORKER, MAIN
     env = {k: v for k, v in os.environ.items() if k not in names}

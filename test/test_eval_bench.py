@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
-from adf_vio.eval.bench import (
+from adf_vio.eval.divergence import DivergenceCriteria, divergence_reason
+from adf_vio.experiments.bench import (
     BenchConfig,
     FirstSeconds,
     RunRecord,
@@ -22,7 +23,6 @@ from adf_vio.eval.bench import (
     tasks_for,
     write_report,
 )
-from adf_vio.eval.divergence import DivergenceCriteria, divergence_reason
 from adf_vio.io.types import Trajectory
 
 

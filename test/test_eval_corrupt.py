@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval.corrupt import (
+from adf_vio.experiments.corrupt import (
     CorruptedDataset,
     SwappingFrontEnd,
     imu_noise_std,

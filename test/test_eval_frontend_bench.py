@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from adf_vio.eval.frontend_bench import main
+from adf_vio.benchmarks.frontend_bench import main
 
 
 def test_bench_on_the_real_snippet_prints_timing_and_track_counts(

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from adf_vio.eval.pacing import main
+from adf_vio.benchmarks.pacing import main
 
 
 def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from adf_vio.eval.bench import BenchConfig, RunRecord
-from adf_vio.eval.robustness import format_study, plot_study, study_tasks, summarise
+from adf_vio.experiments.bench import BenchConfig, RunRecord
+from adf_vio.experiments.robustness import format_study, plot_study, study_tasks, summarise
 
 
 def _rec(cfg: str, swap: float, imu: float, ate: float | None, seed: int = 0) -> RunRecord:

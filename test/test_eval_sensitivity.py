@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval.sensitivity import main, option_config, summarise, table
+from adf_vio.experiments.sensitivity import main, option_config, summarise, table
 from adf_vio.vio.options import load_options
 
 REPO = Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from adf_vio.eval.speed import (
+from adf_vio.benchmarks.speed import (
     MARK_END,
     MARK_START,
     baseline_first,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval import study
-from adf_vio.eval.corrupt import decimate_imu, drop_frames, tilted_gravity, tilted_start
+from adf_vio.experiments import study
+from adf_vio.experiments.corrupt import decimate_imu, drop_frames, tilted_gravity, tilted_start
 from adf_vio.io.types import ImuSample
 from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.frontend import FrameFeatures

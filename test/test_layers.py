@@ -1,4 +1,4 @@
-"""The package's layering (shared/docs/ARCHITECTURE.md): every import points down, no circles.
+"""The package's layering (docs/ARCHITECTURE.md): every import points down, no circles.
 
 Imports are read with ``ast`` from every module of ``adf_vio``, including those inside
 functions (the lazy imports of the CLI and the node) and under ``TYPE_CHECKING``.
@@ -16,15 +16,19 @@ from conftest import REPO
 LAYERS: dict[str, int] = {
     '': 0,
     'errors': 0,
+    'threads': 0,
     'io': 1,
     'gaussian': 1,
     'sim': 2,
     'geometry': 2,
     'vio': 3,
+    'run': 4,
     'eval': 4,
-    'ros': 4,
-    'commands': 5,
-    'cli': 5,
+    'experiments': 5,
+    'benchmarks': 5,
+    'ros': 5,
+    'commands': 6,
+    'cli': 6,
 }
 
 Graph = dict[str, set[str]]

@@ -20,8 +20,8 @@ from conftest import EUROC_MICRO
 
 from adf_vio.io import open_dataset
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
+from adf_vio.run.runner import RunResult, run_dataset
 from adf_vio.vio.options import Options
-from adf_vio.vio.runner import RunResult, run_dataset
 
 Item = ImuSample | StereoFrame
 

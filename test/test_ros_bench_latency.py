@@ -1,4 +1,4 @@
-"""``python -m adf_vio.ros.bench_latency``: a node that cannot start is said in one line."""
+"""``python -m adf_vio.ros.tools.bench_latency``: a node that cannot start is said in one line."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def test_a_node_that_does_not_start_ends_the_benchmark_at_once(
         [
             sys.executable,
             '-m',
-            'adf_vio.ros.bench_latency',
+            'adf_vio.ros.tools.bench_latency',
             str(sim_bag),
             '--calibration',
             str(missing),

@@ -284,7 +284,7 @@ def test_the_soak_benchmark_on_a_looped_bag_keeps_memory_flat_and_resets_once_pe
     # A short soak (the 10 min one is a benchmark, see docs/RELIABILITY.md): 2 s bag, ~4 loops.
     res = subprocess.run(
         [
-            *(sys.executable, '-m', 'adf_vio.ros.soak', str(bag_a), '--minutes', '0.15'),
+            *(sys.executable, '-m', 'adf_vio.ros.tools.soak', str(bag_a), '--minutes', '0.15'),
             *('--sample-s', '1', '--warmup-s', '3', '--allow-drops', '--log-dir', str(tmp_path)),
         ],
         capture_output=True, text=True, timeout=180, check=False,

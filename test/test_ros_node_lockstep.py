@@ -41,8 +41,8 @@ def _stop(proc: subprocess.Popen[bytes]) -> int:
 def offline_outputs(bag: Path) -> list[tuple[int, np.ndarray]]:
     """(stamp, position) of every frame output of the offline run (``adf-vio run``'s path)."""
     from adf_vio.io import open_dataset
+    from adf_vio.run.runner import run_dataset
     from adf_vio.vio.options import Options
-    from adf_vio.vio.runner import run_dataset
 
     traj = run_dataset(open_dataset(bag), Options(), progress=False).trajectory
     return [(int(s), np.asarray(p)) for s, p in zip(traj.stamps_ns, traj.positions, strict=True)]

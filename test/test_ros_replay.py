@@ -17,8 +17,8 @@ from sensor_msgs.msg import Image, Imu
 from adf_vio.io.bag import BagWriter
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
-from adf_vio.ros.replay import header_stamp_ns
 from adf_vio.ros.spin import Spinner
+from adf_vio.ros.tools.replay import header_stamp_ns
 
 # Before any rclpy.init in this process: a 16 MB SHM segment for images (see qos.py).
 ensure_dds_profile()
@@ -155,7 +155,7 @@ def test_replay_errors_are_one_line_naming_the_bag_or_the_topics(
 def test_replayer_reports_each_imu_message_and_each_completed_stereo_pair(
     tmp_path: Path, ros_domain: int
 ) -> None:
-    from adf_vio.ros.replay import Replayer, ReplayOptions
+    from adf_vio.ros.tools.replay import Replayer, ReplayOptions
 
     bag = tmp_path / 'seq'
     n_imu, n_frames = write_bag(bag, seconds=0.5)

@@ -14,8 +14,8 @@ import pytest
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
-from adf_vio.eval.sequences import generate
-from adf_vio.eval.simrun import run_projections
+from adf_vio.experiments.sequences import generate
+from adf_vio.experiments.simrun import run_projections
 from adf_vio.io import ImuSample, open_dataset
 from adf_vio.sim import make_sequence
 from adf_vio.sim.imu import gauss_markov
@@ -123,7 +123,7 @@ def test_simulate_writes_the_slow_error_into_the_imu_and_the_truth(
 def test_simrun_refuses_a_slow_error_on_the_recorded_imu(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from adf_vio.eval import simrun
+    from adf_vio.experiments import simrun
 
     with pytest.raises(SystemExit) as exc:
         simrun.main(['--semi-real', '--accel-markov', '0.05', '5'])
@@ -136,13 +136,13 @@ def test_a_standard_sequence_with_the_slow_error_takes_the_plain_images(
 ) -> None:
     spec, plain = plain_sim_flight
     slow = dataclasses.replace(spec, name='flight_gm', accel_markov=(0.05, 5.0))
-    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+    with caplog.at_level(logging.INFO, logger='adf_vio.experiments.sequences'):
         folder = generate(slow, tmp_path / 'flight_gm', tmp_path, progress=False, plain=plain)
     assert 'taking the images of' in caplog.text
     assert json.loads((folder / 'sim.json').read_text())['accel_markov'] == [0.05, 5.0]
     assert 'accel_markov' not in json.loads((plain / 'sim.json').read_text())
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+    with caplog.at_level(logging.INFO, logger='adf_vio.experiments.sequences'):
         generate(slow, tmp_path / 'flight_gm', tmp_path, progress=False, plain=plain)
     assert 'reusing the cached sequence' in caplog.text
     imu_a = np.loadtxt(plain / 'mav0' / 'imu0' / 'data.csv', delimiter=',')
@@ -167,7 +167,7 @@ def test_the_bench_checks_its_slow_error_in_one_line(
 
 
 def test_simrun_checks_its_slow_error_and_seeds(capsys: pytest.CaptureFixture[str]) -> None:
-    from adf_vio.eval import simrun
+    from adf_vio.experiments import simrun
 
     for argv, want in (
         (['--accel-markov', '0.05', '0'], 'give a std >= 0 [m/s^2] and a time > 0 [s]'),

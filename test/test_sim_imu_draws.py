@@ -14,8 +14,8 @@ import pytest
 
 from adf_vio.cli import main
 from adf_vio.errors import ConfigError
-from adf_vio.eval.bench import RunRecord, imu_spread, write_report
-from adf_vio.eval.sequences import generate
+from adf_vio.experiments.bench import RunRecord, imu_spread, write_report
+from adf_vio.experiments.sequences import generate
 from adf_vio.sim import make_sequence
 
 
@@ -48,7 +48,7 @@ def test_an_imu_draw_takes_the_plain_sequences_images(
 ) -> None:
     spec, plain = plain_sim_flight
     draw = dataclasses.replace(spec, name='flight_imu2', imu_seed=2)
-    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+    with caplog.at_level(logging.INFO, logger='adf_vio.experiments.sequences'):
         folder = generate(draw, tmp_path / 'flight_imu2', tmp_path, progress=False, plain=plain)
     assert 'taking the images of' in caplog.text
     assert json.loads((folder / 'sim.json').read_text())['imu_seed'] == 2
@@ -69,10 +69,10 @@ def test_an_imu_draw_takes_the_plain_sequences_images(
     hard_dir = generate(hard, tmp_path / 'flight_hard', tmp_path, progress=False, plain=plain)
     hard_draw = dataclasses.replace(hard, name='flight_hard_imu2', imu_seed=2)
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+    with caplog.at_level(logging.INFO, logger='adf_vio.experiments.sequences'):
         generate(hard_draw, tmp_path / 'hd', tmp_path, progress=False, plain=hard_dir)
     assert 'hardening the images of' not in caplog.text  # a hard folder is no plain one
-    with caplog.at_level(logging.INFO, logger='adf_vio.eval.sequences'):
+    with caplog.at_level(logging.INFO, logger='adf_vio.experiments.sequences'):
         hd = generate(hard_draw, tmp_path / 'hd2', tmp_path, progress=False, plain=plain)
     assert 'hardening the images of' in caplog.text
     png = images[3].name

@@ -15,16 +15,16 @@ from adf_vio.errors import ConfigError, DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
 from adf_vio.io.calibration import load_calibration_dir
 from adf_vio.io.types import Calibration, CameraCalibration, ImuCalibration, StereoFrame
+from adf_vio.run.ahead import prepare_ahead
 from adf_vio.vio.frontend import (
     FrameFeatures,
     FrontEnd,
-    FrontEndOptions,
     PreparedFrame,
     _corners,
     draw_tracks,
-    prepare_ahead,
     remove_shading,
 )
+from adf_vio.vio.options import FrontEndOptions
 
 F = 450.0
 W, H = 752, 480

@@ -10,9 +10,9 @@ import numpy as np
 
 from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.run.runner import RunResult, run_stream
 from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.options import Options
-from adf_vio.vio.runner import RunResult, run_stream
 
 
 def _items_with_a_bad_frame_and_an_imu_gap(path: Path) -> tuple[Any, list[Any]]:

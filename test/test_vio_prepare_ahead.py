@@ -14,20 +14,15 @@ import pytest
 from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
 
 from adf_vio.errors import DataError
-from adf_vio.eval.bench import FirstSeconds
-from adf_vio.eval.corrupt import CorruptedDataset
+from adf_vio.experiments.bench import FirstSeconds
+from adf_vio.experiments.corrupt import CorruptedDataset
 from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.run.ahead import prepare_ahead, reader_stream
+from adf_vio.run.runner import RunResult, run_dataset, run_stream
 from adf_vio.vio.estimator import Estimator
-from adf_vio.vio.frontend import (
-    FrontEnd,
-    FrontEndOptions,
-    PreparedFrame,
-    prepare_ahead,
-    reader_stream,
-)
-from adf_vio.vio.options import Options
-from adf_vio.vio.runner import RunResult, run_dataset, run_stream
+from adf_vio.vio.frontend import FrontEnd, PreparedFrame
+from adf_vio.vio.options import FrontEndOptions, Options
 
 
 def _run(calibration: Any, items: list[Any], ahead: int) -> RunResult:

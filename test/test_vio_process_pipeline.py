@@ -13,9 +13,9 @@ from adf_vio.errors import DataError
 from adf_vio.io import open_dataset
 from adf_vio.io.bag import BagWriter
 from adf_vio.io.types import StereoFrame, Trajectory
+from adf_vio.run.process_pipeline import WORKER_NAME, can_track_in_process
+from adf_vio.run.runner import RunResult, run_dataset
 from adf_vio.vio.options import Options
-from adf_vio.vio.process_pipeline import WORKER_NAME, can_track_in_process
-from adf_vio.vio.runner import RunResult, run_dataset
 
 
 def _assert_same(a: RunResult, b: RunResult) -> None:
@@ -94,8 +94,8 @@ def test_a_worker_that_dies_is_reported_not_waited_for(sim_bag: Path) -> None:
     import os
     import signal
 
+    from adf_vio.run.process_pipeline import process_stream
     from adf_vio.vio.estimator import Estimator
-    from adf_vio.vio.process_pipeline import process_stream
 
     ds = open_dataset(sim_bag)
 
@@ -156,7 +156,7 @@ def test_the_process_run_of_an_asl_folder_equals_the_serial_run(sim_asl: Path) -
 
 
 def test_a_wrapped_dataset_is_tracked_in_the_calling_process_with_its_cut(sim_bag: Path) -> None:
-    from adf_vio.eval.bench import FirstSeconds
+    from adf_vio.experiments.bench import FirstSeconds
 
     ds = open_dataset(sim_bag)
     full = run_dataset(ds, Options(), progress=False)

@@ -8,9 +8,9 @@ import numpy as np
 
 from adf_vio.geometry.quaternion import rotate
 from adf_vio.io import open_dataset
+from adf_vio.run.runner import groundtruth_of, run_dataset
 from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.options import Options
-from adf_vio.vio.runner import groundtruth_of, run_dataset
 
 
 def test_real_snippet_starts_at_rest_with_gravity_within_a_degree_and_little_drift(

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from adf_vio.cli import main
-from adf_vio.eval.bench import score_run
+from adf_vio.experiments.bench import score_run
 from adf_vio.io.calibration import default_calibration
 from adf_vio.io.types import Trajectory
 from adf_vio.vio.estimator import Estimator

@@ -49,7 +49,7 @@ def test_the_real_v1_01_imu_gives_an_accurate_and_consistent_filter(
     truth in the IMU frame; 20 s at rest then taking off (0 s), and in flight (60 s)."""
     if not V1_01_IMU.is_dir():
         pytest.skip(f'shared V1_01_easy IMU recording not found at {V1_01_IMU}')
-    from adf_vio.eval.simrun import run_projections
+    from adf_vio.experiments.simrun import run_projections
 
     run = run_projections(
         V1_01_IMU / 'groundtruth.txt',

@@ -238,7 +238,7 @@ def run_minisim(
 def run_sim_projections(
     trajectory_file: Any, start: float, duration: float, options: Any, *, seed: int = 1
 ) -> Any:
-    """:func:`adf_vio.eval.simrun.run_projections` (kept here for the tests' imports)."""
-    from adf_vio.eval.simrun import run_projections
+    """:func:`adf_vio.experiments.simrun.run_projections` (kept here for the tests' imports)."""
+    from adf_vio.experiments.simrun import run_projections
 
     return run_projections(trajectory_file, start, duration, options, seed=seed)

@@ -156,7 +156,9 @@ def run(args: argparse.Namespace) -> int:
     import logging
 
     from adf_vio.errors import ConfigError
-    from adf_vio.eval.bench import (
+    from adf_vio.eval.divergence import DivergenceCriteria
+    from adf_vio.eval.table import format_markdown
+    from adf_vio.experiments.bench import (
         DEFAULT_CONFIGS,
         BenchConfig,
         imu_spread,
@@ -164,8 +166,6 @@ def run(args: argparse.Namespace) -> int:
         tasks_for,
         write_report,
     )
-    from adf_vio.eval.divergence import DivergenceCriteria
-    from adf_vio.eval.table import format_markdown
 
     log = logging.getLogger(__name__)
     out = Path(args.out)
@@ -266,7 +266,7 @@ def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:
 
     from joblib import Parallel, delayed
 
-    from adf_vio.eval.sequences import (
+    from adf_vio.experiments.sequences import (
         HARD_SEQUENCES,
         SEMI_REAL_SEQUENCES,
         STANDARD_SEQUENCES,
@@ -341,8 +341,8 @@ def _robustness(
     import dataclasses
 
     from adf_vio.errors import ConfigError
-    from adf_vio.eval.bench import run_tasks, write_runs
-    from adf_vio.eval.robustness import format_study, plot_study, study_tasks, summarise
+    from adf_vio.experiments.bench import run_tasks, write_runs
+    from adf_vio.experiments.robustness import format_study, plot_study, study_tasks, summarise
 
     if args.seeds < 1:
         msg = f'--seeds must be >= 1, got {args.seeds}'

@@ -29,10 +29,9 @@ def run(args: argparse.Namespace) -> int:
     from adf_vio.eval.metrics import ate
     from adf_vio.io import AslWriter, open_dataset
     from adf_vio.io.types import StereoFrame
+    from adf_vio.run.runner import groundtruth_of, run_dataset
     from adf_vio.sim import make_sequence
-    from adf_vio.vio.options import FrontEndOptions
-    from adf_vio.vio.options import Options
-    from adf_vio.vio.runner import groundtruth_of, run_dataset
+    from adf_vio.vio.options import FrontEndOptions, Options
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='adf_vio_demo_') as tmp:

@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Echo until Ctrl-C (or --once / --count); returns 0."""
-    from adf_vio.ros.echo import echo
+    from adf_vio.ros.tools.echo import echo
 
     code: int = echo(
         args.topic,

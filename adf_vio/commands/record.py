@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Record until Ctrl-C (or --duration / --count); returns 0."""
-    from adf_vio.ros.record import record
+    from adf_vio.ros.tools.record import record
 
     record(
         args.topics,

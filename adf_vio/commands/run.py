@@ -68,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
 
     from adf_vio.io import open_dataset, write_tum
     from adf_vio.io.types import Trajectory
+    from adf_vio.run.runner import groundtruth_of, run_dataset
     from adf_vio.vio.options import Options, load_options
-    from adf_vio.vio.runner import groundtruth_of, run_dataset
 
     log = logging.getLogger(__name__)
     opts = load_options(args.config) if args.config else Options()
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if gt is not None and len(result.trajectory) >= 3:
         from adf_vio.eval.align import Alignment
         from adf_vio.eval.metrics import ate, pose_nees
-        from adf_vio.vio.runner import first_pose_alignment
+        from adf_vio.run.runner import first_pose_alignment
 
         res = ate(gt, result.trajectory)
         summary['ate_rmse_m'] = res.stats.rmse

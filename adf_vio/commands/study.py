@@ -4,7 +4,7 @@ Writes ``DIR/results.csv`` (one row per run, appended as runs finish; ``--resume
 an interrupted sweep), ``DIR/summary.md`` (the wide table), ``DIR/contrasts.txt`` and
 ``DIR/study_<axis>.png`` (ATE and divergence rate against each axis, one line per
 configuration), and prints the summary table and the contrasts (see
-:mod:`adf_vio.eval.study`).
+:mod:`adf_vio.experiments.study`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ HELP = 'stress study of the VIO: EKF vs moment matching over stress axes (joblib
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
-    from adf_vio.eval.study import AXES, CONFIGS
+    from adf_vio.experiments.study import AXES, CONFIGS
 
     parser.add_argument('--out', required=True, help='output directory (created)')
     parser.add_argument(
@@ -79,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _levels(texts: list[str] | None) -> dict[str, list[float]]:
     from adf_vio.errors import ConfigError
-    from adf_vio.eval.study import AXES
+    from adf_vio.experiments.study import AXES
 
     out: dict[str, list[float]] = {}
     for text in texts or []:
@@ -104,7 +104,7 @@ def _windows(args: argparse.Namespace) -> list[tuple[str, float]]:
     if args.rendered:
         return [(str(s), 0.0) for s in args.rendered]
     if not args.trajectory:
-        from adf_vio.eval.study import PROCEDURAL
+        from adf_vio.experiments.study import PROCEDURAL
 
         return [(PROCEDURAL, 0.0)]
     out = []
@@ -125,7 +125,7 @@ def _real_imu(args: argparse.Namespace) -> tuple[str, str] | None:
     """The real_imu axis's (imu0/data.csv, groundtruth.txt), None when absent (default)."""
     from pathlib import Path
 
-    from adf_vio.eval.simrun import semi_real_files
+    from adf_vio.experiments.simrun import semi_real_files
 
     if args.real_imu:
         base = Path(args.real_imu)
@@ -144,8 +144,8 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from adf_vio.eval import study
     from adf_vio.eval.divergence import DivergenceCriteria
+    from adf_vio.experiments import study
 
     out = Path(args.out)
     real_imu = _real_imu(args)

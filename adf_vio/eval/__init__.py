@@ -1,4 +1,4 @@
-"""Evaluation: trajectory alignment and metrics (ATE, RPE, NEES), the benchmark and its plots.
+"""Evaluation: trajectory alignment and metrics (ATE, RPE, NEES) and their plots.
 
 Public API (pure functions returning frozen result dataclasses):
 
@@ -10,12 +10,9 @@ Public API (pure functions returning frozen result dataclasses):
 - :func:`load_trajectory` (TUM, EuRoC CSV, ASL folder, bag pose topic);
 - :func:`make_table`, :func:`format_markdown`, :func:`format_csv` (the paper's Table I).
 
-The bench (``adf_vio.eval.bench``: :func:`~adf_vio.eval.bench.run_tasks`,
-:func:`~adf_vio.eval.bench.write_report`), the robustness study (``adf_vio.eval.robustness``,
-``adf_vio.eval.corrupt``), the synthetic sequences (``adf_vio.eval.sequences``), the plots
-(``adf_vio.eval.plots``), the filter benchmark on simulator projections
-(``adf_vio.eval.simrun``), the front-end benchmark (``adf_vio.eval.frontend_bench``) and the
-pacing benchmark (``adf_vio.eval.pacing``) are imported from their modules.
+The bench, the studies and the synthetic sequences are in :mod:`adf_vio.experiments`, the
+speed benchmarks in :mod:`adf_vio.benchmarks`; the plots of a trajectory and of the bench
+(``adf_vio.eval.plots``) are imported from their module.
 """
 
 from adf_vio.eval.align import Alignment, align, umeyama

@@ -7,7 +7,7 @@ handler is back before ``main`` runs (rclpy's, installed by ``rclpy.init``, call
 found).
 
 ``vio_node`` (like every ``adf-vio`` subcommand) also tells OpenCV's thread pool to let its
-idle threads sleep (:data:`~adf_vio.vio.threads.OPENCV_POOL_ENV`), before the node's modules
+idle threads sleep (:data:`~adf_vio.threads.OPENCV_POOL_ENV`), before the node's modules
 load OpenCV, which reads these variables once, when it loads. By default each worker spins
 (pause instructions and ``sched_yield``) for about 2000 rounds after every parallel call: in
 the node that was 6 s of CPU per minute of a bag at real time, outside the estimator's
@@ -22,7 +22,7 @@ import signal
 import sys
 from types import FrameType
 
-from adf_vio.vio.threads import quiet_opencv_pool
+from adf_vio.threads import quiet_opencv_pool
 
 
 def _interrupted(_signum: int, _frame: FrameType | None) -> None:
@@ -45,9 +45,9 @@ def vio_node() -> int:
 
 
 def bag_replay() -> int:
-    """``ros2 run adf_vio bag_replay``: :func:`adf_vio.ros.replay.main`."""
+    """``ros2 run adf_vio bag_replay``: :func:`adf_vio.ros.tools.replay.main`."""
     signal.signal(signal.SIGINT, _interrupted)
-    from adf_vio.ros.replay import main
+    from adf_vio.ros.tools.replay import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
     return main()

@@ -16,7 +16,7 @@ best, refined by a parabola through the best three. :func:`to_imu_frame` then ex
 ground truth in the IMU frame and on the IMU clock (positions as given: the lever arm
 between the two origins is not observable from the gyro and is taken as zero).
 
-Python API (also used by :func:`adf_vio.eval.simrun.run_projections`)::
+Python API (also used by :func:`adf_vio.experiments.simrun.run_projections`)::
 
     imu = RecordedImu.load('V1_01_easy_imu/imu0/data.csv')   # or an ASL folder with imu0/
     gt = read_trajectory('V1_01_easy_imu/groundtruth.txt')

@@ -9,5 +9,5 @@ Public API (import from the submodules; this package imports nothing heavy)::
     est.feed_stereo(StereoFrame) -> Output | None      # filtered state after the frame
     est.feed_features(stamp_ns, features) -> Output | None   # already tracked frame
     est.reset(reason)
-    from adf_vio.vio.runner import run_dataset, run_stream, RunResult   # one code path
+    from adf_vio.run.runner import run_dataset, run_stream, RunResult   # one code path
 """

@@ -5,7 +5,7 @@
 :class:`~adf_vio.io.types.StereoFrame` (:meth:`Estimator.feed_stereo`, returns the filtered
 :class:`Output`); :meth:`Estimator.feed_features` takes an already tracked frame (the
 simulator's projections, or a front end run elsewhere). The offline run, the ROS node and
-the replay all go through this class (:mod:`adf_vio.vio.runner`).
+the replay all go through this class (:mod:`adf_vio.run.runner`).
 
 Per frame: propagate to the frame stamp, add the pose to the trail, update the tracks, use the
 ended (or long) tracks for visual updates (at most ``max_updates`` successful ones, longest
@@ -30,11 +30,11 @@ import numpy.typing as npt
 
 from adf_vio.geometry.quaternion import quat_between, quat_right, rotate
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
+from adf_vio.threads import apply_thread_options
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
 from adf_vio.vio.state import BA_, BW_, CA_, D_IMU, P_, Q_, TA_, V_, FilterState
-from adf_vio.vio.threads import apply_thread_options
 from adf_vio.vio.update import (
     Rig,
     SequentialEkf,
@@ -191,7 +191,7 @@ class Estimator:
         self.reset_reason = ''
         self._pending_status = ''
         self.frames_seen = 0
-        #: Set by :func:`adf_vio.vio.pipeline.tracked_stream` while its worker thread owns
+        #: Set by :func:`adf_vio.run.pipeline.tracked_stream` while its worker thread owns
         #: the front end: a reset then sets ``frontend_reset_pending`` instead of resetting it.
         self.frontend_reset_deferred = False
         self.frontend_reset_pending = False

@@ -35,9 +35,7 @@ continue after it get new ids, so a consumer can treat a missing id as an ended 
 from __future__ import annotations
 
 import logging
-import threading
 import time
-from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,10 +43,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from adf_vio.errors import ConfigError, DataError
+from adf_vio.errors import DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
-from adf_vio.io.ahead import map_ahead
-from adf_vio.io.dataset import reader_prepares
 from adf_vio.io.types import Calibration, StereoFrame
 from adf_vio.vio.options import FrontEndOptions
 
@@ -59,11 +55,8 @@ FloatArray = NDArray[np.float64]
 __all__ = [
     'FrameFeatures',
     'FrontEnd',
-    'FrontEndOptions',
     'PreparedFrame',
     'draw_tracks',
-    'prepare_ahead',
-    'reader_stream',
     'remove_shading',
 ]
 
@@ -160,7 +153,6 @@ class FrontEnd:
             self._size0,
             self._size1,
         )
-        self._local = threading.local()  # one CLAHE object per thread (prepare may run ahead)
         self._next_id = 0
         self._warned: set[str] = set()
         self.reset()
@@ -215,10 +207,9 @@ class FrontEnd:
         if o.shading_sigma_px > 0:
             img = remove_shading(img, o.shading_sigma_px)
         if o.equalize == 'clahe':
-            clahe = getattr(self._local, 'clahe', None)
-            if clahe is None:
-                clahe = cv2.createCLAHE(clipLimit=o.clahe_clip_limit, tileGridSize=(8, 8))
-                self._local.clahe = clahe
+            # A CLAHE object per call (0.7 us): prepare may run in another thread
+            # (adf_vio.run.ahead), and OpenCV's objects are not shared between threads.
+            clahe = cv2.createCLAHE(clipLimit=o.clahe_clip_limit, tileGridSize=(8, 8))
             return np.asarray(clahe.apply(img), dtype=np.uint8)
         if o.equalize == 'hist':
             return np.asarray(cv2.equalizeHist(img), dtype=np.uint8)
@@ -778,62 +769,6 @@ def remove_shading(img: NDArray[np.uint8], sigma_px: float) -> NDArray[np.uint8]
         128.0 / np.maximum(mean, _SHADING_FLOOR), (w, h), interpolation=cv2.INTER_LINEAR
     )
     return np.asarray(cv2.multiply(img, gain, dtype=cv2.CV_8U), dtype=np.uint8)
-
-
-def _ahead_depth(frontend: Any, depth: int | None) -> int:
-    """How far :func:`prepare_ahead` prepares (0: not at all)."""
-    equalizes = isinstance(frontend, FrontEnd) and (
-        frontend.options.equalize != 'none' or frontend.options.shading_sigma_px > 0
-    )
-    if not equalizes:
-        return 0
-    return frontend.options.equalize_ahead if depth is None else depth
-
-
-def reader_stream(frontend: Any, dataset: Any) -> tuple[Iterator[Any], bool]:
-    """``dataset``'s stream, its frames prepared by ``frontend`` in the reader's own decoding
-    thread where it has one (``Dataset.stream(prepare=...)``, :func:`~adf_vio.io.dataset.
-    reader_prepares`: ASL folders and wrappers of them) and :func:`prepare_ahead` would
-    prepare them; and whether they are (the caller then skips :func:`prepare_ahead`).
-    Decoding and equalising in that one thread measured faster than one thread for each
-    (docs/SPEED.md): the two threads beside the filter's slowed its prediction down. The
-    frames, and so the results, are the same."""
-    if _ahead_depth(frontend, None) > 0 and reader_prepares(dataset):
-        return iter(dataset.stream(prepare=frontend.prepare)), True
-    return iter(dataset.stream()), False
-
-
-def prepare_ahead(frontend: Any, items: Iterable[Any], depth: int | None = None) -> Iterator[Any]:
-    """``items`` with each stereo frame made a :class:`PreparedFrame` up to ``depth`` ahead.
-
-    The frames are prepared (:meth:`FrontEnd.prepare`: checked and equalised) in one worker
-    thread while the caller tracks the frames before them; IMU samples and anything else pass
-    as they are, in order. A frame that ``prepare`` rejects passes unchanged (``process`` then
-    raises its DataError in its turn), and an error of the source is raised after the items
-    read before it. ``items`` pass unchanged, in the calling thread, with ``depth`` 0 (default:
-    ``equalize_ahead``), without equalisation and shading removal, or for another kind of
-    front end (e.g. the simulator's projections, which take no images).
-    """
-    depth = _ahead_depth(frontend, depth)
-    if depth <= 0:
-        yield from items
-        return
-    fe: FrontEnd = frontend
-
-    def prepare(frame: StereoFrame) -> StereoFrame:
-        try:
-            return fe.prepare(frame)
-        except DataError:
-            return frame
-
-    yield from map_ahead(
-        prepare,
-        items,
-        depth,
-        when=lambda item: isinstance(item, StereoFrame),
-        max_buffer=64 * depth,
-        name='adf_vio_equalize',
-    )
 
 
 def draw_tracks(

@@ -225,7 +225,6 @@ class FrontEndOptions:
                 raise ConfigError(msg)
 
 
-
 @dataclass(frozen=True)
 class NoiseOptions:
     """IMU noise model: the calibration's densities (or these overrides) times the scales.

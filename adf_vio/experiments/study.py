@@ -4,25 +4,26 @@ Sweeps over stress axes, several seeds per level, for the prediction-update conf
 (``ekf-ekf``, ``ukf-ekf``, ``ekf-ukf``, ``ukf-ukf``, ``ukf-hybrid``). Each run follows a real
 EuRoC flight with the simulator (:func:`adf_vio.sim.make_sequence`): by default on its
 landmark projections (no rendering, no front end; the inputs of
-:mod:`adf_vio.eval.simrun`), or on a rendered ASL folder (``mode='rendered'``, the real
+:mod:`adf_vio.experiments.simrun`), or on a rendered ASL folder (``mode='rendered'``, the real
 front end). The axes (:data:`AXES`):
 
 - ``attitude``: the filter starts in flight with the true velocity but its roll/pitch wrong
-  by 0-20 deg (:func:`adf_vio.eval.corrupt.tilted_start`); the initial attitude std says so
+  by 0-20 deg (:func:`adf_vio.experiments.corrupt.tilted_start`); the initial attitude std says so
   (``init.orientation_var*``), the velocity std covers the velocity error the tilt makes;
 - ``velocity``: the filter starts in flight with the true attitude and the velocity wrong by
   0-2 m/s (``init.velocity_body``, ``init.velocity_std`` saying so);
 - ``outage``: every frame dropped for 0-4 s from the middle of the flight (IMU only), then
-  tracking must resume (:func:`adf_vio.eval.corrupt.drop_frames`);
+  tracking must resume (:func:`adf_vio.experiments.corrupt.drop_frames`);
 - ``imu_rate``: the 200 Hz IMU decimated to 100, 50, 25 Hz (block means), frames at 20 Hz;
 - ``track_swap``, ``imu_noise``: the robustness study's corruptions (swapped track ids,
-  inflated IMU noise; :mod:`adf_vio.eval.corrupt`);
+  inflated IMU noise; :mod:`adf_vio.experiments.corrupt`);
 - ``real_imu``: the semi-real flight (:func:`adf_vio.sim.make_sequence` with ``imu=``): EuRoC
   V1_01_easy in flight, level 0 with the synthetic IMU along its ground truth, level 1 with
   the real, recorded IMU (its own flight and window, whatever the other axes follow).
 
 The other axes start as the package does (gravity from the first accelerometer samples, zero
-velocity with a broad std). A run is scored as in the bench (:func:`adf_vio.eval.bench.score_run`:
+velocity with a broad std). A run is scored as in the bench
+(:func:`adf_vio.experiments.bench.score_run`:
 RMS ATE after SE(3) alignment, position NEES in the filter's gauge, divergence by
 :func:`adf_vio.eval.divergence.divergence_reason`). Levels shared by two axes (no outage = 200 Hz
 = no swaps = noise x1; no tilt error = no velocity error) are run once (:func:`canonical`).
@@ -50,8 +51,8 @@ from typing import Any
 import numpy as np
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval.bench import BenchConfig
 from adf_vio.eval.divergence import DivergenceCriteria
+from adf_vio.experiments.bench import BenchConfig
 
 
 @dataclass(frozen=True)
@@ -286,7 +287,7 @@ def make_tasks(
 class _Projections:
     """A flight's simulated IMU and landmark projections as a dataset (``stream()``).
 
-    The projections are selected as in :func:`adf_vio.eval.simrun.run_projections` (1500
+    The projections are selected as in :func:`adf_vio.experiments.simrun.run_projections` (1500
     landmarks, 0.5 px noise, at most 150 per frame by a fixed priority) and given as
     :class:`~adf_vio.vio.frontend.FrameFeatures` items; :class:`_Passthrough` is their front end.
     """
@@ -348,7 +349,7 @@ def _projections(
 
 
 def _rendered(source: str, duration: float) -> Any:
-    from adf_vio.eval.bench import FirstSeconds
+    from adf_vio.experiments.bench import FirstSeconds
     from adf_vio.io import open_dataset
 
     return FirstSeconds(open_dataset(source), duration)
@@ -377,8 +378,8 @@ def stressed_inputs(task: StudyTask, dataset: Any) -> tuple[Any, Iterable[Any], 
     Returns:
         ``(options, stream, frontend)``.
     """
-    from adf_vio.eval import corrupt
-    from adf_vio.eval.bench import BenchTask, options_for
+    from adf_vio.experiments import corrupt
+    from adf_vio.experiments.bench import BenchTask, options_for
 
     options = options_for(BenchTask(task.window, task.config, task.options_path))
     frontend: Any
@@ -425,7 +426,7 @@ def _flight_start(
 ) -> tuple[Any, Iterable[Any]]:
     """A start in flight: gravity (tilted by ``attitude`` deg) and the true body velocity
     (off by ``velocity`` m/s), with initial stds that say so."""
-    from adf_vio.eval import corrupt
+    from adf_vio.experiments import corrupt
     from adf_vio.geometry.quaternion import quat_to_rot
     from adf_vio.vio.options import Scalar, options_from_flat
 
@@ -480,9 +481,9 @@ def run_study_task(task: StudyTask) -> dict[str, str]:
     A run that raises is recorded with ``status`` ``failed`` (and counts as diverged, as in the
     bench); ``diverged`` holds the divergence reason.
     """
-    from adf_vio.eval.bench import score_run
+    from adf_vio.experiments.bench import score_run
+    from adf_vio.run.runner import run_stream
     from adf_vio.vio.estimator import Estimator
-    from adf_vio.vio.runner import run_stream
 
     t0 = time.perf_counter()
     c0 = time.process_time()

@@ -23,11 +23,11 @@ import numpy.typing as npt
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
+from adf_vio.run.ahead import prepare_ahead, reader_stream
+from adf_vio.run.pipeline import tracked_stream
+from adf_vio.run.process_pipeline import can_track_in_process, process_stream
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.frontend import prepare_ahead, reader_stream
 from adf_vio.vio.options import Options, format_changed_options
-from adf_vio.vio.pipeline import tracked_stream
-from adf_vio.vio.process_pipeline import can_track_in_process, process_stream
 
 log = logging.getLogger(__name__)
 
@@ -138,7 +138,7 @@ def peak_rss_mb() -> float:
 def _serial(
     estimator: Estimator, items: Iterable[ImuSample | StereoFrame]
 ) -> Iterator[tuple[ImuSample | StereoFrame, Output | DataError | None]]:
-    """The plain loop (as :func:`~adf_vio.vio.pipeline.tracked_stream`, one thread)."""
+    """The plain loop (as :func:`~adf_vio.run.pipeline.tracked_stream`, one thread)."""
     for it in items:
         if isinstance(it, ImuSample):
             estimator.feed_imu(it)
@@ -177,14 +177,14 @@ def run_stream(
         progress: Show a tqdm bar on stderr (only when stderr is a terminal).
         source: Name of the source (a path) for error messages.
         track_ahead: Read and track up to this many items ahead in a worker thread while the
-            filter runs (:func:`adf_vio.vio.pipeline.tracked_stream`; the same results);
+            filter runs (:func:`adf_vio.run.pipeline.tracked_stream`; the same results);
             0 (the default): everything in the calling thread, which measured less CPU and
             less wall time on 2 cores (the two threads contend for the GIL).
         tracked: A stream that feeds the estimator itself and yields ``(item, result)``
-            (:func:`~adf_vio.vio.process_pipeline.process_stream`); ``items`` is then unused.
+            (:func:`~adf_vio.run.process_pipeline.process_stream`); ``items`` is then unused.
         prepare_frames: Check and equalise the frames ahead in one more thread
-            (:func:`~adf_vio.vio.frontend.prepare_ahead`); False where the reader prepares
-            them (:func:`~adf_vio.vio.frontend.reader_stream`). Only for the one-thread
+            (:func:`~adf_vio.run.ahead.prepare_ahead`); False where the reader prepares
+            them (:func:`~adf_vio.run.ahead.reader_stream`). Only for the one-thread
             loop (``track_ahead`` 0 and no ``tracked``).
 
     Returns:
@@ -280,7 +280,7 @@ def run_dataset(
         estimator: Use this estimator instead of a new one.
         track_ahead: As :func:`run_stream` (0: no worker thread).
         track_process: Read and track in a second process
-            (:func:`~adf_vio.vio.process_pipeline.process_stream`; the same results) when the
+            (:func:`~adf_vio.run.process_pipeline.process_stream`; the same results) when the
             dataset came from ``open_dataset`` (else the calling thread does it).
 
     Returns:

@@ -20,7 +20,7 @@ default YAML...`` each configuration also runs with each options file (``adf-vio
 --config``; ``default``: the built-in options), and the table gets an options column (e.g.
 the speed preset ``config/fast.yaml`` beside the defaults). ::
 
-    python -m adf_vio.eval.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
+    python -m adf_vio.benchmarks.speed SEQ_DIR... [--kinds bag asl] [--predictions ekf ukf] \\
         [--modes serial process] [--options default YAML...] [--repeat N] \\
         [--baseline CHECKOUT] [--readme README.md]
 
@@ -35,13 +35,12 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from adf_vio.errors import ConfigError
+from adf_vio.run.fresh import RunFailedError, checkout_problem, run_one
 from adf_vio.vio.options import load_options
 
 #: The comparison figure quoted beside ours (measured by the issue's author, not here).
@@ -74,17 +73,6 @@ def sources(seq_dir: Path, kinds: list[str]) -> list[tuple[str, Path]]:
     return out
 
 
-class RunFailedError(Exception):
-    """An ``adf-vio run`` of the sweep exited non-zero (its command in the message)."""
-
-
-def checkout_problem(checkout: Path) -> str | None:
-    """Why ``checkout`` cannot be run as another version's ``adf_vio`` (None: it can)."""
-    if not (checkout / 'adf_vio' / 'cli.py').is_file():
-        return 'not a source checkout (no adf_vio/cli.py)'
-    return None
-
-
 def option_labels(names: list[str]) -> dict[str, str]:
     """The table's name of each ``--options`` entry: the file's stem, or the path as given
     where stems collide or a stem reads as the built-in options."""
@@ -94,35 +82,6 @@ def option_labels(names: list[str]) -> dict[str, str]:
     ):
         return dict(zip(names, stems, strict=True))
     return {n: n for n in names}
-
-
-def run_one(
-    source: Path, prediction: str, extra: list[str], checkout: Path | None = None
-) -> dict[str, Any]:
-    """One ``adf-vio run`` in a fresh process; its ``--stats`` summary.
-
-    Args:
-        source: The bag or ASL folder.
-        prediction: ``ekf`` or ``ukf``.
-        extra: More ``adf-vio run`` arguments.
-        checkout: Run the ``adf_vio`` of this source checkout (its root, run from there with
-            the same interpreter) instead of the installed one.
-
-    Raises:
-        RunFailedError: The run exited non-zero.
-    """
-    with tempfile.TemporaryDirectory(prefix='adf_vio_speed_') as tmp:
-        stats = Path(tmp) / 'stats.json'
-        cmd = [sys.executable, '-m', 'adf_vio.cli', '-q', 'run', str(source.resolve())]
-        cmd += ['--prediction', prediction, '--out', str(Path(tmp) / 'traj.tum')]
-        cmd += ['--stats', str(stats), '--no-progress', *extra]
-        done = subprocess.run(cmd, stdout=subprocess.DEVNULL, cwd=checkout, check=False)
-        if done.returncode != 0:
-            where = f' in {checkout}' if checkout is not None else ''
-            msg = f'adf-vio run failed (exit {done.returncode}){where}: {" ".join(cmd)}'
-            raise RunFailedError(msg)
-        summary: dict[str, Any] = json.loads(stats.read_text())
-    return summary
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -236,7 +195,9 @@ def _load() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print (and optionally write) the table."""
-    parser = argparse.ArgumentParser(prog='python -m adf_vio.eval.speed', description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog='python -m adf_vio.benchmarks.speed', description=__doc__
+    )
     parser.add_argument('sequences', nargs='+', type=Path, help='sequence folders')
     parser.add_argument('--kinds', nargs='+', default=['bag', 'asl'], choices=['bag', 'asl'])
     parser.add_argument('--predictions', nargs='+', default=['ekf', 'ukf'])

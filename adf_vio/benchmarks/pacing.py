@@ -1,4 +1,6 @@
-"""What feeding the estimator at real time costs a frame: ``python -m adf_vio.eval.pacing SOURCE``.
+"""What feeding the estimator at real time costs a frame.
+
+``python -m adf_vio.benchmarks.pacing SOURCE``.
 
 SOURCE is anything :func:`adf_vio.io.source.open_dataset` reads (an ASL folder, a ROS 1/2 bag).
 Its items are read and decoded into memory first (about 0.9 GB for a 60 s EuRoC-like flight of
@@ -34,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from adf_vio.errors import AdfVioError
-from adf_vio.vio.threads import OPENCV_POOL_ENV, quiet_opencv_pool
+from adf_vio.threads import OPENCV_POOL_ENV, quiet_opencv_pool
 
 if TYPE_CHECKING:
     from adf_vio.io.types import Calibration, ImuSample, StereoFrame
@@ -156,7 +158,9 @@ def run_paced(
 
 def main(argv: list[str] | None = None) -> int:
     """Run the modes ``--rounds`` times; prints a line per run (and writes --json)."""
-    parser = argparse.ArgumentParser(prog='python -m adf_vio.eval.pacing', description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog='python -m adf_vio.benchmarks.pacing', description=__doc__
+    )
     parser.add_argument('source', help='ASL folder or ROS bag')
     parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
     parser.add_argument('--rounds', type=int, default=2, help='rounds of the modes (2)')

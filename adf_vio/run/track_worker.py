@@ -1,4 +1,4 @@
-"""The worker process of :mod:`adf_vio.vio.process_pipeline`, and the tracking of one frame.
+"""The worker process of :mod:`adf_vio.run.process_pipeline`, and the tracking of one frame.
 
 Kept apart from the estimator so that the spawned worker imports only what it runs: the
 dataset readers and the front end (not the filter, nor scipy's linear algebra).
@@ -60,8 +60,9 @@ def worker_main(
     import signal
 
     from adf_vio.io import open_dataset
-    from adf_vio.vio.frontend import FrontEnd, prepare_ahead
-    from adf_vio.vio.threads import apply_thread_options
+    from adf_vio.run.ahead import prepare_ahead
+    from adf_vio.threads import apply_thread_options
+    from adf_vio.vio.frontend import FrontEnd
 
     # The parent ends this process (Ctrl-C reaches both: only the parent reports it).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -86,7 +87,7 @@ def worker_main(
         frontend = FrontEnd(calibration, options.frontend)
         # Equalised in a thread of its own, also for an ASL folder, whose reader decodes in
         # another: no filter runs in this process, so the one-process reason to prepare in
-        # the reader's thread (frontend.reader_stream) does not hold here, and preparing
+        # the reader's thread (run.ahead.reader_stream) does not hold here, and preparing
         # there measured 3 % slower (median of 12 interleaved pairs, docs/SPEED.md).
         stream = prepare_ahead(frontend, dataset.stream())
         source: Iterator[tuple[int, Item]] = enumerate(stream)

@@ -1,6 +1,6 @@
 """Soak benchmark: vio_node for minutes on a bag replayed in a loop at real time (or faster).
 
-``python -m adf_vio.ros.soak BAG [--minutes 10] [--rate 1.0] [-p name:=value ...]``
+``python -m adf_vio.ros.tools.soak BAG [--minutes 10] [--rate 1.0] [-p name:=value ...]``
 
 Starts ``vio_node`` and ``bag_replay BAG --loop --rate RATE`` as their own processes and
 listens to ``/vio/odometry`` and ``/vio/status`` from this one. Every ``--sample-s`` (10 s) it
@@ -173,7 +173,7 @@ def evaluate(
 
 def main(argv: list[str] | None = None) -> int:
     """Run the soak; returns 0 when every check passes, 1 otherwise."""
-    parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.soak', description=__doc__)
+    parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.tools.soak', description=__doc__)
     parser.add_argument('bag', type=Path, help='ROS 2 bag folder (or ROS 1 .bag) to loop')
     parser.add_argument('--minutes', type=float, default=10.0, help='how long [min]')
     parser.add_argument('--rate', type=float, default=1.0, help='replay rate (1.0 real time)')

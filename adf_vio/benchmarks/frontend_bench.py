@@ -1,4 +1,4 @@
-"""Benchmark of the visual front end: ``python -m adf_vio.eval.frontend_bench SOURCE``.
+"""Benchmark of the visual front end: ``python -m adf_vio.benchmarks.frontend_bench SOURCE``.
 
 SOURCE is anything :func:`adf_vio.io.source.open_dataset` reads (an ASL folder, a ROS 1/2
 bag), or ``sim:SECONDS`` for the procedural synthetic flight (rendered before timing). The
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         The exit code.
     """
-    parser = argparse.ArgumentParser(prog='python -m adf_vio.eval.frontend_bench')
+    parser = argparse.ArgumentParser(prog='python -m adf_vio.benchmarks.frontend_bench')
     parser.add_argument('source', help='ASL folder, ROS bag, or sim:SECONDS')
     parser.add_argument('--max-frames', type=int, default=2000, help='frames to load (2000)')
     parser.add_argument('--repeat', type=int, default=3, help='timed passes over the frames')

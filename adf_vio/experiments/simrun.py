@@ -7,7 +7,7 @@ per landmark, so that a landmark stays tracked while it is visible), and fed to
 :meth:`~adf_vio.vio.estimator.Estimator.feed_features` after undistortion with the project's
 camera model. Benchmark (the three shared windows, 60 s, both predictions)::
 
-    python -m adf_vio.eval.simrun --duration 60
+    python -m adf_vio.experiments.simrun --duration 60
 
 **Semi-real mode** (the real EuRoC IMU, no rendering): with ``imu=`` (an ``imu0/data.csv``, an
 ASL folder or a :class:`~adf_vio.sim.realimu.RecordedImu`) the recorded samples drive the
@@ -16,7 +16,7 @@ frame (:func:`adf_vio.sim.make_sequence` with ``imu=``), in a few seconds of CPU
 data. ``pixel_correlation`` gives the projections a KLT-like temporally correlated error.
 The semi-real windows of V1_01_easy::
 
-    python -m adf_vio.eval.simrun --semi-real --duration 60
+    python -m adf_vio.experiments.simrun --semi-real --duration 60
 """
 
 from __future__ import annotations
@@ -131,9 +131,9 @@ def run_projections(
     from adf_vio.eval.metrics import ate, pose_nees
     from adf_vio.geometry.camera import PinholeRadtan
     from adf_vio.io.types import Trajectory
+    from adf_vio.run.runner import first_pose_alignment
     from adf_vio.sim import make_sequence
     from adf_vio.vio.estimator import Estimator
-    from adf_vio.vio.runner import first_pose_alignment
 
     seq = sequence
     if seq is None:

@@ -8,7 +8,7 @@
   density is ``factor`` times the calibrated one (extra std
   ``sqrt(factor^2 - 1) * density * sqrt(rate)`` per axis); the filter keeps its noise model.
 
-For the stress study (:mod:`adf_vio.eval.study`) three more act on a time-ordered stream of
+For the stress study (:mod:`adf_vio.experiments.study`) three more act on a time-ordered stream of
 IMU samples and frames (anything else with a ``stamp_ns``):
 
 - **camera outage** (:func:`drop_frames`): every frame in a time window is dropped;

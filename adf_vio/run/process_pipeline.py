@@ -1,6 +1,6 @@
 """Track in a second process: read the source and run the front end there while the filter works.
 
-:func:`process_stream` is :func:`~adf_vio.vio.pipeline.tracked_stream` with a process instead of
+:func:`process_stream` is :func:`~adf_vio.run.pipeline.tracked_stream` with a process instead of
 a thread. The front end (image decoding, CLAHE, Lucas-Kanade, the numpy around it) then runs on
 the second core without sharing the interpreter lock with the filter, which the thread does
 (on 2 cores the thread was slower than one thread). The worker opens the dataset itself from
@@ -29,8 +29,8 @@ import numpy as np
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.run.track_worker import END, Item, worker_main
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.track_worker import END, Item, worker_main
 
 __all__ = ['WORKER_NAME', 'can_track_in_process', 'process_stream']
 

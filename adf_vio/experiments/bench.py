@@ -1,7 +1,7 @@
 """The benchmark: every configuration on every sequence, in parallel processes, as one table.
 
 A task is one (sequence, configuration) run: open the dataset, run the estimator offline
-(:func:`adf_vio.vio.runner.run_dataset`, the same code path as ``adf-vio run``), align the
+(:func:`adf_vio.run.runner.run_dataset`, the same code path as ``adf-vio run``), align the
 estimate to the ground truth (SE(3) Umeyama) and score it (RMS ATE, RPE, position NEES,
 divergence by :func:`adf_vio.eval.divergence.divergence_reason`). Tasks run through joblib
 with a pluggable backend: local processes (``loky``, the default, or ``multiprocessing``), or
@@ -345,7 +345,7 @@ def score_run(
     if position_covariances is not None and estimate is not None:
         # The NEES is taken in the filter's own gauge: aligned at the first pose (yaw and
         # position), not by the Umeyama fit, which would absorb part of the error.
-        from adf_vio.vio.runner import first_pose_alignment
+        from adf_vio.run.runner import first_pose_alignment
 
         idx = result.association.est_indices
         C = np.asarray(position_covariances)[idx]
@@ -471,23 +471,23 @@ class _Estimate:
 def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
     """Run the estimator through the offline runner (the same path as ``adf-vio run``).
 
-    A task's corruption wraps the inputs: :class:`~adf_vio.eval.corrupt.CorruptedDataset`
-    for IMU noise, :class:`~adf_vio.eval.corrupt.SwappingFrontEnd` around the estimator's
+    A task's corruption wraps the inputs: :class:`~adf_vio.experiments.corrupt.CorruptedDataset`
+    for IMU noise, :class:`~adf_vio.experiments.corrupt.SwappingFrontEnd` around the estimator's
     own front end for track swaps (both seeded by the task's seed).
     """
+    from adf_vio.run.runner import run_dataset
     from adf_vio.vio.estimator import Estimator
-    from adf_vio.vio.runner import run_dataset
 
     corruption = dict(task.corruption)
     swap = float(corruption.get('track_swap', 0.0))
     imu = float(corruption.get('imu_noise', 1.0))
     estimator = None
     if imu > 1.0:
-        from adf_vio.eval.corrupt import CorruptedDataset
+        from adf_vio.experiments.corrupt import CorruptedDataset
 
         dataset = CorruptedDataset(dataset, imu, seed=task.seed)
     if swap > 0.0:
-        from adf_vio.eval.corrupt import SwappingFrontEnd
+        from adf_vio.experiments.corrupt import SwappingFrontEnd
         from adf_vio.vio.frontend import FrontEnd
 
         frontend = SwappingFrontEnd(

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from adf_vio.eval.bench import BenchConfig, BenchTask, RunRecord
 from adf_vio.eval.divergence import DivergenceCriteria
+from adf_vio.experiments.bench import BenchConfig, BenchTask, RunRecord
 
 #: The sweeps' default levels.
 SWAP_LEVELS: tuple[float, ...] = (0.0, 0.05, 0.10, 0.15)

@@ -1,9 +1,12 @@
 """Benchmark: does vio_node keep up with a bag replayed at real time? Drops and latency.
 
-``python -m adf_vio.ros.bench_latency BAG [--rate 1.0] [--calibration PATH] [-p name:=value]``
+::
+
+    python -m adf_vio.ros.tools.bench_latency BAG [--rate 1.0] [--calibration PATH] \\
+        [-p name:=value]
 
 Starts ``vio_node`` as its own process, replays BAG from this process (the same
-:class:`~adf_vio.ros.replay.Replayer` as ``bag_replay``, reliable QoS, not lockstep) and
+:class:`~adf_vio.ros.tools.replay.Replayer` as ``bag_replay``, reliable QoS, not lockstep) and
 listens to ``/vio/odometry`` and ``/vio/status``. The latency of a frame is the wall time from
 the publication of its second image (when, at ``--rate 1.0``, the image stamp "happens") to
 the arrival of its Odometry here. Prints frames published / processed / dropped (the node's
@@ -50,7 +53,7 @@ def _node_failed(node_proc: subprocess.Popen[bytes], log_path: Path, when: str) 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns 0, 1 when frames were dropped or latency p95 > 50 ms, or 2
     when the node did not start or ended during the replay."""
-    parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.bench_latency')
+    parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.tools.bench_latency')
     parser.add_argument('bag', type=Path)
     parser.add_argument('--rate', type=float, default=1.0)
     parser.add_argument('--calibration', default=None, help='default: <bag>/calibration.yaml')
@@ -64,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from adf_vio.ros.convert import stamp_to_ns
     from adf_vio.ros.qos import ensure_dds_profile, sensor_qos
-    from adf_vio.ros.replay import Replayer, ReplayOptions
     from adf_vio.ros.spin import Spinner
+    from adf_vio.ros.tools.replay import Replayer, ReplayOptions
 
     ensure_dds_profile()
     calib = args.calibration

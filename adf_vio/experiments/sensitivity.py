@@ -12,7 +12,7 @@ inside that spread is not shown by one run. With ``--checkout`` (a source checko
 version, e.g. ``git worktree add ../base REV``) the same runs are made with that version as
 well, and both tables are printed. ::
 
-    python -m adf_vio.eval.sensitivity SOURCE... --option frontend.shading_sigma_px \\
+    python -m adf_vio.experiments.sensitivity SOURCE... --option frontend.shading_sigma_px \\
         --values 29.8 29.9 30 30.1 30.2 [--prediction ukf] [--config YAML] [--jobs 2] \\
         [--max-ate 0.03] [--checkout CHECKOUT] [--json FILE]
 
@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from adf_vio.errors import ConfigError
-from adf_vio.eval.speed import RunFailedError, checkout_problem, run_one
+from adf_vio.run.fresh import RunFailedError, checkout_problem, run_one
 
 
 def option_config(base: Path | None, key: str, value: float, path: Path) -> None:
@@ -111,7 +111,7 @@ def table(rows: dict[str, dict[str, Any]], max_ate: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the sweep and print the table(s)."""
     parser = argparse.ArgumentParser(
-        prog='python -m adf_vio.eval.sensitivity',
+        prog='python -m adf_vio.experiments.sensitivity',
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -21,8 +21,8 @@ from typing import Any
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.run.track_worker import Tracked, track_frame
 from adf_vio.vio.estimator import Estimator, Output
-from adf_vio.vio.track_worker import Tracked, track_frame
 
 __all__ = ['tracked_stream']
 
