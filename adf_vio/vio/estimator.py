@@ -17,7 +17,6 @@ which tightens the initial velocity and sets the gyro bias to the mean rate).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
@@ -28,24 +27,18 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.geometry.quaternion import quat_between, quat_right, rotate
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.threads import apply_thread_options
+from adf_vio.vio.health import HealthMonitor
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
-from adf_vio.vio.state import BA_, BW_, CA_, D_IMU, P_, Q_, TA_, V_, FilterState
-from adf_vio.vio.update import (
-    Rig,
-    SequentialEkf,
-    Track,
-    drift_noise,
-    ekf_update_linear,
-    gate_threshold,
-    linearize_track,
-    linearize_tracks,
-    ukf_update,
-)
+from adf_vio.vio.startup import initial_state
+from adf_vio.vio.state import BA_, BW_, CA_, P_, Q_, TA_, V_, FilterState
+from adf_vio.vio.tracks import TrackStore
+from adf_vio.vio.update import Rig
+from adf_vio.vio.visual import frame_visual_options, visual_updates
+from adf_vio.vio.zupt import StillDetector, images_still, rest_gyro_update, zero_velocity_update
 
 log = logging.getLogger(__name__)
 
@@ -204,17 +197,11 @@ class Estimator:
         self._init = _Init()
         self._last: _Imu | None = None
         self._last_imu_ns: int | None = None  # the last accepted sample (not moved by frames)
-        self._tracks: dict[int, Track] = {}
-        self._prev_px: tuple[npt.NDArray[np.int64], Array] = (
-            np.zeros(0, np.int64),
-            np.zeros((0, 2)),
-        )
+        self._tracks = TrackStore()
+        self._still = StillDetector()
         self._frame = 0
-        self._lost_since: int | None = None
+        self._health_monitor = HealthMonitor(self.options.health)
         self._predict_s = 0.0
-        self._gyro_acc = 0.0
-        self._gyro_n = 0
-        self._updates_done = 0
         self._rest_gyro: Array | None = None
         self.start_static = False
 
@@ -246,55 +233,16 @@ class Estimator:
 
     # -- start-up ---------------------------------------------------------------------------
     def _initialise(self, stamp_ns: int) -> None:
-        o = self.options.init
-        acc = np.array(self._init.accel)
-        gyr = np.array(self._init.gyro)
-        a_mean = acc.mean(axis=0)
-        static = bool(
-            acc.std(axis=0).max() < o.static_accel_std
-            and gyr.std(axis=0).max() < o.static_gyro_std
-            and float(np.linalg.norm(gyr.mean(axis=0))) < o.static_gyro_norm
-        )
-        st = FilterState(self.options.trail.size, self.options.trail.recent)
-        q = quat_between(a_mean, np.array([0.0, 0.0, 1.0]))
-        st.x[Q_] = q
-        st.x[V_] = rotate(q, np.asarray(o.velocity_body, dtype=np.float64))
-        P = np.zeros((D_IMU, D_IMU))
-        P[P_, P_] = 1e-8 * np.eye(3)
-        P[V_, V_] = o.velocity_std**2 * np.eye(3)
-        G = 0.5 * quat_right(q)[:, 1:]  # dq / dtheta (world frame)
-        qvar = o.orientation_var if static else o.orientation_var_moving
-        rp = 4.0 * qvar  # quaternion-component variance -> angle variance
-        Ptheta = np.diag([rp, rp, 4.0 * o.yaw_var])
-        P[Q_, Q_] = G @ Ptheta @ G.T
-        P[TA_, TA_] = o.accel_scale_std**2 * np.eye(3)
-        P[BA_, BA_] = o.accel_bias_std**2 * np.eye(3)
-        P[BW_, BW_] = o.gyro_bias_std**2 * np.eye(3)
-        P[CA_, CA_] = self.options.noise.accel_markov_std**2 * np.eye(3)
-        # the rest window's mean rate is used as a gyro-bias measurement once the images
-        # confirm the rest (the IMU alone cannot tell rest from a slow, steady turn)
-        self._rest_gyro = gyr.mean(axis=0) if static and o.gyro_bias_from_rest else None
-        st.P[:D_IMU, :D_IMU] = P
-        # unused slots hold copies of the current pose (a valid, consistent state)
-        for j in range(st.n_slots):
-            idx = st.slot_index(j)
-            st.x[idx] = st.x[np.r_[0:3, 6:10]]
-            pose = np.r_[0:3, 6:10]
-            st.P[np.ix_(idx, idx)] = P[np.ix_(pose, pose)]
-            st.P[idx, :D_IMU] = P[pose, :]
-            st.P[:D_IMU, idx] = P[:, pose]
-            for k in range(j):
-                idk = st.slot_index(k)
-                st.P[np.ix_(idx, idk)] = P[np.ix_(pose, pose)]
-                st.P[np.ix_(idk, idx)] = P[np.ix_(pose, pose)]
-        self.state = st
+        start = initial_state(self.options, np.array(self._init.gyro), np.array(self._init.accel))
+        self.state = start.state
+        self._rest_gyro = start.rest_gyro
         self.start_static = False
-        self.gravity_body = a_mean / np.linalg.norm(a_mean)
+        self.gravity_body = start.gravity_body
         log.info(
             'initialised at %.3f s from %d accelerometer samples (%s, gravity in body %s)',
             stamp_ns * 1e-9,
-            acc.shape[0],
-            'at rest' if static else 'in motion',
+            len(self._init.accel),
+            'at rest' if start.static else 'in motion',
             np.array2string(self.gravity_body, precision=4),
         )
 
@@ -360,8 +308,7 @@ class Estimator:
         new = _Imu(sample.stamp_ns, gyro, accel)
         self._advance(sample.stamp_ns, new)
         self._last = new
-        self._gyro_acc += float(np.linalg.norm(gyro - self.state.x[BW_]))
-        self._gyro_n += 1
+        self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
         x = self.state.x
         return ImuOutput(sample.stamp_ns, x[P_].copy(), x[Q_].copy(), x[V_].copy())
 
@@ -391,111 +338,32 @@ class Estimator:
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
-        ok = np.all(np.isfinite(left), axis=1)
-        px = left * self.rig.focal
-        good = np.flatnonzero(ok)
-        tracks = self._tracks
-        good_ids: list[int] = ids[good].tolist()
-        present = set(good_ids)
-        for tid, obs_l, obs_r in zip(good_ids, list(left[good]), list(right[good]), strict=True):
-            tr = tracks.get(tid)
-            if tr is None:
-                tr = tracks[tid] = Track([], [], [])
-            tr.frames.append(frame)
-            tr.left.append(obs_l)
-            tr.right.append(obs_r)
-        prev_ids, prev_px = self._prev_px
-        _, i_now, i_prev = np.intersect1d(ids[good], prev_ids, return_indices=True)
-        motion = np.linalg.norm(px[good][i_now] - prev_px[i_prev], axis=1)
-        self._prev_px = (ids[good], px[good])
-        still = bool(motion.size >= 5 and float(np.median(motion)) < opts.zupt.pixel_threshold)
+        good = np.flatnonzero(np.all(np.isfinite(left), axis=1))
+        present = self._tracks.add_frame(frame, ids[good].tolist(), left[good], right[good])
+        motion = self._still.image_motion(ids[good], (left * self.rig.focal)[good])
+        still = images_still(motion, opts.zupt.pixel_threshold)
         if self._rest_gyro is not None and motion.size >= 5:
             if still:
-                # rest confirmed by the images: the rest window's mean rate measures b_w
-                cols = np.arange(16, 19, dtype=np.intp)
-                r = self._rest_gyro - st.x[BW_]
-                sig = opts.init.gyro_bias_std_rest
-                ekf_update_linear(st, r, np.eye(3), cols, sig, prob=None)
+                rest_gyro_update(st, self._rest_gyro, opts.init.gyro_bias_std_rest)
                 self.start_static = True
                 log.info('start at rest confirmed by the images: gyro bias measured')
             self._rest_gyro = None
-        # candidates: ended tracks and tracks at the maximum length (shorter while starting:
-        # the first updates come after a few frames instead of max_track_length)
-        max_len = min(
-            opts.visual.max_track_length, max(opts.visual.min_observations, frame // 2 + 1)
-        )
-        # (a long track left over by the per-frame cap stays and comes first next frame)
-        cand_ids: list[int] = []
-        for tid in list(self._tracks):
-            tr = self._tracks[tid]
-            ended = tid not in present
-            if ended or len(tr.frames) >= max_len:
-                if len(tr.frames) >= opts.visual.min_observations:
-                    cand_ids.append(tid)
-                elif ended:
-                    del self._tracks[tid]
-        cand_ids.sort(key=lambda t: -len(self._tracks[t].frames))
-        cands = [self._tracks[t] for t in cand_ids]
+        cand_ids = self._tracks.candidates(frame, present, opts.visual)
+        cands = [self._tracks.tracks[t] for t in cand_ids]
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
-        n_up = n_rej = 0
-        vo = opts.visual
-        if frame <= vo.startup_frames:
-            # while starting (in motion, the velocity is still unknown) the trail poses can be
-            # off by centimetres per frame: no reprojection check, the chi-square gate remains
-            vo = dataclasses.replace(vo, max_reprojection_px=float('inf'))
-        if vo.batch_linearize:
-            # all candidates linearised at the frame's prior state in one batch; the later
-            # updates correct the innovation to first order, r0 - H0 (x - x_prior)
-            cands = cands[: vo.max_updates + vo.spare_candidates]
-            x_prior = st.x.copy()
-            lin = linearize_tracks(cands, st, self.rig, vo)
-        # the batched EKF updates write the covariance once, after the last one
-        seq = SequentialEkf(st) if vo.batch_linearize and not use_ukf else None
-        n_tried = 0
-        for k, tr in enumerate(cands):
-            if n_up >= vo.max_updates:
-                break
-            n_tried = k + 1
-            meas = lin[k] if vo.batch_linearize else linearize_track(tr, st, self.rig, vo)
-            if isinstance(meas, str):
-                continue
-            noise = None
-            if vo.track_drift > 0.0:
-                noise = drift_noise(meas, st.slot_frame, self.sigma, self.drift)
-            if use_ukf:
-                nis = ukf_update(st, meas, self.rig, vo, self.sigma, noise=noise)
-            elif seq is not None:
-                r0 = meas.r0 - meas.H0 @ (st.x[meas.cols] - x_prior[meas.cols])
-                nis = seq.update(
-                    r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob, noise=noise
-                )
-            else:
-                nis = ekf_update_linear(
-                    st, meas.r0, meas.H0, meas.cols, self.sigma, prob=vo.chi2_prob, noise=noise
-                )
-            if np.isfinite(nis) and nis <= gate_threshold(meas.r0.shape[0], vo.chi2_prob):
-                n_up += 1
-            else:
-                n_rej += 1
-        for k, tid in enumerate(cand_ids):
-            if k < n_tried or tid not in present:
-                del self._tracks[tid]
-        # zero-velocity update
-        zupt = False
-        gyro_mean = self._gyro_acc / max(self._gyro_n, 1)
-        if opts.zupt.enabled and still and gyro_mean < opts.zupt.gyro_threshold:
-            H = np.eye(3)
-            cols = np.arange(3, 6, dtype=np.intp)
-            sig = opts.zupt.velocity_sigma
-            if seq is not None:
-                seq.update(-st.x[V_], H, cols, sig, prob=None)
-            else:
-                ekf_update_linear(st, -st.x[V_], H, cols, sig, prob=None)
-            zupt = True
-        if seq is not None:
-            seq.finish()
-        self._gyro_acc = 0.0
-        self._gyro_n = 0
+        vo = frame_visual_options(opts.visual, frame)
+        vis = visual_updates(
+            st, cands, self.rig, vo, sigma=self.sigma, drift=self.drift, use_ukf=use_ukf
+        )
+        self._tracks.drop_tried(cand_ids, vis.n_tried, present)
+        zupt = bool(
+            opts.zupt.enabled and still and self._still.gyro_mean() < opts.zupt.gyro_threshold
+        )
+        if zupt:
+            zero_velocity_update(st, opts.zupt.velocity_sigma, vis.seq)
+        if vis.seq is not None:
+            vis.seq.finish()
+        self._still.end_frame()
         t_end = time.perf_counter()
         status = self._health(stamp_ns, len(present))
         st2 = st  # the same object as self.state unless the health check reset it
@@ -519,8 +387,8 @@ class Estimator:
             accel_scale=x[TA_].copy(),
             status=status,
             n_tracks=len(present),
-            n_updates=n_up,
-            n_rejected=n_rej,
+            n_updates=vis.n_updates,
+            n_rejected=vis.n_rejected,
             timings_ms=timings,
             reset_count=self.reset_count,
             reset_reason=self.reset_reason,
@@ -529,31 +397,16 @@ class Estimator:
 
     def _health(self, stamp_ns: int, n_tracks: int) -> str:
         """Health checks; resets (reported) on a bad state. Returns the frame status."""
-        st = self.state
-        assert st is not None
-        h = self.options.health
-        reason = ''
-        diag = np.diag(st.P)
-        if not (np.all(np.isfinite(st.x)) and np.all(np.isfinite(diag))):
-            reason = 'non-finite state or covariance'
-        elif diag.min() < -1e-9 or np.any(np.diag(st.P[:D_IMU, :D_IMU])[[0, 1, 2, 3, 4, 5]] <= 0):
-            reason = 'covariance not positive definite'
-        elif np.sqrt(diag[P_].max()) > h.max_position_std:
-            reason = f'position std above {h.max_position_std} m'
-        if n_tracks < h.min_tracks:
-            if self._lost_since is None:
-                self._lost_since = stamp_ns
-            elif (stamp_ns - self._lost_since) * 1e-9 > h.max_lost_s and not reason:
-                reason = f'fewer than {h.min_tracks} tracks for {h.max_lost_s} s'
-        else:
-            self._lost_since = None
+        assert self.state is not None
+        monitor = self._health_monitor
+        reason = monitor.check(self.state, stamp_ns, n_tracks)
         if reason:
             self.reset(reason)
             return 'reset'
         if self._pending_status:
             self._pending_status = ''
             return 'reset'
-        return 'lost' if self._lost_since is not None else 'tracking'
+        return 'lost' if monitor.lost else 'tracking'
 
 
 def run_items(estimator: Estimator, items: Sequence[ImuSample | StereoFrame]) -> list[Output]:
