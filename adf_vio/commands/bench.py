@@ -19,6 +19,45 @@ HELP = 'run EKF and moment-matching configurations on sequences; write the ATE t
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the command's arguments."""
+    _add_sequence_arguments(parser)
+    parser.add_argument(
+        '--configs',
+        nargs='+',
+        metavar='PRED-UPD',
+        help='configurations, prediction-update (default: ekf-ekf ukf-ekf ekf-ukf ukf-ukf '
+        'ukf-hybrid)',
+    )
+    parser.add_argument('--config', metavar='YAML', help='base estimator options file')
+    parser.add_argument(
+        '--gt-dir',
+        metavar='DIR',
+        help="ground truth per source from DIR/<name>.csv|.txt|.tum instead of the sources' "
+        'own (EuRoC bags carry no Odometry ground truth)',
+    )
+    parser.add_argument(
+        '--readme',
+        metavar='FILE',
+        help='replace the table between <!-- bench-table:start/end --> in FILE (README.md)',
+    )
+    parser.add_argument(
+        '--duration',
+        type=float,
+        metavar='S',
+        help='run only the first S seconds of each sequence (default: all)',
+    )
+    parser.add_argument('--jobs', type=int, default=1, help='parallel runs (default 1)')
+    parser.add_argument(
+        '--backend',
+        default='loky',
+        choices=('loky', 'multiprocessing', 'threading', 'dask', 'ray'),
+        help='joblib backend (default loky: local processes)',
+    )
+    parser.add_argument('--address', help='dask scheduler / ray cluster address')
+    _add_study_arguments(parser)
+
+
+def _add_sequence_arguments(parser: argparse.ArgumentParser) -> None:
+    """The sources and the generated sequences."""
     parser.add_argument('sources', nargs='*', metavar='SOURCE', help='ASL folders or bags')
     parser.add_argument('--out', required=True, metavar='DIR', help='output folder')
     parser.add_argument(
@@ -75,39 +114,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help='folder of the EuRoC ground truths the synthetic sequences follow '
         '(default ../shared/data/euroc/groundtruth)',
     )
-    parser.add_argument(
-        '--configs',
-        nargs='+',
-        metavar='PRED-UPD',
-        help='configurations, prediction-update (default: ekf-ekf ukf-ekf ekf-ukf ukf-ukf '
-        'ukf-hybrid)',
-    )
-    parser.add_argument('--config', metavar='YAML', help='base estimator options file')
-    parser.add_argument(
-        '--gt-dir',
-        metavar='DIR',
-        help="ground truth per source from DIR/<name>.csv|.txt|.tum instead of the sources' "
-        'own (EuRoC bags carry no Odometry ground truth)',
-    )
-    parser.add_argument(
-        '--readme',
-        metavar='FILE',
-        help='replace the table between <!-- bench-table:start/end --> in FILE (README.md)',
-    )
-    parser.add_argument(
-        '--duration',
-        type=float,
-        metavar='S',
-        help='run only the first S seconds of each sequence (default: all)',
-    )
-    parser.add_argument('--jobs', type=int, default=1, help='parallel runs (default 1)')
-    parser.add_argument(
-        '--backend',
-        default='loky',
-        choices=('loky', 'multiprocessing', 'threading', 'dask', 'ray'),
-        help='joblib backend (default loky: local processes)',
-    )
-    parser.add_argument('--address', help='dask scheduler / ray cluster address')
+
+
+def _add_study_arguments(parser: argparse.ArgumentParser) -> None:
+    """Divergence criteria, figures and the robustness study."""
     group = parser.add_argument_group('divergence (see adf_vio.eval.divergence)')
     group.add_argument(
         '--max-ate', type=float, default=1.0, help='RMS ATE above this [m] is diverged'
@@ -179,28 +189,7 @@ def run(args: argparse.Namespace) -> int:
         if not Path(s).exists():
             msg = f'{s}: no such sequence (expected an ASL folder or a bag)'
             raise ConfigError(msg)
-    if args.hard and not args.simulate:
-        msg = '--hard needs --simulate (it adds the hard variants of the synthetic sequences)'
-        raise ConfigError(msg)
-    if args.accel_markov and not args.simulate:
-        msg = '--accel-markov needs --simulate (it adds variants of the synthetic sequences)'
-        raise ConfigError(msg)
-    if args.accel_markov:
-        from adf_vio.sim.imu import markov_parameters_ok
-
-        if not markov_parameters_ok(*args.accel_markov):
-            std, tau = args.accel_markov
-            msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
-            raise ConfigError(msg)
-    if args.imu_seeds and not args.simulate:
-        msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
-        raise ConfigError(msg)
-    if min(args.imu_seeds, default=1) < 1 or len(set(args.imu_seeds)) != len(args.imu_seeds):
-        msg = (
-            f'--imu-seeds {" ".join(map(str, args.imu_seeds))}: give distinct seeds of 1 or '
-            'more (the standard sequences are seed 0)'
-        )
-        raise ConfigError(msg)
+    _check_variants(args)
     if args.simulate or args.semi_real:
         sources += [str(p) for p in _simulate(args, out / 'sequences')]
     if not sources:
@@ -239,6 +228,46 @@ def run(args: argparse.Namespace) -> int:
     if spread:
         print('Over the IMU draws:')
         print(spread)
+    _print_runs(records)
+    if args.readme:
+        _update_readme(Path(args.readme), format_markdown(table), records)
+        log.info('bench: updated the table in %s', args.readme)
+    log.info(
+        'bench: wrote %s', ', '.join(str(out / n) for n in ('table.md', 'table.csv', 'runs.csv'))
+    )
+    return 0
+
+
+def _check_variants(args: argparse.Namespace) -> None:
+    """The sequence-variant flags need --simulate and valid values."""
+    from adf_vio.errors import ConfigError
+
+    if args.hard and not args.simulate:
+        msg = '--hard needs --simulate (it adds the hard variants of the synthetic sequences)'
+        raise ConfigError(msg)
+    if args.accel_markov and not args.simulate:
+        msg = '--accel-markov needs --simulate (it adds variants of the synthetic sequences)'
+        raise ConfigError(msg)
+    if args.accel_markov:
+        from adf_vio.sim.imu import markov_parameters_ok
+
+        if not markov_parameters_ok(*args.accel_markov):
+            std, tau = args.accel_markov
+            msg = f'--accel-markov {std:g} {tau:g}: give a std >= 0 [m/s^2] and a time > 0 [s]'
+            raise ConfigError(msg)
+    if args.imu_seeds and not args.simulate:
+        msg = '--imu-seeds needs --simulate (it adds IMU draws of the synthetic sequences)'
+        raise ConfigError(msg)
+    if min(args.imu_seeds, default=1) < 1 or len(set(args.imu_seeds)) != len(args.imu_seeds):
+        msg = (
+            f'--imu-seeds {" ".join(map(str, args.imu_seeds))}: give distinct seeds of 1 or '
+            'more (the standard sequences are seed 0)'
+        )
+        raise ConfigError(msg)
+
+
+def _print_runs(records: list[Any]) -> None:
+    """One table row per run: its RMS ATE, wall time, real-time factor and status."""
     print('| Sequence | Configuration | RMS ATE [m] | Wall [s] | Real-time factor | Status |')
     print('|:---|:---|---:|---:|---:|:---|')
     for r in records:
@@ -248,13 +277,6 @@ def run(args: argparse.Namespace) -> int:
             f'| {r.sequence} | {r.config} | {ate} | {r.wall_s:.1f} | '
             f'{r.realtime_factor:.2f} | {status} |'
         )
-    if args.readme:
-        _update_readme(Path(args.readme), format_markdown(table), records)
-        log.info('bench: updated the table in %s', args.readme)
-    log.info(
-        'bench: wrote %s', ', '.join(str(out / n) for n in ('table.md', 'table.csv', 'runs.csv'))
-    )
-    return 0
 
 
 def _simulate(args: argparse.Namespace, root: Path) -> list[Path]:

@@ -64,10 +64,7 @@ def run(args: argparse.Namespace) -> int:
     import logging
     from pathlib import Path
 
-    import numpy as np
-
     from adf_vio.io import open_dataset, write_tum
-    from adf_vio.io.types import Trajectory
     from adf_vio.run.runner import groundtruth_of, run_dataset
     from adf_vio.vio.options import Options, load_options
 
@@ -94,23 +91,14 @@ def run(args: argparse.Namespace) -> int:
     print(f'poses: {len(result.trajectory)} written to {args.out}')
     gt = groundtruth_of(ds)
     if gt is not None and len(result.trajectory) >= 3:
-        from adf_vio.eval.align import Alignment
-        from adf_vio.eval.metrics import ate, pose_nees
-        from adf_vio.run.runner import first_pose_alignment
+        from adf_vio.eval.metrics import ate, gauge_nees
 
         res = ate(gt, result.trajectory)
         summary['ate_rmse_m'] = res.stats.rmse
         print(f'RMS ATE (SE(3)): {res.stats.rmse:.4f} m over {res.errors.size} poses')
         try:
-            tr = result.trajectory
-            idx = np.searchsorted(tr.stamps_ns, res.stamps_ns)
-            sub = Trajectory(tr.stamps_ns[idx], tr.positions[idx], tr.orientations_wxyz[idx])
-            R, t = first_pose_alignment(
-                sub.positions, res.ref.positions, sub.orientations_wxyz, res.ref.orientations_wxyz
-            )
-            n_p, n_o = pose_nees(
-                res.ref, sub, result.covariances[idx], Alignment(R, t, 1.0, 'se3')
-            )
+            n_p, n_o = gauge_nees(res, result.trajectory, result.covariances)
+            assert n_o is not None  # pose covariances give both
             summary['nees_position'] = n_p.mean
             summary['nees_orientation'] = n_o.mean
             print(

@@ -99,31 +99,12 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from adf_vio.errors import ConfigError
     from adf_vio.io import AslWriter, BagWriter, ImuSample, load_calibration
     from adf_vio.sim.render import Photometric
     from adf_vio.sim.sequence import make_sequence
 
     log = logging.getLogger(__name__)
-    if args.duration <= 0.0 or args.start < 0.0:
-        msg = f'--start must be >= 0 and --duration > 0 (got {args.start:g}, {args.duration:g})'
-        raise ConfigError(msg)
-    if min(args.noise, args.exposure, args.blur) < 0.0:
-        msg = '--noise, --exposure and --blur must be >= 0'
-        raise ConfigError(msg)
-    if args.exposure >= 1.0:
-        msg = f'--exposure must be below 1 (got {args.exposure:g})'
-        raise ConfigError(msg)
-    if args.imu_seed is not None and args.imu_seed < 0:
-        msg = f'--imu-seed must be >= 0 (got {args.imu_seed})'
-        raise ConfigError(msg)
-    if args.imu is not None and args.trajectory is None:
-        msg = '--imu needs --trajectory (the ground truth of the same flight)'
-        raise ConfigError(msg)
-    if args.imu is not None and args.no_imu_noise:
-        log.warning('--no-imu-noise is ignored with --imu: the recorded samples are kept as is')
-    if args.trajectory is None and args.start != 0.0:
-        log.warning('--start %g is ignored: the procedural flight starts at 0', args.start)
+    _check_arguments(args)
     calibration = load_calibration(args.calibration) if args.calibration else None
     t_start = time.perf_counter()
     seq = make_sequence(
@@ -195,3 +176,31 @@ def run(args: argparse.Namespace) -> int:
         f'{seq.scene.n_boxes} boxes; {elapsed:.1f} s ({elapsed / max(n_frames, 1):.3f} s/frame)'
     )
     return 0
+
+
+def _check_arguments(args: argparse.Namespace) -> None:
+    """Refuse values out of range; warn about arguments that have no effect."""
+    import logging
+
+    from adf_vio.errors import ConfigError
+
+    log = logging.getLogger(__name__)
+    if args.duration <= 0.0 or args.start < 0.0:
+        msg = f'--start must be >= 0 and --duration > 0 (got {args.start:g}, {args.duration:g})'
+        raise ConfigError(msg)
+    if min(args.noise, args.exposure, args.blur) < 0.0:
+        msg = '--noise, --exposure and --blur must be >= 0'
+        raise ConfigError(msg)
+    if args.exposure >= 1.0:
+        msg = f'--exposure must be below 1 (got {args.exposure:g})'
+        raise ConfigError(msg)
+    if args.imu_seed is not None and args.imu_seed < 0:
+        msg = f'--imu-seed must be >= 0 (got {args.imu_seed})'
+        raise ConfigError(msg)
+    if args.imu is not None and args.trajectory is None:
+        msg = '--imu needs --trajectory (the ground truth of the same flight)'
+        raise ConfigError(msg)
+    if args.imu is not None and args.no_imu_noise:
+        log.warning('--no-imu-noise is ignored with --imu: the recorded samples are kept as is')
+    if args.trajectory is None and args.start != 0.0:
+        log.warning('--start %g is ignored: the procedural flight starts at 0', args.start)

@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from adf_vio.errors import ConfigError
 from adf_vio.eval.errors import AlignmentError
+from adf_vio.geometry.quaternion import quat_to_rot
 from adf_vio.io.types import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -155,3 +156,26 @@ def align(
         return Alignment.identity()
     k = None if n_first is None else int(n_first)
     return umeyama(est_positions[:k], ref_positions[:k], with_scale=mode == 'sim3')
+
+
+def first_pose_alignment(
+    est: FloatArray, ref: FloatArray, est_q: FloatArray, ref_q: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Yaw and translation that put the first estimated pose on the first reference pose.
+
+    The filter's own gauge: it starts with the first pose known (position exactly, yaw
+    arbitrary), so its covariance describes the errors relative to that pose; this is the
+    alignment for the NEES.
+
+    Args:
+        est: Estimated positions, shape (N, 3). ref: Reference positions, shape (N, 3).
+        est_q: Estimated orientations (wxyz), shape (N, 4). ref_q: Reference ones, (N, 4).
+
+    Returns:
+        ``(R (3, 3), t (3,))`` with ``ref ~ R est + t`` (``R`` a rotation about z).
+    """
+    D = quat_to_rot(ref_q[0]) @ quat_to_rot(est_q[0]).T
+    yaw = float(np.arctan2(D[1, 0] - D[0, 1], D[0, 0] + D[1, 1]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return R, ref[0] - R @ est[0]

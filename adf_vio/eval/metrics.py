@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 from scipy.special import chdtri  # chi2.ppf(p, k) = chdtri(k, 1 - p), without scipy.stats
 
 from adf_vio.errors import ConfigError, DataError
-from adf_vio.eval.align import Alignment, align
+from adf_vio.eval.align import Alignment, align, first_pose_alignment
 from adf_vio.eval.associate import DEFAULT_MAX_DIFF_NS, Association, associate_trajectories
 from adf_vio.io.types import Trajectory
 
@@ -369,3 +369,40 @@ def pose_nees(
         C = R @ C @ R.T
     dp, dtheta = pose_errors(ref, est)
     return nees(dp, C[:, :3, :3]), nees(dtheta, C[:, 3:, 3:])
+
+
+def gauge_nees(
+    result: AteResult, estimate: Trajectory, covariances: FloatArray
+) -> tuple[NeesResult, NeesResult | None]:
+    """Position and orientation NEES in the filter's own gauge, at the poses of an ATE.
+
+    The filter starts with its first pose known (position exactly, yaw arbitrary), so its
+    covariances describe the errors relative to that pose: the estimate is aligned at the first
+    associated pose (yaw and position, :func:`~adf_vio.eval.align.first_pose_alignment`), not
+    by the Umeyama fit of the ATE, which would absorb part of the error.
+
+    Args:
+        result: The ATE of ``estimate`` (its association picks the poses).
+        estimate: The estimated trajectory, N poses (not aligned).
+        covariances: Per pose of ``estimate``: pose covariances (N, 6, 6) ordered (position
+            [m], world-frame rotation vector [rad]), or position covariances (N, 3, 3).
+
+    Returns:
+        ``(position_nees, orientation_nees)``, 3 degrees of freedom each; the orientation's
+        None with position covariances only.
+
+    Raises:
+        DataError: Shapes do not match; see :func:`nees`.
+    """
+    idx = result.association.est_indices
+    sub = Trajectory(
+        estimate.stamps_ns[idx], estimate.positions[idx], estimate.orientations_wxyz[idx]
+    )
+    R, t = first_pose_alignment(
+        sub.positions, result.ref.positions, sub.orientations_wxyz, result.ref.orientations_wxyz
+    )
+    C = np.asarray(covariances, dtype=np.float64)[idx]
+    if C.shape[1:] == (6, 6):
+        return pose_nees(result.ref, sub, C, Alignment(R, t, 1.0, 'se3'))
+    dp = result.ref.positions - (sub.positions @ R.T + t)
+    return nees(dp, R @ C @ R.T), None

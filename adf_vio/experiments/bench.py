@@ -286,8 +286,7 @@ def score_run(
             vector), or None: also gives the orientation NEES.
         n_resets: Estimator resets.
         duration_s: Sequence duration [s].
-        wall_s: Estimator wall time [s].
-        cpu_s: Estimator CPU time [s].
+        wall_s: Estimator wall time [s]. cpu_s: Estimator CPU time [s].
         timings_ms: Mean per-frame stage timings [ms].
         error: Failure message of the run, or None.
         criteria: Divergence bounds.
@@ -297,7 +296,7 @@ def score_run(
     Returns:
         The record (with plot arrays when the ATE could be computed).
     """
-    from adf_vio.eval.metrics import ate, nees, rpe_synced
+    from adf_vio.eval.metrics import ate, rpe_synced
 
     if error is None and groundtruth is None:
         error = 'the sequence has no ground truth'
@@ -319,8 +318,8 @@ def score_run(
     }
     result = None
     if error is None and estimate is not None and groundtruth is not None:
-        finite = np.all(np.isfinite(estimate.positions)) and np.all(
-            np.isfinite(estimate.orientations_wxyz)
+        finite = (
+            np.isfinite(estimate.positions).all() and np.isfinite(estimate.orientations_wxyz).all()
         )
         if finite and len(estimate) >= 3:
             try:
@@ -343,35 +342,7 @@ def score_run(
         rel = rpe_synced(result.ref, result.est_aligned, 10)
         extra = {'rpe_trans_m': rel.translation.rmse, 'rpe_rot_deg': rel.rotation_deg.rmse}
     if position_covariances is not None and estimate is not None:
-        # The NEES is taken in the filter's own gauge: aligned at the first pose (yaw and
-        # position), not by the Umeyama fit, which would absorb part of the error.
-        from adf_vio.run.runner import first_pose_alignment
-
-        idx = result.association.est_indices
-        C = np.asarray(position_covariances)[idx]
-        p_est = estimate.positions[idx]
-        R, t = first_pose_alignment(
-            p_est,
-            result.ref.positions,
-            estimate.orientations_wxyz[idx],
-            result.ref.orientations_wxyz,
-        )
-        dp = result.ref.positions - (p_est @ R.T + t)
-        with contextlib.suppress(AdfVioError):
-            extra['nees_position'] = nees(dp, R @ C @ R.T).mean
-        if pose_covariances is not None:
-            from adf_vio.eval.align import Alignment
-            from adf_vio.eval.metrics import pose_nees
-
-            sub = Trajectory(estimate.stamps_ns[idx], p_est, estimate.orientations_wxyz[idx])
-            with contextlib.suppress(AdfVioError):
-                _, n_o = pose_nees(
-                    result.ref,
-                    sub,
-                    np.asarray(pose_covariances)[idx],
-                    Alignment(R, t, 1.0, 'se3'),
-                )
-                extra['nees_orientation'] = n_o.mean
+        extra.update(_nees(result, estimate, position_covariances, pose_covariances))
     t0 = result.stamps_ns[0]
     return RunRecord(
         ate_rmse_m=result.stats.rmse,
@@ -383,6 +354,25 @@ def score_run(
         **common,
         **extra,
     )
+
+
+def _nees(
+    result: Any, estimate: Trajectory, position_cov: FloatArray, pose_cov: FloatArray | None
+) -> dict[str, float]:
+    """The run's mean position (and, with pose covariances, orientation) NEES in the filter's
+    gauge (:func:`~adf_vio.eval.metrics.gauge_nees`); none when it cannot be computed."""
+    from adf_vio.eval.metrics import gauge_nees
+
+    out: dict[str, float] = {}
+    with contextlib.suppress(AdfVioError):
+        n_p, _ = gauge_nees(result, estimate, position_cov)
+        out['nees_position'] = n_p.mean
+    if pose_cov is not None:
+        with contextlib.suppress(AdfVioError):
+            _, n_o = gauge_nees(result, estimate, pose_cov)
+            assert n_o is not None
+            out['nees_orientation'] = n_o.mean
+    return out
 
 
 def run_task(task: BenchTask) -> RunRecord:

@@ -127,11 +127,9 @@ def run_projections(
     Returns:
         The :class:`SimRun`.
     """
-    from adf_vio.eval.align import Alignment
-    from adf_vio.eval.metrics import ate, pose_nees
+    from adf_vio.eval.metrics import ate, gauge_nees
     from adf_vio.geometry.camera import PinholeRadtan
     from adf_vio.io.types import Trajectory
-    from adf_vio.run.runner import first_pose_alignment
     from adf_vio.sim import make_sequence
     from adf_vio.vio.estimator import Estimator
 
@@ -182,20 +180,13 @@ def run_projections(
         np.array([o.orientation_wxyz for o in outs]),
     )
     r = ate(seq.groundtruth(), tr)
-    idx = np.searchsorted(tr.stamps_ns, r.stamps_ns)
-    sub = Trajectory(tr.stamps_ns[idx], tr.positions[idx], tr.orientations_wxyz[idx])
-    C = np.array([o.pose_covariance for o in outs])[idx]
-    R, t = first_pose_alignment(
-        sub.positions, r.ref.positions, sub.orientations_wxyz, r.ref.orientations_wxyz
-    )
-    n_p, n_o = pose_nees(r.ref, sub, C, Alignment(R, t, 1.0, 'se3'))
+    n_p, n_o = gauge_nees(r, tr, np.array([o.pose_covariance for o in outs]))
+    assert n_o is not None  # pose covariances give both
     return SimRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean, cpu, seq, tr)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Benchmark: the windows, ekf and ukf prediction; prints one line per run."""
-    import os
-
+def _parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m adf_vio.experiments.simrun``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=60.0)
     parser.add_argument('--groundtruth-dir', default=None)
@@ -233,6 +224,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar='KEY=VALUE',
         help='options overrides, dotted keys (noise.noise_scale=4)',
     )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Benchmark: the windows, ekf and ukf prediction; prints one line per run."""
+    import os
+
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.semi_real and (args.accel_markov or args.imu_seeds != [None]):
         parser.error(

@@ -128,6 +128,45 @@ class _Collector:
             self.resets.append((out.stamp_ns, out.reset_reason))
             self._last_resets = out.reset_count
 
+    def result(
+        self,
+        *,
+        wall_s: float,
+        cpu_s: float,
+        data_s: float,
+        frames: int,
+        imu_samples: int,
+        skipped: int,
+    ) -> RunResult:
+        """The :class:`RunResult` of the collected outputs and the run's counts and times."""
+        n = len(self.stamps)
+        traj = Trajectory(
+            np.array(self.stamps, dtype=np.int64),
+            np.array(self.p).reshape(n, 3),
+            np.array(self.q).reshape(n, 4),
+            np.array(self.v).reshape(n, 3),
+        )
+        stage = {k: v / max(n, 1) for k, v in self.stage_sum.items()}
+        counts = dict(Counter(self.status))
+        return RunResult(
+            trajectory=traj,
+            covariances=np.array(self.C).reshape(n, 6, 6),
+            statuses=self.status,
+            n_tracks=np.array(self.tracks, dtype=np.int64),
+            n_updates=np.array(self.updates, dtype=np.int64),
+            stage_ms=stage,
+            wall_s=wall_s,
+            data_s=data_s,
+            realtime_factor=data_s / wall_s if wall_s > 0 else float('inf'),
+            resets=self.resets,
+            status_counts=counts,
+            frames=frames,
+            imu_samples=imu_samples,
+            peak_rss_mb=peak_rss_mb(),
+            cpu_s=cpu_s,
+            extra={'skipped_frames': skipped},
+        )
+
 
 def peak_rss_mb() -> float:
     """Peak resident set size of this process [MB] (``getrusage``)."""
@@ -231,32 +270,8 @@ def run_stream(
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
     data_s = (last - first) * 1e-9 if first is not None and last is not None else 0.0
-    n = len(col.stamps)
-    traj = Trajectory(
-        np.array(col.stamps, dtype=np.int64),
-        np.array(col.p).reshape(n, 3),
-        np.array(col.q).reshape(n, 4),
-        np.array(col.v).reshape(n, 3),
-    )
-    stage = {k: v / max(n, 1) for k, v in col.stage_sum.items()}
-    counts = dict(Counter(col.status))
-    return RunResult(
-        trajectory=traj,
-        covariances=np.array(col.C).reshape(n, 6, 6),
-        statuses=col.status,
-        n_tracks=np.array(col.tracks, dtype=np.int64),
-        n_updates=np.array(col.updates, dtype=np.int64),
-        stage_ms=stage,
-        wall_s=wall,
-        data_s=data_s,
-        realtime_factor=data_s / wall if wall > 0 else float('inf'),
-        resets=col.resets,
-        status_counts=counts,
-        frames=n_frames,
-        imu_samples=n_imu,
-        peak_rss_mb=peak_rss_mb(),
-        cpu_s=cpu,
-        extra={'skipped_frames': n_bad},
+    return col.result(
+        wall_s=wall, cpu_s=cpu, data_s=data_s, frames=n_frames, imu_samples=n_imu, skipped=n_bad
     )
 
 
@@ -367,28 +382,3 @@ def posyaw_alignment(
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return R, mr - R @ me
-
-
-def first_pose_alignment(
-    est: Array, ref: Array, est_q: Array, ref_q: Array
-) -> tuple[Array, Array]:
-    """Yaw and translation that put the first estimated pose on the first reference pose.
-
-    The filter's own gauge: it starts with the first pose known (position exactly, yaw
-    arbitrary), so its covariance describes the errors relative to that pose; this is the
-    alignment for the NEES.
-
-    Args:
-        est: Estimated positions, shape (N, 3). ref: Reference positions, shape (N, 3).
-        est_q: Estimated orientations (wxyz), shape (N, 4). ref_q: Reference ones, (N, 4).
-
-    Returns:
-        ``(R (3, 3), t (3,))`` with ``ref ~ R est + t`` (``R`` a rotation about z).
-    """
-    from adf_vio.geometry.quaternion import quat_to_rot
-
-    D = quat_to_rot(ref_q[0]) @ quat_to_rot(est_q[0]).T
-    yaw = float(np.arctan2(D[1, 0] - D[0, 1], D[0, 0] + D[1, 1]))
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return R, ref[0] - R @ est[0]

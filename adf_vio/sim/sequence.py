@@ -7,6 +7,17 @@ images lazily. Tests can also get true 3D landmarks and their projections withou
 
 Stamps: IMU sample k at ``t0_ns + k * 5_000_000`` ns, frame j at ``t0_ns + j * 50_000_000`` ns
 (every 10th IMU stamp, as on EuRoC); ``t = 0`` is the window start.
+
+Semi-real sequences (``make_sequence(imu=...)``: a recorded IMU of the trajectory's flight,
+e.g. EuRoC's ``imu0/data.csv``): the recorded samples are kept as
+they are (stamps and values) over the window, the frames are at every 10th of their stamps (as
+on EuRoC), the motion is the trajectory fitted with 25 ms knots
+(:data:`~adf_vio.sim.realimu.REAL_KNOT_SPACING`) after expressing it in the IMU frame and on
+the IMU clock (:func:`~adf_vio.sim.realimu.estimate_alignment`, reported in ``alignment`` and
+logged), and the ground truth is the given trajectory over the window in the IMU frame
+(:func:`~adf_vio.sim.realimu.to_imu_frame`; velocities from the spline when the file has none).
+The true biases are unknown then: ``imu`` holds the alignment's constant gyro bias and the
+window's mean accelerometer residual.
 """
 
 from __future__ import annotations
@@ -391,16 +402,7 @@ def make_sequence(
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
 
-    With ``imu`` (a recorded IMU of the trajectory's flight, e.g. EuRoC's ``imu0/data.csv``)
-    the sequence is semi-real: the recorded samples are kept as they are (stamps and values)
-    over the window, the frames are at every 10th of their stamps (as on EuRoC), the motion is
-    the trajectory fitted with 25 ms knots (:data:`~adf_vio.sim.realimu.REAL_KNOT_SPACING`)
-    after expressing it in the IMU frame and on the IMU clock
-    (:func:`~adf_vio.sim.realimu.estimate_alignment`, reported in ``alignment`` and logged),
-    and the ground truth is the given trajectory over the window in the IMU frame
-    (:func:`~adf_vio.sim.realimu.to_imu_frame`; velocities from the spline when the file has
-    none). The true biases are unknown then: ``imu``
-    holds the alignment's constant gyro bias and the window's mean accelerometer residual.
+    With ``imu`` the sequence is semi-real (the module docstring says how it is made).
 
     Args:
         trajectory: A ground-truth trajectory (or a TUM / EuRoC state CSV file) to follow; None:
@@ -419,17 +421,13 @@ def make_sequence(
         imu: A recorded IMU (:class:`~adf_vio.sim.realimu.RecordedImu`, an ``imu0/data.csv``
             or an ASL folder) to use instead of the synthetic one; needs ``trajectory``.
         vibration: Add the rotor vibration of a real MAV IMU to the synthetic one (with
-            ``imu_noise``): a Gaussian process with the power spectrum of the EuRoC V1_01_easy
-            residuals (:mod:`adf_vio.sim.vibration`), drawn from its own generator (seeded by
-            ``seed``), so the white noise and biases are those of ``vibration=False``.
+            ``imu_noise``; :mod:`adf_vio.sim.vibration`, from its own generator).
         imu_seed: Seed of the synthetic IMU's white noise, biases and vibration instead of
             ``seed`` (None: ``seed``); the scene, textures, images and ground truth stay those
             of ``seed``: another draw of the IMU error along the same flight and images.
         accel_markov: ``(std [m/s^2], tau [s])`` of a slow, bounded accelerometer error
-            added to the synthetic IMU (:func:`~adf_vio.sim.imu.gauss_markov`, drawn from its
-            own generator, so the other errors stay as they are), the process the estimator
-            models as ``c_a``; None (the default): none. The real V1_01 residual has such a
-            part above the vibration model (see ``noise.accel_markov_std``).
+            (:func:`~adf_vio.sim.imu.gauss_markov`, from its own generator), the process the
+            estimator models as ``c_a``; None (the default): none.
 
     Returns:
         The sequence.
@@ -445,6 +443,102 @@ def make_sequence(
         from adf_vio.io.calibration import default_calibration
 
         calibration = default_calibration()
+    _check_arguments(calibration, duration, imu, imu_seed, accel_markov, trajectory)
+    source = str(trajectory) if isinstance(trajectory, (str, Path)) else 'trajectory'
+    if isinstance(trajectory, (str, Path)):
+        name = name or Path(trajectory).stem
+        trajectory = _read_trajectory(trajectory)
+    room: tuple[FloatArray, FloatArray] | None = None
+    truth: TrajectoryT | None = None
+    alignment: ImuAlignment | None = None
+    if trajectory is not None and imu is not None:
+        motion, imu_data, imu_stamps_abs, truth, alignment = _semi_real(
+            trajectory, imu, start, duration, source
+        )
+        frame_offsets = _frames_at_imu_stamps(motion, imu_stamps_abs, calibration)
+    else:
+        motion, room = _synthetic_motion(trajectory, start, duration, seed, source)
+        errors = _ImuErrors(imu_noise, initial_bias, vibration, accel_markov)
+        imu_data, imu_stamps_abs, frame_offsets = _synthetic_imu(
+            motion, duration, calibration, seed if imu_seed is None else imu_seed, errors
+        )
+    name = name or ('procedural' if trajectory is None else 'sim')
+    scene = _scene(motion, calibration, duration, seed, room)
+    _log_summary(name, duration, imu_stamps_abs, frame_offsets, scene, recorded=imu is not None)
+    return SimSequence(
+        motion=motion,
+        scene=scene,
+        calibration=calibration,
+        imu=imu_data,
+        imu_stamps_ns=imu_stamps_abs,
+        frame_times=np.asarray(frame_offsets * 1e-9, dtype=np.float64),
+        frame_stamps_ns=motion.t0_ns + frame_offsets,
+        photometric=photometric or Photometric(),
+        seed=seed,
+        render=render,
+        name=name,
+        truth=truth,
+        alignment=alignment,
+    )
+
+
+def _read_trajectory(path: str | Path) -> TrajectoryT:
+    from adf_vio.io.trajectory import read_trajectory
+
+    return read_trajectory(path)
+
+
+def _synthetic_motion(
+    trajectory: TrajectoryT | None, start: float, duration: float, seed: int, source: str
+) -> tuple[SplineMotion, tuple[FloatArray, FloatArray] | None]:
+    """The motion of a synthetic-IMU sequence, and the room's bounds for the procedural one."""
+    if trajectory is None:
+        motion = SplineMotion.procedural(duration, seed, t0_ns=PROCEDURAL_T0_NS)
+        return motion, procedural_room_bounds()
+    return SplineMotion.from_trajectory(trajectory, start, duration, source=source), None
+
+
+def _frames_at_imu_stamps(
+    motion: SplineMotion, imu_stamps_ns: NDArray[np.int64], calibration: Calibration
+) -> NDArray[np.int64]:
+    """A recorded IMU's frames: at every n-th of its stamps (the camera rate), as offsets from
+    the window start [ns]."""
+    step = round(calibration.imu.rate_hz / calibration.cam0.rate_hz)
+    offsets: NDArray[np.int64] = imu_stamps_ns[::step] - motion.t0_ns
+    return offsets
+
+
+def _log_summary(
+    name: str,
+    duration: float,
+    imu_stamps_ns: NDArray[np.int64],
+    frame_offsets: NDArray[np.int64],
+    scene: Scene,
+    *,
+    recorded: bool,
+) -> None:
+    logger.info(
+        'simulated %s: %.1f s, %d IMU samples%s, %d stereo frames, %d boxes in a %.1f x %.1f x '
+        '%.1f m room',
+        name,
+        duration,
+        imu_stamps_ns.shape[0],
+        ' (recorded)' if recorded else '',
+        frame_offsets.shape[0],
+        scene.n_boxes,
+        *(scene.room_hi - scene.room_lo),
+    )
+
+
+def _check_arguments(  # noqa: PLR0917 (make_sequence's arguments, in its order)
+    calibration: Calibration,
+    duration: float,
+    imu: Any,
+    imu_seed: int | None,
+    accel_markov: tuple[float, float] | None,
+    trajectory: Any,
+) -> None:
+    """Refuse the arguments of :func:`make_sequence` that cannot make a sequence."""
     if duration <= 0.0:
         msg = f'simulate: duration must be positive, got {duration:g} s'
         raise DataError(msg)
@@ -470,109 +564,80 @@ def make_sequence(
     if imu is not None and trajectory is None:
         msg = 'simulate: a recorded IMU (--imu) needs the trajectory of its flight (--trajectory)'
         raise ConfigError(msg)
-    room: tuple[FloatArray, FloatArray] | None = None
-    source = 'trajectory'
-    if isinstance(trajectory, (str, Path)):
-        from adf_vio.io.trajectory import read_trajectory
 
-        source = str(trajectory)
-        name = name or Path(trajectory).stem
-        trajectory = read_trajectory(trajectory)
+
+@dataclass(frozen=True)
+class _ImuErrors:
+    """Which errors the synthetic IMU gets (the arguments of :func:`make_sequence`)."""
+
+    noise: bool
+    initial_bias: bool
+    vibration: bool
+    accel_markov: tuple[float, float] | None
+
+
+def _synthetic_imu(
+    motion: SplineMotion,
+    duration: float,
+    calibration: Calibration,
+    rng_seed: int,
+    errors: _ImuErrors,
+) -> tuple[ImuData, NDArray[np.int64], NDArray[np.int64]]:
+    """The synthetic IMU along ``motion``: its data, absolute stamps [ns], and the frames'
+    offsets from the window start [ns]."""
     imu_cal = calibration.imu
     cam_dt_ns = round(1e9 / calibration.cam0.rate_hz)
-    truth: TrajectoryT | None = None
-    alignment: ImuAlignment | None = None
-    if trajectory is None:
-        motion = SplineMotion.procedural(duration, seed, t0_ns=PROCEDURAL_T0_NS)
-        room = procedural_room_bounds()
-        name = name or 'procedural'
-    elif imu is None:
-        motion = SplineMotion.from_trajectory(trajectory, start, duration, source=source)
-        name = name or 'sim'
-    else:
-        motion, imu_data, imu_stamps_abs, truth, alignment = _semi_real(
-            trajectory, imu, start, duration, source
-        )
-        name = name or 'sim'
-    if alignment is None:
-        dt_ns = round(1e9 / imu_cal.rate_hz)
-        n_imu = round(duration * 1e9 / dt_ns)
-        imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
-        n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
-        frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
-        imu_rng_seed = seed if imu_seed is None else imu_seed
-        rng = np.random.default_rng(imu_rng_seed)
-        bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
-        ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if initial_bias else np.zeros(3)
-        imu_data = synthesize_imu(
-            motion,
-            np.asarray(imu_stamps * 1e-9, dtype=np.float64),
-            imu_cal,
-            rng,
-            noise=imu_noise,
-            gyro_bias0=bg0,
-            accel_bias0=ba0,
-        )
-        if imu_noise and vibration:
-            from adf_vio.sim.vibration import default_vibration, vibration_noise
+    dt_ns = round(1e9 / imu_cal.rate_hz)
+    n_imu = round(duration * 1e9 / dt_ns)
+    imu_stamps = np.arange(n_imu, dtype=np.int64) * dt_ns
+    n_frames = int(np.floor(duration * 1e9 / cam_dt_ns + 1e-6))
+    frame_offsets = np.arange(n_frames, dtype=np.int64) * cam_dt_ns
+    rng = np.random.default_rng(rng_seed)
+    bg0 = rng.normal(0.0, GYRO_BIAS_SIGMA, 3) if errors.initial_bias else np.zeros(3)
+    ba0 = rng.normal(0.0, ACCEL_BIAS_SIGMA, 3) if errors.initial_bias else np.zeros(3)
+    imu_data = synthesize_imu(
+        motion,
+        np.asarray(imu_stamps * 1e-9, dtype=np.float64),
+        imu_cal,
+        rng,
+        noise=errors.noise,
+        gyro_bias0=bg0,
+        accel_bias0=ba0,
+    )
+    if errors.noise and errors.vibration:
+        from adf_vio.sim.vibration import default_vibration, vibration_noise
 
-            vg, va = vibration_noise(
-                default_vibration(),
-                n_imu,
-                imu_cal.rate_hz,
-                np.random.default_rng([imu_rng_seed, 23]),
-            )
-            imu_data = dataclasses.replace(
-                imu_data, gyro=imu_data.gyro + vg, accel=imu_data.accel + va
-            )
-        if accel_markov is not None:
-            from adf_vio.sim.imu import gauss_markov
+        vg, va = vibration_noise(
+            default_vibration(), n_imu, imu_cal.rate_hz, np.random.default_rng([rng_seed, 23])
+        )
+        imu_data = dataclasses.replace(
+            imu_data, gyro=imu_data.gyro + vg, accel=imu_data.accel + va
+        )
+    if errors.accel_markov is not None:
+        from adf_vio.sim.imu import gauss_markov
 
-            c = gauss_markov(
-                n_imu,
-                imu_cal.rate_hz,
-                float(accel_markov[0]),
-                float(accel_markov[1]),
-                np.random.default_rng([imu_rng_seed, 29]),
-            )
-            imu_data = dataclasses.replace(imu_data, accel=imu_data.accel + c, accel_markov=c)
-        imu_stamps_abs = motion.t0_ns + imu_stamps
-    else:
-        step = round(imu_cal.rate_hz / calibration.cam0.rate_hz)
-        frame_offsets = imu_stamps_abs[::step] - motion.t0_ns
-        n_imu, n_frames = imu_stamps_abs.shape[0], frame_offsets.shape[0]
+        std, tau = errors.accel_markov
+        c = gauss_markov(
+            n_imu, imu_cal.rate_hz, float(std), float(tau), np.random.default_rng([rng_seed, 29])
+        )
+        imu_data = dataclasses.replace(imu_data, accel=imu_data.accel + c, accel_markov=c)
+    return imu_data, motion.t0_ns + imu_stamps, frame_offsets
+
+
+def _scene(
+    motion: SplineMotion,
+    calibration: Calibration,
+    duration: float,
+    seed: int,
+    room: tuple[FloatArray, FloatArray] | None,
+) -> Scene:
+    """The room and boxes around the body's and both cameras' paths (0.1 s beyond the window)."""
     t_path = np.arange(-0.1, duration + 0.1, 0.01)
     body = motion.pose_matrix(t_path)
     path_pts = [body[:, :3, 3]]
     for cam in (calibration.cam0, calibration.cam1):
         path_pts.append(T_WC(body, cam)[:, :3, 3])
-    scene = Scene.around_path(np.concatenate(path_pts), seed, room=room)
-    logger.info(
-        'simulated %s: %.1f s, %d IMU samples%s, %d stereo frames, %d boxes in a %.1f x %.1f x '
-        '%.1f m room',
-        name,
-        duration,
-        n_imu,
-        ' (recorded)' if alignment is not None else '',
-        n_frames,
-        scene.n_boxes,
-        *(scene.room_hi - scene.room_lo),
-    )
-    return SimSequence(
-        motion=motion,
-        scene=scene,
-        calibration=calibration,
-        imu=imu_data,
-        imu_stamps_ns=imu_stamps_abs,
-        frame_times=np.asarray(frame_offsets * 1e-9, dtype=np.float64),
-        frame_stamps_ns=motion.t0_ns + frame_offsets,
-        photometric=photometric or Photometric(),
-        seed=seed,
-        render=render,
-        name=name,
-        truth=truth,
-        alignment=alignment,
-    )
+    return Scene.around_path(np.concatenate(path_pts), seed, room=room)
 
 
 def _semi_real(

@@ -61,6 +61,11 @@ __all__ = [
 ]
 
 
+#: A front end's per-track arrays: ids, pixels (N, 2), ages, stereo depths, stereo
+#: failures, normalised coordinates (N, 2).
+_TrackArrays = tuple[Any, Any, Any, Any, Any, Any]
+
+
 @dataclass(frozen=True)
 class FrameFeatures:
     """The tracked features of one stereo frame.
@@ -315,82 +320,22 @@ class FrontEnd:
         low_texture = stats['image_std'] < o.low_texture_std
         stats['low_texture'] = float(low_texture)
 
-        if (
-            o.drop_frozen
-            and self._prev_raw is not None
-            and np.array_equal(left_raw, self._prev_raw)
-        ):
-            # A repeated image carries no new information; report nothing, keep the tracks,
-            # and give them new ids when they continue (a gap ends a track for the consumer).
-            self._renumber = True
-            stats['frozen'] = 1.0
-            self._warn_once(
-                'frozen', f'stereo frame {stamp}: left image identical to the previous'
-            )
+        if self._frozen(left_raw, stamp, stats):
             stats['time_ms'] = (time.perf_counter() - t0) * 1e3
             return _empty_features(stamp, stats)
         self._prev_raw = left_raw
 
-        ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
-        norm = self._norm
-        n_prev = int(ids.shape[0])
-
-        # 1. temporal tracking with a forward-backward check
         t1 = time.perf_counter()
-        if n_prev > 0 and self._prev_pyr is not None:
-            guess, left_view = self._predict(norm, px, rotation_prior)
-            fwd, ok = self._lk(self._prev_pyr, pyr, px, guess=guess)
-            ok &= self._inside(fwd, self._size0)
-            if left_view is not None:
-                ok &= ~left_view
-            stats['n_lost_flow'] = float(n_prev - ok.sum())
-            if np.any(ok):
-                back, ok_b = self._lk(
-                    pyr, self._prev_pyr, fwd[ok], guess=px[ok], levels=o.fb_lk_levels
-                )
-                fb_ok = ok_b & (np.linalg.norm(back - px[ok], axis=1) < o.fb_threshold_px)
-                stats['n_lost_fb'] = float((~fb_ok).sum())
-                ok[np.flatnonzero(ok)[~fb_ok]] = False
-            prev_n = norm[ok]
-            ids, px, age, depth, fails = ids[ok], fwd[ok], age[ok] + 1, depth[ok], fails[ok]
-            norm = self.cam0.undistort(px.astype(np.float64))
-            # 2. RANSAC on the temporal tracks
-            if ids.shape[0] > 0:
-                flow = np.linalg.norm(norm - prev_n, axis=1) * self.cam0.fu
-                stats['parallax_px'] = float(np.median(flow))
-                keep = self._ransac(prev_n, norm, stats, rotation_prior)
-                ids, px, age, norm = ids[keep], px[keep], age[keep], norm[keep]
-                depth, fails = depth[keep], fails[keep]
-        else:
-            ids, px, age, depth, fails = ids[:0], px[:0], age[:0], depth[:0], fails[:0]
-            norm = norm[:0]
-        if self._renumber and ids.shape[0] > 0:
-            ids = np.arange(self._next_id, self._next_id + ids.shape[0], dtype=np.int64)
-            self._next_id += int(ids.shape[0])
-            age = np.ones_like(age)
-        self._renumber = False
+        ids, px, age, depth, fails, norm = self._track_temporal(pyr, rotation_prior, stats)
         stats['n_tracked'] = float(ids.shape[0])
 
         # 3. new corners
         t2 = time.perf_counter()
         stats['track_ms'] = (t2 - t1) * 1e3
         if ids.shape[0] < o.detect_threshold * o.max_features and not low_texture:
-            new = self._detect(pyr, px, o.max_features - int(ids.shape[0]))
-            new_norm = self.cam0.undistort(new.astype(np.float64))
-            finite = np.all(np.isfinite(new_norm), axis=1)  # always, inside a sane calibration
-            new, new_norm = new[finite], new_norm[finite]
-            n_new = int(new.shape[0])
-            stats['n_new'] = float(n_new)
-            if n_new:
-                ids = np.concatenate(
-                    [ids, np.arange(self._next_id, self._next_id + n_new, dtype=np.int64)]
-                )
-                self._next_id += n_new
-                px = np.vstack([px, new])
-                age = np.concatenate([age, np.ones(n_new, dtype=np.int64)])
-                depth = np.concatenate([depth, np.full(n_new, np.nan)])
-                fails = np.concatenate([fails, np.zeros(n_new, dtype=np.int64)])
-                norm = np.vstack([norm, new_norm])
+            ids, px, age, depth, fails, norm = self._add_corners(
+                pyr, (ids, px, age, depth, fails, norm), stats
+            )
 
         left_px = px.astype(np.float64)
         left_norm = norm
@@ -427,6 +372,91 @@ class FrontEnd:
         return FrameFeatures(
             stamp, ids.copy(), left_px, left_norm.copy(), right_px, right_norm, stats
         )
+
+    def _frozen(self, left_raw: Any, stamp: int, stats: dict[str, float]) -> bool:
+        """A left image identical to the previous one (with ``drop_frozen``) carries no new
+        information: report nothing, keep the tracks, and give them new ids when they continue
+        (a gap ends a track for the consumer)."""
+        if not (
+            self.options.drop_frozen
+            and self._prev_raw is not None
+            and np.array_equal(left_raw, self._prev_raw)
+        ):
+            return False
+        self._renumber = True
+        stats['frozen'] = 1.0
+        self._warn_once('frozen', f'stereo frame {stamp}: left image identical to the previous')
+        return True
+
+    def _track_temporal(
+        self, pyr: Any, rotation_prior: FloatArray | None, stats: dict[str, float]
+    ) -> _TrackArrays:
+        """Steps 1-2 of :meth:`process`: the live tracks followed into this frame by LK with
+        the forward-backward check, then the temporal RANSAC; renumbered after a frozen frame.
+        Returns ``(ids, px, age, depth, fails, norm)`` of the surviving tracks."""
+        o = self.options
+        ids, px, age, depth, fails = self._ids, self._px, self._age, self._depth, self._fails
+        norm = self._norm
+        n_prev = int(ids.shape[0])
+
+        # 1. temporal tracking with a forward-backward check
+        if n_prev > 0 and self._prev_pyr is not None:
+            guess, left_view = self._predict(norm, px, rotation_prior)
+            fwd, ok = self._lk(self._prev_pyr, pyr, px, guess=guess)
+            ok &= self._inside(fwd, self._size0)
+            if left_view is not None:
+                ok &= ~left_view
+            stats['n_lost_flow'] = float(n_prev - ok.sum())
+            if np.any(ok):
+                back, ok_b = self._lk(
+                    pyr, self._prev_pyr, fwd[ok], guess=px[ok], levels=o.fb_lk_levels
+                )
+                fb_ok = ok_b & (np.linalg.norm(back - px[ok], axis=1) < o.fb_threshold_px)
+                stats['n_lost_fb'] = float((~fb_ok).sum())
+                ok[np.flatnonzero(ok)[~fb_ok]] = False
+            prev_n = norm[ok]
+            ids, px, age, depth, fails = ids[ok], fwd[ok], age[ok] + 1, depth[ok], fails[ok]
+            norm = self.cam0.undistort(px.astype(np.float64))
+            # 2. RANSAC on the temporal tracks
+            if ids.shape[0] > 0:
+                flow = np.linalg.norm(norm - prev_n, axis=1) * self.cam0.fu
+                stats['parallax_px'] = float(np.median(flow))
+                keep = self._ransac(prev_n, norm, stats, rotation_prior)
+                ids, px, age, norm = ids[keep], px[keep], age[keep], norm[keep]
+                depth, fails = depth[keep], fails[keep]
+        else:
+            ids, px, age, depth, fails = ids[:0], px[:0], age[:0], depth[:0], fails[:0]
+            norm = norm[:0]
+        if self._renumber and ids.shape[0] > 0:
+            ids = np.arange(self._next_id, self._next_id + ids.shape[0], dtype=np.int64)
+            self._next_id += int(ids.shape[0])
+            age = np.ones_like(age)
+        self._renumber = False
+        return ids, px, age, depth, fails, norm
+
+    def _add_corners(
+        self, pyr: Any, tracks: _TrackArrays, stats: dict[str, float]
+    ) -> _TrackArrays:
+        """Step 3 of :meth:`process`: new corners away from the live tracks, appended."""
+        o = self.options
+        ids, px, age, depth, fails, norm = tracks
+        new = self._detect(pyr, px, o.max_features - int(ids.shape[0]))
+        new_norm = self.cam0.undistort(new.astype(np.float64))
+        finite = np.all(np.isfinite(new_norm), axis=1)  # always, inside a sane calibration
+        new, new_norm = new[finite], new_norm[finite]
+        n_new = int(new.shape[0])
+        stats['n_new'] = float(n_new)
+        if n_new:
+            ids = np.concatenate(
+                [ids, np.arange(self._next_id, self._next_id + n_new, dtype=np.int64)]
+            )
+            self._next_id += n_new
+            px = np.vstack([px, new])
+            age = np.concatenate([age, np.ones(n_new, dtype=np.int64)])
+            depth = np.concatenate([depth, np.full(n_new, np.nan)])
+            fails = np.concatenate([fails, np.zeros(n_new, dtype=np.int64)])
+            norm = np.vstack([norm, new_norm])
+        return ids, px, age, depth, fails, norm
 
     # --- stages --------------------------------------------------------------------------------
 
@@ -599,6 +629,38 @@ class FrontEnd:
         pick = np.lexsort((np.arange(cells.shape[0]), level))[:n_want]
         return cand[np.sort(pick)]
 
+    def _stereo_lk(
+        self,
+        left_img: NDArray[np.uint8],
+        right_img: NDArray[np.uint8],
+        pts: NDArray[np.float32],
+        guess: NDArray[np.float32],
+        levels: NDArray[np.int64],
+    ) -> tuple[NDArray[np.float32], FloatArray]:
+        """LK of the cam0 points ``pts`` into cam1 from ``guess``, one call each way per
+        pyramid level, with the right->left check: the matches (NaN where none) and their
+        left-right-left errors [px] (inf where none)."""
+        o = self.options
+        m = np.full_like(guess, np.nan)
+        lr = np.full(pts.shape[0], np.inf)
+        for level in np.unique(levels):
+            sel = np.flatnonzero(levels == level)
+            mf, ok = self._lk(
+                left_img, right_img, pts[sel], guess=guess[sel], stereo=True, levels=int(level)
+            )
+            ok &= self._inside(mf, self._size1)
+            sel, mf = sel[ok], mf[ok]
+            if sel.shape[0] == 0:
+                continue
+            back, ok = self._lk(
+                right_img, left_img, mf, guess=pts[sel], stereo=True, levels=int(level)
+            )
+            err = np.linalg.norm(back - pts[sel], axis=1)
+            ok &= err < o.stereo_lr_threshold_px
+            m[sel[ok]] = mf[ok]
+            lr[sel[ok]] = err[ok]
+        return m, lr
+
     def _stereo(
         self,
         left_img: NDArray[np.uint8],
@@ -653,24 +715,7 @@ class FrontEnd:
             ]
         )
         guess = seed(idx, seed_d)
-        m = np.full_like(guess, np.nan)
-        lr = np.full(idx.shape[0], np.inf)
-        for level in np.unique(levels):
-            sel = np.flatnonzero(levels == level)
-            mf, ok = self._lk(
-                left_img, right_img, px[idx[sel]], guess=guess[sel], stereo=True, levels=int(level)
-            )
-            ok &= self._inside(mf, self._size1)
-            sel, mf = sel[ok], mf[ok]
-            if sel.shape[0] == 0:
-                continue
-            back, ok = self._lk(
-                right_img, left_img, mf, guess=px[idx[sel]], stereo=True, levels=int(level)
-            )
-            err = np.linalg.norm(back - px[idx[sel]], axis=1)
-            ok &= err < o.stereo_lr_threshold_px
-            m[sel[ok]] = mf[ok]
-            lr[sel[ok]] = err[ok]
+        m, lr = self._stereo_lk(left_img, right_img, px[idx], guess, levels)
         keep = np.flatnonzero(np.isfinite(lr))
         idx, m, lr = idx[keep], m[keep], lr[keep]
         n1 = self.cam1.undistort(m.astype(np.float64))

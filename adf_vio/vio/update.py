@@ -291,6 +291,54 @@ def _observation_tables(
     return tk[idx], js[ik[idx]].astype(np.intp), cam, y
 
 
+def _null_space_group(
+    g: npt.NDArray[np.intp],
+    K: int,
+    Jg: int,
+    *,
+    slot: npt.NDArray[np.intp],
+    cam: npt.NDArray[np.intp],
+    y: Array,
+    X: Array,
+    Hf: Array,
+    Hq: Array,
+    res: Array,
+) -> list[TrackMeasurement]:
+    """The measurements of the batch's tracks ``g``, which all have K observations on Jg
+    slots: the Jacobian on the slots' poses, projected on the left null space of the point's
+    Jacobian (one QR for the group), and the projected residual."""
+    G = g.size
+    sl = slot[g, :K]
+    slots = np.sort(sl[:, :Jg], axis=1)  # the left observations' slots are distinct
+    local = np.argmax(sl[:, :, None] == slots[:, None, :], axis=2)  # (G, K)
+    Hx5 = np.zeros((G, K, 2, Jg, D_SLOT))
+    gi, kk = np.divmod(np.arange(G * K), K)  # (track, observation) of each row
+    lj = local.reshape(-1)
+    Hx5[gi, kk, :, lj, 0:3] = -Hf[g, :K].reshape(G * K, 2, 3)
+    Hx5[gi, kk, :, lj, 3:7] = Hq[g, :K].reshape(G * K, 2, 4)
+    Hx = Hx5.reshape(G, 2 * K, D_SLOT * Jg)
+    Qf, _ = np.linalg.qr(Hf[g, :K].reshape(G, 2 * K, 3), mode='complete')
+    A = Qf[:, :, 3:]
+    At = np.swapaxes(A, 1, 2)
+    r0 = np.einsum('gji,gj->gi', A, res[g, :K].reshape(G, 2 * K))
+    H0 = At @ Hx
+    cols = (D_IMU + D_SLOT * slots[:, :, None] + np.arange(D_SLOT)).reshape(G, -1)
+    return [
+        TrackMeasurement(
+            slots[j],
+            sl[j],
+            cam[b, :K],
+            y[b, :K],
+            X[b],
+            A[j],
+            r0[j],
+            H0[j],
+            cols[j].astype(np.intp),
+        )
+        for j, b in enumerate(g)
+    ]
+
+
 def linearize_tracks(
     tracks: list[Track], state: FilterState, rig: Rig, opts: VisualOptions
 ) -> list[TrackMeasurement | str]:
@@ -384,34 +432,9 @@ def linearize_tracks(
     # null space and assembly per group of equal (observations K, slots J)
     for K, Jg in {(int(Kn[b]), int(Jn[b])) for b in good}:
         g = good[(Kn[good] == K) & (Jn[good] == Jg)]
-        G = g.size
-        sl = slot[g, :K]
-        slots = np.sort(sl[:, :Jg], axis=1)  # the left observations' slots are distinct
-        local = np.argmax(sl[:, :, None] == slots[:, None, :], axis=2)  # (G, K)
-        Hx5 = np.zeros((G, K, 2, Jg, D_SLOT))
-        gi, kk = np.divmod(np.arange(G * K), K)  # (track, observation) of each row
-        lj = local.reshape(-1)
-        Hx5[gi, kk, :, lj, 0:3] = -Hf[g, :K].reshape(G * K, 2, 3)
-        Hx5[gi, kk, :, lj, 3:7] = Hq[g, :K].reshape(G * K, 2, 4)
-        Hx = Hx5.reshape(G, 2 * K, D_SLOT * Jg)
-        Qf, _ = np.linalg.qr(Hf[g, :K].reshape(G, 2 * K, 3), mode='complete')
-        A = Qf[:, :, 3:]
-        At = np.swapaxes(A, 1, 2)
-        r0 = np.einsum('gji,gj->gi', A, res[g, :K].reshape(G, 2 * K))
-        H0 = At @ Hx
-        cols = (D_IMU + D_SLOT * slots[:, :, None] + np.arange(D_SLOT)).reshape(G, -1)
-        for j, b in enumerate(g):
-            out[int(used[b])] = TrackMeasurement(
-                slots[j],
-                sl[j],
-                cam[b, :K],
-                y[b, :K],
-                X[b],
-                A[j],
-                r0[j],
-                H0[j],
-                cols[j].astype(np.intp),
-            )
+        group = _null_space_group(g, K, Jg, slot=slot, cam=cam, y=y, X=X, Hf=Hf, Hq=Hq, res=res)
+        for b, meas in zip(g, group, strict=True):
+            out[int(used[b])] = meas
     return out
 
 

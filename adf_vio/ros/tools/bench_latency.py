@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,102 @@ def _node_failed(node_proc: subprocess.Popen[bytes], log_path: Path, when: str) 
     return 2
 
 
+@dataclass
+class _Observed:
+    """What the listener saw: publish and receive times by stamp [s], the status messages."""
+
+    published: dict[int, float] = field(default_factory=dict)
+    received: dict[int, float] = field(default_factory=dict)
+    imu_published: dict[int, float] = field(default_factory=dict)
+    imu_received: dict[int, float] = field(default_factory=dict)
+    statuses: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _node_command(args: argparse.Namespace) -> list[str]:
+    """The command line of the node process, with the calibration and the -p parameters."""
+    calib = args.calibration
+    if calib is None and (args.bag / 'calibration.yaml').is_file():
+        calib = str(args.bag / 'calibration.yaml')
+    # through the entry point of `ros2 run adf_vio vio_node`, which sets up the process as a
+    # user's node runs (adf_vio.ros.entry)
+    entry = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
+    node_cmd = [sys.executable, '-c', entry, '--ros-args']
+    if calib:
+        node_cmd += ['-p', f'calibration:={calib}']
+    for p in args.params:
+        node_cmd += ['-p', p]
+    return node_cmd
+
+
+def _report(
+    args: argparse.Namespace,
+    obs: _Observed,
+    *,
+    counts: dict[str, Any],
+    replay_s: float,
+    node_summary: tuple[dict[str, Any], dict[str, Any], dict[str, Any]],
+    log_path: Path,
+) -> int:
+    """Print the drops and latencies; 0 when none was dropped and p95 is within the limit."""
+    node_counts, drops, node_cpu = node_summary
+    published, received = obs.published, obs.received
+    imu_published, imu_received = obs.imu_published, obs.imu_received
+    statuses = obs.statuses
+    lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
+    statuses = [s for s in statuses if 'event' not in s]  # frames only
+    # per-frame statuses only (IMU-only and stream events carry no processing time)
+    frames = [s for s in statuses if s.get('process_ms') is not None]
+    process = [float(s['process_ms']) for s in frames]
+    cpu = [float(s['process_cpu_ms']) for s in frames if s.get('process_cpu_ms') is not None]
+    waits = [
+        float(s['queue_ms']) - float(s['process_ms'])
+        for s in frames
+        if s.get('queue_ms') is not None
+    ]
+    n_frames = int(counts['frames'])
+    dropped = int(sum(drops.values())) if drops else 0
+    print(
+        f'bag {args.bag}: {n_frames} stereo frames, {counts["messages"]} messages, '
+        f'replayed in {replay_s:.2f} s at rate {args.rate:g}'
+    )
+    print(
+        f'node: frames in {node_counts.get("frames_in")}, processed '
+        f'{node_counts.get("frames_processed")}, imu in {node_counts.get("imu_in")}, '
+        f'processed {node_counts.get("imu_processed")}; drops {json.dumps(drops)}'
+    )
+    print(
+        f'odometry received for {len(lat)} of {n_frames} frames '
+        f'({n_frames - len(lat)} without output: start-up before initialisation or dropped)'
+    )
+    print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
+    if imu_received:
+        imu_lat = [
+            (imu_received[s] - t) * 1e3 for s, t in imu_published.items() if s in imu_received
+        ]
+        print(
+            f'latency IMU publish -> IMU-rate Odometry received: {_percentiles(imu_lat)} '
+            f'({len(imu_lat)} of {len(imu_published)} samples)'
+        )
+    print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
+    print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
+    print(f'node queueing per frame (stereo pair complete -> processing): {_percentiles(waits)}')
+    if node_cpu:
+        rest = node_cpu['process_s'] - node_cpu['worker_s']
+        print(
+            f'node CPU: {node_cpu["process_s"]:.1f} s in {node_cpu["wall_s"]:.1f} s of wall time '
+            f'(estimator worker thread {node_cpu["worker_s"]:.1f} s, callbacks, start-up and '
+            f'DDS {rest:.1f} s)'
+        )
+    load = os.getloadavg()
+    print(
+        f'machine: {os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}'
+    )
+    print(f'node log: {log_path}')
+    ok = dropped == 0 and bool(lat) and float(np.percentile(lat, 95)) <= args.p95_limit_ms
+    print('PASS' if ok else 'FAIL', f'(no drops and p95 <= {args.p95_limit_ms:g} ms)')
+    return 0 if ok else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns 0, 1 when frames were dropped or latency p95 > 50 ms, or 2
     when the node did not start or ended during the replay."""
@@ -71,28 +168,16 @@ def main(argv: list[str] | None = None) -> int:
     from adf_vio.ros.tools.replay import Replayer, ReplayOptions
 
     ensure_dds_profile()
-    calib = args.calibration
-    if calib is None and (args.bag / 'calibration.yaml').is_file():
-        calib = str(args.bag / 'calibration.yaml')
-    # through the entry point of `ros2 run adf_vio vio_node`, which sets up the process as a
-    # user's node runs (adf_vio.ros.entry)
-    entry = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
-    node_cmd = [sys.executable, '-c', entry, '--ros-args']
-    if calib:
-        node_cmd += ['-p', f'calibration:={calib}']
-    for p in args.params:
-        node_cmd += ['-p', p]
+    node_cmd = _node_command(args)
     log_path = Path(os.environ.get('TMPDIR', '/tmp')) / f'adf_vio_bench_node_{os.getpid()}.log'
     log_file = log_path.open('wb')
     node_proc = subprocess.Popen(node_cmd, stdout=log_file, stderr=log_file)
 
     rclpy.init()
     listener = rclpy.create_node('bench_listener')
-    published: dict[int, float] = {}
-    received: dict[int, float] = {}
-    imu_published: dict[int, float] = {}
-    imu_received: dict[int, float] = {}
-    statuses: list[dict[str, Any]] = []
+    obs = _Observed()
+    published, received = obs.published, obs.received
+    imu_published, imu_received, statuses = obs.imu_published, obs.imu_received, obs.statuses
 
     def on_odom(msg: Any) -> None:
         received.setdefault(stamp_to_ns(msg.header.stamp), time.time())
@@ -149,59 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     node_counts, drops, node_cpu = (
         ({}, {}, {}) if summary is None else (json.loads(g) if g else {} for g in summary.groups())
     )
-    lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
-    statuses = [s for s in statuses if 'event' not in s]  # frames only
-    # per-frame statuses only (IMU-only and stream events carry no processing time)
-    frames = [s for s in statuses if s.get('process_ms') is not None]
-    process = [float(s['process_ms']) for s in frames]
-    cpu = [float(s['process_cpu_ms']) for s in frames if s.get('process_cpu_ms') is not None]
-    waits = [
-        float(s['queue_ms']) - float(s['process_ms'])
-        for s in frames
-        if s.get('queue_ms') is not None
-    ]
-    n_frames = int(counts['frames'])
-    dropped = int(sum(drops.values())) if drops else 0
-    print(
-        f'bag {args.bag}: {n_frames} stereo frames, {counts["messages"]} messages, '
-        f'replayed in {replay_s:.2f} s at rate {args.rate:g}'
+    return _report(
+        args,
+        obs,
+        counts=counts,
+        replay_s=replay_s,
+        node_summary=(node_counts, drops, node_cpu),
+        log_path=log_path,
     )
-    print(
-        f'node: frames in {node_counts.get("frames_in")}, processed '
-        f'{node_counts.get("frames_processed")}, imu in {node_counts.get("imu_in")}, '
-        f'processed {node_counts.get("imu_processed")}; drops {json.dumps(drops)}'
-    )
-    print(
-        f'odometry received for {len(lat)} of {n_frames} frames '
-        f'({n_frames - len(lat)} without output: start-up before initialisation or dropped)'
-    )
-    print(f'latency image publish -> Odometry received: {_percentiles(lat)}')
-    if imu_received:
-        imu_lat = [
-            (imu_received[s] - t) * 1e3 for s, t in imu_published.items() if s in imu_received
-        ]
-        print(
-            f'latency IMU publish -> IMU-rate Odometry received: {_percentiles(imu_lat)} '
-            f'({len(imu_lat)} of {len(imu_published)} samples)'
-        )
-    print(f'node processing per frame, wall (status process_ms): {_percentiles(process)}')
-    print(f'node processing per frame, CPU of its worker thread: {_percentiles(cpu)}')
-    print(f'node queueing per frame (stereo pair complete -> processing): {_percentiles(waits)}')
-    if node_cpu:
-        rest = node_cpu['process_s'] - node_cpu['worker_s']
-        print(
-            f'node CPU: {node_cpu["process_s"]:.1f} s in {node_cpu["wall_s"]:.1f} s of wall time '
-            f'(estimator worker thread {node_cpu["worker_s"]:.1f} s, callbacks, start-up and '
-            f'DDS {rest:.1f} s)'
-        )
-    load = os.getloadavg()
-    print(
-        f'machine: {os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}'
-    )
-    print(f'node log: {log_path}')
-    ok = dropped == 0 and bool(lat) and float(np.percentile(lat, 95)) <= args.p95_limit_ms
-    print('PASS' if ok else 'FAIL', f'(no drops and p95 <= {args.p95_limit_ms:g} ms)')
-    return 0 if ok else 1
 
 
 if __name__ == '__main__':

@@ -171,8 +171,7 @@ def evaluate(
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the soak; returns 0 when every check passes, 1 otherwise."""
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='python -m adf_vio.ros.tools.soak', description=__doc__)
     parser.add_argument('bag', type=Path, help='ROS 2 bag folder (or ROS 1 .bag) to loop')
     parser.add_argument('--minutes', type=float, default=10.0, help='how long [min]')
@@ -184,7 +183,62 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--calibration', help='default: <bag>/calibration.yaml when present')
     parser.add_argument('-p', dest='params', action='append', default=[], help='node parameter')
     parser.add_argument('--log-dir', type=Path, help='node and replay logs (default: a temp dir)')
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _commands(args: argparse.Namespace) -> tuple[list[str], list[str]]:
+    """The node's and the looped replay's command lines."""
+    calib = args.calibration
+    if calib is None and (args.bag / 'calibration.yaml').is_file():
+        calib = str(args.bag / 'calibration.yaml')
+    py = [sys.executable, '-m', 'adf_vio.cli']
+    node_cmd = [*py, 'node', '--ros-args']
+    for p in ([f'calibration:={calib}'] if calib else []) + list(args.params):
+        node_cmd += ['-p', p]
+    replay_cmd = [*py, 'replay', str(args.bag), '--loop', '--rate', f'{args.rate:g}']
+    replay_cmd += ['--wait', '60']
+    return node_cmd, replay_cmd
+
+
+def _sample(
+    args: argparse.Namespace,
+    pid: int,
+    obs: Observed,
+    samples: list[tuple[float, float]],
+) -> bool:
+    """Sample the node's RSS every ``--sample-s`` for ``--minutes``, printing a line each;
+    False when the node exited."""
+    t0 = time.monotonic()
+    duration = args.minutes * 60.0
+    next_sample = 0.0
+    while True:
+        now = time.monotonic() - t0
+        if now >= next_sample:
+            mem = rss_mb(pid)
+            if mem is None:
+                return False
+            samples.append((now, mem))
+            with obs.lock:
+                last = dict(obs.last)
+                n_odom, n_status = len(obs.odom_stamps), len(obs.status_stamps)
+                n_loops = len(backward_steps(obs.status_stamps, strict=False))
+            print(
+                f'{now:6.0f} s  node RSS {mem:7.1f} MB  odometry {n_odom:6d}  '
+                f'status {n_status:6d}  loop restarts {n_loops:3d}  '
+                f'resets {last.get("resets", 0):3d}  dropped {last.get("dropped_total", 0):5d}'
+                f'  state {last.get("state", "?")}',
+                flush=True,
+            )
+            next_sample += args.sample_s
+        if now >= duration:
+            break
+        time.sleep(min(0.5, max(0.01, next_sample - now)))
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the soak; returns 0 when every check passes, 1 otherwise."""
+    args = _parser().parse_args(argv)
 
     import rclpy
     from nav_msgs.msg import Odometry
@@ -199,15 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     ensure_dds_profile()
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix='adf_vio_soak_'))
     log_dir.mkdir(parents=True, exist_ok=True)
-    calib = args.calibration
-    if calib is None and (args.bag / 'calibration.yaml').is_file():
-        calib = str(args.bag / 'calibration.yaml')
-    py = [sys.executable, '-m', 'adf_vio.cli']
-    node_cmd = [*py, 'node', '--ros-args']
-    for p in ([f'calibration:={calib}'] if calib else []) + list(args.params):
-        node_cmd += ['-p', p]
-    replay_cmd = [*py, 'replay', str(args.bag), '--loop', '--rate', f'{args.rate:g}']
-    replay_cmd += ['--wait', '60']
+    node_cmd, replay_cmd = _commands(args)
 
     report = Report()
     load0 = os.getloadavg()
@@ -239,32 +285,9 @@ def main(argv: list[str] | None = None) -> int:
                 report.line(f'ERROR no vio/status within 120 s; logs in {log_dir}')
                 return 1
             time.sleep(0.1)
-        t0 = time.monotonic()
-        duration = args.minutes * 60.0
-        next_sample = 0.0
-        while True:
-            now = time.monotonic() - t0
-            if now >= next_sample:
-                mem = rss_mb(node.pid)
-                if mem is None:
-                    report.line(f'ERROR the node exited; logs in {log_dir}')
-                    return 1
-                samples.append((now, mem))
-                with obs.lock:
-                    last = dict(obs.last)
-                    n_odom, n_status = len(obs.odom_stamps), len(obs.status_stamps)
-                    n_loops = len(backward_steps(obs.status_stamps, strict=False))
-                print(
-                    f'{now:6.0f} s  node RSS {mem:7.1f} MB  odometry {n_odom:6d}  '
-                    f'status {n_status:6d}  loop restarts {n_loops:3d}  '
-                    f'resets {last.get("resets", 0):3d}  dropped {last.get("dropped_total", 0):5d}'
-                    f'  state {last.get("state", "?")}',
-                    flush=True,
-                )
-                next_sample += args.sample_s
-            if now >= duration:
-                break
-            time.sleep(min(0.5, max(0.01, next_sample - now)))
+        if not _sample(args, node.pid, obs, samples):
+            report.line(f'ERROR the node exited; logs in {log_dir}')
+            return 1
     finally:
         replay.send_signal(signal.SIGINT)
         try:
