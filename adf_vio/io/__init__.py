@@ -36,7 +36,7 @@ from adf_vio.io.dataset import (
     DEFAULT_RIGHT_TOPIC,
     Counts,
     Dataset,
-    StereoPairer,
+    StampPairer,
 )
 from adf_vio.io.defects import DefectReport
 from adf_vio.io.source import open_dataset
@@ -73,8 +73,8 @@ __all__ = [
     'DefectReport',
     'ImuCalibration',
     'ImuSample',
+    'StampPairer',
     'StereoFrame',
-    'StereoPairer',
     'Trajectory',
     'default_calibration',
     'default_calibration_path',

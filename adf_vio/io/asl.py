@@ -27,13 +27,12 @@ from adf_vio.io.dataset import (
     DEFAULT_PAIR_TOLERANCE_NS,
     Counts,
     Dataset,
-    Item,
-    StereoPairer,
+    StampPairer,
     resolve_calibration,
 )
 from adf_vio.io.defects import DefectReport
 from adf_vio.io.trajectory import read_euroc_state_csv, write_euroc_state_csv
-from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
+from adf_vio.io.types import Calibration, ImuSample, Item, StereoFrame, Trajectory
 
 _log = logging.getLogger(__name__)
 
@@ -231,7 +230,7 @@ class AslDataset(Dataset):
         self._imu_stamps, self._imu_values = read_imu_csv(mav0 / 'imu0' / 'data.csv', self.defects)
         left = read_camera_csv(mav0 / 'cam0', self.defects)
         right = read_camera_csv(mav0 / 'cam1', self.defects)
-        pairer: StereoPairer[Path] = StereoPairer(
+        pairer: StampPairer[Path] = StampPairer(
             pair_tolerance_ns, self.defects, f'{mav0}/cam0+cam1'
         )
         self._frames: list[tuple[int, Path, Path]] = []

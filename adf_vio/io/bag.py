@@ -43,11 +43,10 @@ from adf_vio.io.dataset import (
     DEFAULT_RIGHT_TOPIC,
     Counts,
     Dataset,
-    Item,
-    StereoPairer,
+    StampPairer,
     resolve_calibration,
 )
-from adf_vio.io.types import Calibration, FloatArray, ImuSample, StereoFrame, Trajectory
+from adf_vio.io.types import Calibration, FloatArray, ImuSample, Item, StereoFrame, Trajectory
 
 _log = logging.getLogger(__name__)
 
@@ -335,7 +334,7 @@ class BagDataset(Dataset):
         imu_t, left_t, right_t = self.topics['imu'], self.topics['left'], self.topics['right']
         conns = [c for c in reader.connections if c.topic in (imu_t, left_t, right_t)]
         src = str(self.path)
-        pairer: StereoPairer[NDArray[np.uint8]] = StereoPairer(
+        pairer: StampPairer[NDArray[np.uint8]] = StampPairer(
             self.pair_tolerance_ns, self.defects, f'{src}:{left_t}+{right_t}'
         )
         heap: list[tuple[int, int, int, Item]] = []

@@ -32,7 +32,7 @@ from adf_vio.io.calibration import (
     load_calibration_dir,
 )
 from adf_vio.io.defects import DefectReport
-from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
+from adf_vio.io.types import Calibration, Item, StereoFrame, Trajectory
 
 _log = logging.getLogger(__name__)
 
@@ -44,7 +44,6 @@ DEFAULT_LEFT_TOPIC = '/cam0/image_raw'
 DEFAULT_RIGHT_TOPIC = '/cam1/image_raw'
 DEFAULT_GROUNDTRUTH_TOPIC = '/groundtruth'
 
-Item = ImuSample | StereoFrame
 T = TypeVar('T')
 
 
@@ -67,7 +66,7 @@ class Counts:
         return self.imu + self.stereo
 
 
-class StereoPairer(Generic[T]):
+class StampPairer(Generic[T]):
     """Pairs left and right items by stamp within a tolerance, in one pass.
 
     Feed each camera's items in increasing stamp order (interleaved in any way); a left and a

@@ -47,6 +47,10 @@ class StereoFrame:
     right: NDArray[np.uint8]
 
 
+#: One element of a time-ordered input stream (the readers, the run loop, the node).
+Item = ImuSample | StereoFrame
+
+
 @dataclass(frozen=True)
 class CameraCalibration:
     """A pinhole camera with radial-tangential distortion (EuRoC sensor.yaml).

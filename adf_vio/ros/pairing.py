@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.io.types import ImuSample, Item, StereoFrame
 
 
 @dataclass
@@ -120,7 +120,9 @@ class StereoPairer:
         return sum(len(p) for p in self._pending.values())
 
 
-Item = ImuSample | StereoFrame
+#: Stereo frames the node's reorder buffer holds while they wait for IMU covering their stamps
+#: (the ``max_pending_frames`` parameter; 1.5 s at 20 Hz).
+MAX_PENDING_FRAMES = 30
 
 
 @dataclass
@@ -149,7 +151,7 @@ class Sequencer:
 
     imu_timeout_s: float = 0.5
     image_delay_s: float = 0.1
-    max_frames: int = 4
+    max_frames: int = MAX_PENDING_FRAMES
     max_imu: int = 4000
     imu_release_fraction: float = 0.8
     imu_reorder_s: float = 0.01

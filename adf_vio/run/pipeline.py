@@ -20,13 +20,12 @@ from collections.abc import Generator, Iterable, Iterator
 from typing import Any
 
 from adf_vio.errors import DataError
-from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.io.types import ImuSample, Item, StereoFrame
 from adf_vio.run.track_worker import Tracked, track_frame
 from adf_vio.vio.estimator import Estimator, Output
 
 __all__ = ['tracked_stream']
 
-Item = ImuSample | StereoFrame
 
 _END = object()
 

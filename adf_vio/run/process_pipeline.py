@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from adf_vio.errors import DataError
-from adf_vio.io.types import ImuSample, StereoFrame
-from adf_vio.run.track_worker import END, Item, worker_main
+from adf_vio.io.types import ImuSample, Item, StereoFrame
+from adf_vio.run.track_worker import END, worker_main
 from adf_vio.vio.estimator import Estimator, Output
 
 __all__ = ['WORKER_NAME', 'can_track_in_process', 'process_stream']

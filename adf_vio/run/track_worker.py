@@ -13,9 +13,8 @@ from collections.abc import Iterator
 from typing import Any
 
 from adf_vio.errors import DataError
-from adf_vio.io.types import ImuSample, StereoFrame
+from adf_vio.io.types import ImuSample, Item, StereoFrame
 
-Item = ImuSample | StereoFrame
 #: What tracking made of a frame: its features and the front-end time [ms], or the error.
 Tracked = tuple[Any, float] | DataError
 #: One entry of a batch: (item index, the IMU sample or the frame's stamp, the tracked result).
