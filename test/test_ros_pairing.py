@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from adf_vio.io.types import ImuSample, StereoFrame
-from adf_vio.ros.pairing import Sequencer, StampPairer
+from adf_vio.ros.pairing import Sequencer, StereoPairer
 
 MS = 1_000_000
 IMG = np.zeros((2, 2), np.uint8)
@@ -38,7 +38,7 @@ def _drain(seq: Sequencer) -> list[tuple[str, int]]:
 
 
 def test_left_and_right_pair_in_any_arrival_order_within_the_tolerance() -> None:
-    pairer = StampPairer(tolerance_ns=MS)
+    pairer = StereoPairer(tolerance_ns=MS)
     assert pairer.add('right', 100 * MS, IMG) is None
     frame = pairer.add('left', 100 * MS + MS // 2, IMG + 1)
     assert frame is not None
@@ -51,7 +51,7 @@ def test_left_and_right_pair_in_any_arrival_order_within_the_tolerance() -> None
 
 def test_one_camera_a_second_ahead_of_the_other_still_pairs_every_frame() -> None:
     # DDS does not order across topics: a 20-frame burst of one side can arrive whole first.
-    pairer = StampPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
+    pairer = StereoPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
     for k in range(20):
         assert pairer.add('right', k * 50 * MS, IMG) is None
     frames = [pairer.add('left', k * 50 * MS, IMG) for k in range(20)]
@@ -61,7 +61,7 @@ def test_one_camera_a_second_ahead_of_the_other_still_pairs_every_frame() -> Non
 
 
 def test_images_that_can_no_longer_pair_are_dropped_and_counted() -> None:
-    pairer = StampPairer(tolerance_ns=MS, max_pending=2)
+    pairer = StereoPairer(tolerance_ns=MS, max_pending=2)
     pairer.add('left', 0, IMG)  # its right image never comes
     pairer.add('right', 50 * MS, IMG)
     assert pairer.add('left', 50 * MS, IMG) is not None
@@ -306,7 +306,7 @@ def test_imu_after_the_last_frame_leaves_once_the_stream_has_been_quiet() -> Non
 
 
 def test_pending_images_of_a_previous_loop_pass_are_dropped_not_paired() -> None:
-    pairer = StampPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
+    pairer = StereoPairer(tolerance_ns=MS, jump_back_ns=500 * MS)
     pairer.add('left', 2_000 * MS, IMG)  # the last left image of pass 1, right never came
     assert pairer.add('left', 0, IMG) is None  # pass 2 starts
     assert pairer.counts['unpaired_left'] == 1
