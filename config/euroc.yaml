@@ -10,6 +10,11 @@ prediction: 'ukf'
 update: 'ekf'
 # Frames of moment-matching update in hybrid mode [-]. Default: 40.
 hybrid_frames: 40
+# The moment-matching prediction's cubature rule: 'augmented' (the paper's, over the whole
+# state and the noise: points at sqrt(d_imu + d_trail + s) = sqrt(177) stds with a full trail),
+# 'imu' (over the IMU block and the noise: sqrt(37)), or 'tangent' (as 'imu', the attitude's
+# points as rotation vectors through the exponential map: sqrt(36)). Default: 'augmented'.
+ukf_rule: 'augmented'
 # 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
 # (each sample held until the next one). Default: 'midpoint'.
 imu_integration: 'midpoint'

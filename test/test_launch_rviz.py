@@ -1,7 +1,7 @@
 """launch/vio.launch.py and config/adf_vio.rviz without ROS 2's launch (not on PyPI).
 
 The launch file is compiled and read with ast (its imports need launch_ros); the RViz layout
-is loaded as YAML and checked for the displays the README promises.
+is loaded as YAML and checked for the displays docs/ROS.md promises.
 """
 
 from __future__ import annotations
@@ -39,10 +39,10 @@ def test_the_launch_file_compiles_and_declares_its_arguments() -> None:
     text = LAUNCH.read_text()
     assert "condition=IfCondition(arg('rviz'))" in text
     assert "executable='rviz2'" in text
-    readme = (REPO / 'README.md').read_text()
-    section = readme[readme.index('## ROS 2 node') : readme.index('## The paper')]
+    ros_doc = (REPO / 'docs' / 'ROS.md').read_text()
+    section = ros_doc[ros_doc.index('## vio_node') :]
     for name in args:
-        assert f'`{name}' in section, f'launch argument {name} not documented in the README'
+        assert f'`{name}' in section, f'launch argument {name} not documented in docs/ROS.md'
 
 
 def _display(displays: list[dict[str, Any]], cls: str) -> dict[str, Any]:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -123,3 +125,15 @@ def test_the_speed_preset_changes_only_the_front_end_knobs_it_documents() -> Non
     }
     text = preset.read_text()
     assert all(f'{k.split(".")[1]}: {v}' in text for k, v in changed.items())
+
+
+def test_importing_the_options_does_not_load_opencv() -> None:
+    # A fresh interpreter: this one has cv2 loaded by other tests.
+    code = (
+        'import sys; import adf_vio.vio.options as o; o.FrontEndOptions(); '
+        "print('cv2' in sys.modules, 'rclpy' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.split() == ['False', 'False']

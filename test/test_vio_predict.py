@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+from typing import Any
+
 import numpy as np
 import pytest
 from vio_minisim import trajectory
@@ -186,3 +189,88 @@ def test_pose_covariance_without_a_flush_is_the_same_and_leaves_the_deferred_map
     np.testing.assert_array_equal(st.P, P)
     np.testing.assert_array_equal(C, st.pose_covariance())
     assert not st.phi_dirty
+
+
+def _linear_case() -> tuple[FilterState, imu.ImuStep, np.ndarray]:
+    """A state whose uncertain parts enter the mechanization linearly: position, velocity,
+    accelerometer bias and slow error (attitude, scale and gyro bias known), and noise on the
+    velocity and the biases only."""
+    st = FilterState(4, 4)
+    st.x[:D_IMU] = random_imu_block()
+    P = np.zeros((st.n, st.n))
+    lin = np.r_[0:6, 13:16, 19:22]
+    B = RNG.standard_normal((lin.size, lin.size)) * 0.05
+    P[np.ix_(lin, lin)] = B @ B.T + 1e-3 * np.eye(lin.size)
+    st.P = P
+    Qd = np.diag(np.r_[1e-4, 2e-4, 3e-4, np.zeros(3), 1e-6 * np.ones(6), 1e-5 * np.ones(3)])
+    u = imu.ImuStep(np.array([0.3, -0.2, 0.5]), np.array([0.4, 0.1, G]), 0.005, G, 0.999)
+    return st, u, Qd
+
+
+@pytest.mark.parametrize('rule', ['augmented', 'imu', 'tangent'])
+def test_every_moment_matching_rule_equals_the_kalman_prediction_on_a_linear_model(
+    rule: str,
+) -> None:
+    st, u, Qd = _linear_case()
+    kf = copy.deepcopy(st)
+    predict.ekf_predict(kf, u, Qd)  # exact here: the model is linear in the uncertain parts
+    predict.ukf_predict(st, u, Qd, rule)
+    assert np.allclose(st.x, kf.x, atol=1e-10, rtol=0)
+    assert np.allclose(st.P[:D_IMU, :D_IMU], kf.P[:D_IMU, :D_IMU], atol=1e-10, rtol=0)
+    assert np.allclose(st.Phi, kf.Phi, atol=1e-7, rtol=0)
+
+
+def _large_attitude_case(std_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+    """An IMU block with a large attitude std and an uncertain gyro bias, turning fast."""
+    x = np.zeros(D_IMU)
+    x[6:10] = quat_normalize(np.array([0.9, 0.1, -0.3, 0.2]))
+    x[10:13] = 1.0
+    Pe = np.zeros((21, 21))
+    s = np.deg2rad(std_deg)
+    Pe[0:3, 0:3] = 0.01 * np.eye(3)
+    Pe[3:6, 3:6] = 0.25 * np.eye(3)
+    Pe[6:9, 6:9] = np.diag([s**2, s**2, (0.5 * s) ** 2])
+    Pe[15:18, 15:18] = 0.3**2 * np.eye(3)
+    _, M = predict.tangent_maps(x[6:10])
+    Qd = np.diag(np.r_[1e-4 * np.ones(3), 1e-5 * np.ones(3), 1e-8 * np.ones(9)])
+    u = imu.ImuStep(np.array([2.0, -1.0, 1.5]), np.array([0.3, 0.2, 9.9]), 0.05, G, 1.0)
+    return x, Pe, M @ Pe @ M.T, (Qd, u)
+
+
+def _monte_carlo_mean(x: np.ndarray, Pe: np.ndarray, Qd: np.ndarray, u: Any) -> np.ndarray:
+    """The propagated mean of 1e5 samples of the tangent-space Gaussian the state means
+    (attitude ``exp(theta) * q``): positions, velocities and the average attitude."""
+    from adf_vio.geometry.quaternion import quat_mul
+
+    rng = np.random.default_rng(1)
+    n = 100_000
+    e = rng.standard_normal((n, 21)) @ np.linalg.cholesky(Pe + 1e-18 * np.eye(21)).T
+    X = np.zeros((D_IMU, n))
+    X[0:6] = x[0:6, None] + e[:, 0:6].T
+    X[10:22] = x[10:22, None] + e[:, 9:21].T
+    X[6:10] = quat_mul(quat_exp(e[:, 6:9]), x[6:10]).T
+    E = rng.standard_normal((15, n)) * np.sqrt(Qd.diagonal())[:, None]
+    Y = imu.propagate_columns(X, E, u)
+    mean = Y.mean(axis=1)
+    mean[6:10] = predict.quaternion_average(Y[6:10].T, np.full(n, 1.0 / n), Y[6:10, 0])
+    return mean
+
+
+def test_the_tangent_rule_keeps_the_mean_under_a_large_attitude_error_better_than_additive() -> (
+    None
+):
+    # 20 deg attitude std (the study's hard start): the additive rules' sigma points are
+    # offsets on four quaternion numbers, renormalised afterwards, so a point's rotation is
+    # not the one its offset stands for; the tangent rule's points are rotations.
+    x, Pe, P, (Qd, u) = _large_attitude_case(20.0)
+    ref = _monte_carlo_mean(x, Pe, Qd, u)
+    errs = {}
+    for rule in ('augmented', 'imu', 'tangent'):
+        if rule == 'tangent':
+            mu, _, _ = predict.ukf_moments_tangent(x, P, Qd, u)
+        else:
+            mu, _, _ = predict.ukf_moments(x, P, Qd, u, d_trail=140 if rule == 'augmented' else 0)
+        errs[rule] = float(np.linalg.norm(mu[0:6] - ref[0:6]))
+        assert rotation_angle(quat_normalize(mu[6:10]), ref[6:10]) < np.deg2rad(0.2)
+    # MC standard error of the velocity mean ~ 2e-3 m/s here
+    assert errs['tangent'] < 0.7 * errs['imu'] < 0.7 * errs['augmented'], errs

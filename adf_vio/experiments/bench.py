@@ -59,23 +59,30 @@ class BenchConfig:
 
     @classmethod
     def parse(cls, text: str) -> BenchConfig:
-        """Parse ``PRED-UPD`` (e.g. ``'ukf-ekf'``), prediction then update.
+        """Parse ``PRED-UPD`` (e.g. ``'ukf-ekf'``), prediction then update; a moment-matching
+        prediction may name its rule, ``ukf/RULE-UPD`` (``'ukf/imu-ekf'``: ``ukf_rule``).
 
         Raises:
             ConfigError: Not of that form or an unknown method.
         """
+        from adf_vio.vio.options import UKF_RULES
+
         parts = text.strip().lower().split('-')
+        pred, _, rule = parts[0].partition('/')
         if (
             len(parts) != 2
-            or parts[0] not in ('ekf', 'ukf')
+            or pred not in ('ekf', 'ukf')
             or parts[1] not in ('ekf', 'ukf', 'hybrid')
+            or (rule and (pred != 'ukf' or rule not in UKF_RULES))
         ):
             msg = (
                 f'bad configuration {text!r}: expected PREDICTION-UPDATE with prediction ekf|ukf '
-                'and update ekf|ukf|hybrid, e.g. ukf-ekf'
+                f'(or ukf/RULE, RULE one of {"|".join(UKF_RULES)}) and update ekf|ukf|hybrid, '
+                'e.g. ukf-ekf'
             )
             raise ConfigError(msg)
-        return cls(f'{parts[0]}-{parts[1]}', parts[0], parts[1])
+        overrides = (('ukf_rule', rule),) if rule else ()
+        return cls(f'{parts[0]}-{parts[1]}', pred, parts[1], overrides)
 
 
 #: The default rows: the paper's EKF and moment-matching (UKF) prediction, each with the EKF

@@ -253,7 +253,7 @@ class Estimator:
         u = ImuStep(gyro, accel, dt, self.options.gravity, decay)
         Qd = self._Q1 * dt
         if self.options.prediction == 'ukf':
-            ukf_predict(self.state, u, Qd)
+            ukf_predict(self.state, u, Qd, self.options.ukf_rule)
         else:
             ekf_predict(self.state, u, Qd)
 

@@ -21,6 +21,9 @@ log = logging.getLogger(__name__)
 
 Scalar = bool | int | float | str | tuple[float, ...]
 
+#: The moment-matching prediction's rules (``Options.ukf_rule``).
+UKF_RULES = ('augmented', 'imu', 'tangent')
+
 
 _EQUALIZE = ('none', 'hist', 'clahe')
 #: The narrowest local mean of the shading removal [px]: about half the LK windows (15-21 px);
@@ -443,6 +446,13 @@ class Options:
         update: 'ekf', 'ukf' (moment matching of the visual measurement) or 'hybrid'
             (ukf until ``hybrid_frames`` frames have passed, ekf after).
         hybrid_frames: Frames of moment-matching update in hybrid mode [-].
+        ukf_rule: The moment-matching prediction's cubature rule: 'augmented' (the paper's
+            rule over the whole state and the noise, ``n = d_imu + d_trail + s``: the points
+            at ``sqrt(177)`` standard deviations with a full trail, the trail's weight on the
+            centre), 'imu' (the same rule over the IMU block and the noise only, ``n = 37``:
+            points at ``sqrt(37)``), or 'tangent' (as 'imu', with the attitude's points as
+            rotation vectors composed with the mean by the exponential map, ``n = 36``;
+            docs/METHOD.md §6).
         imu_integration: 'midpoint' (the mean of consecutive samples over their interval,
             second order) or 'forward' (each sample held until the next one).
         blas_threads: BLAS threads of the process, set when an Estimator is built (0: leave
@@ -461,6 +471,7 @@ class Options:
     prediction: str = 'ukf'
     update: str = 'ekf'
     hybrid_frames: int = 40
+    ukf_rule: str = 'augmented'
     imu_integration: str = 'midpoint'
     blas_threads: int = 1
     opencv_threads: int = 0
@@ -479,6 +490,9 @@ class Options:
             raise ConfigError(msg)
         if self.update not in ('ekf', 'ukf', 'hybrid'):
             msg = f"options: update must be 'ekf', 'ukf' or 'hybrid', got {self.update!r}"
+            raise ConfigError(msg)
+        if self.ukf_rule not in UKF_RULES:
+            msg = f'options: ukf_rule must be one of {", ".join(UKF_RULES)}, got {self.ukf_rule!r}'
             raise ConfigError(msg)
         if self.imu_integration not in ('midpoint', 'forward'):
             msg = (

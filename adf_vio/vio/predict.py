@@ -47,6 +47,7 @@ from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.gaussian.linalg import cholesky_psd
+from adf_vio.geometry.quaternion import quat_conj, quat_exp, quat_log, quat_mul, quat_right
 from adf_vio.vio.imu import (
     D_NOISE,
     ImuStep,
@@ -70,6 +71,14 @@ _EYE4 = np.eye(4)
 # flat indices of the noise points' nonzero entries in the (15, 75) noise columns
 _NOISE_POS = np.arange(D_NOISE) * (2 * (D_IMU + D_NOISE) + 1) + 2 * D_IMU + np.arange(D_NOISE)
 _NOISE_NEG = _NOISE_POS + D_NOISE
+
+#: The IMU block's tangent (error-state) dimension: the attitude as a rotation vector (3)
+#: instead of 4 quaternion numbers.
+D_TANGENT = D_IMU - 1
+_N_TANGENT = 2 * (D_TANGENT + D_NOISE) + 1
+_TNOISE_POS = np.arange(D_NOISE) * _N_TANGENT + 2 * D_TANGENT + np.arange(D_NOISE)
+_TNOISE_NEG = _TNOISE_POS + D_NOISE
+_TQ = slice(6, 9)  # the rotation vector's rows in the tangent block
 
 
 def normalize_quaternion(state: FilterState) -> None:
@@ -156,14 +165,122 @@ def ukf_moments(
     return mu, 0.5 * (P + P.T), At.T
 
 
-def ukf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
+def tangent_maps(q: Array) -> tuple[Array, Array]:
+    """The IMU block's 22 numbers against its 21 tangent coordinates at attitude ``q``.
+
+    The attitude error is a world-frame rotation vector ``theta``, ``q = exp(theta) * q_m``,
+    so to first order ``dq = G theta`` with ``G = quat_right(q_m)[:, 1:] / 2`` (orthogonal
+    columns of norm 1/2, all orthogonal to ``q_m``).
+
+    Returns:
+        ``(K, M)``: ``K`` (21, 22) takes a 22-number deviation to tangent coordinates
+        (``theta = 4 G^T dq``), ``M`` (22, 21) takes tangent coordinates back (``dq = G
+        theta``); ``K M = I``.
+    """
+    G = 0.5 * quat_right(q)[:, 1:]
+    K = np.zeros((D_TANGENT, D_IMU))
+    M = np.zeros((D_IMU, D_TANGENT))
+    for rows, cols in ((slice(0, 6), slice(0, 6)), (slice(9, 21), slice(10, 22))):
+        K[rows, cols] = np.eye(rows.stop - rows.start)
+        M[cols, rows] = np.eye(rows.stop - rows.start)
+    K[_TQ, Q_] = 4.0 * G.T
+    M[Q_, _TQ] = G
+    return K, M
+
+
+def quaternion_average(q: Array, w: Array, ref: Array) -> Array:
+    """The weighted average of unit quaternions ``q`` (N, 4), weights ``w`` (N,) >= 0: the
+    principal eigenvector of ``sum_k w_k q_k q_k^T`` (Markley et al. 2007), which does not
+    depend on each quaternion's sign; returned in the hemisphere of ``ref`` (4,)."""
+    Mq = (q * w[:, None]).T @ q
+    _, vec = np.linalg.eigh(Mq)
+    avg: Array = vec[:, -1]
+    return avg if avg @ ref >= 0.0 else -avg
+
+
+def ukf_moments_tangent(
+    m_i: Array, P_ii: Array, Qd: Array, u: ImuStep, *, d_trail: int = 0, jitter: float = UKF_JITTER
+) -> tuple[Array, Array, Array]:
+    """Moment matching of the IMU block with the attitude's sigma points in its tangent space.
+
+    The cubature rule runs over the 21 tangent coordinates and the noise (``n = 21 + s``,
+    plus ``d_trail`` to reproduce the augmented rule's weights): each point's attitude is the
+    mean rotated by its rotation vector, ``exp(theta_k) * q_m``, so every point is a unit
+    quaternion and a point's distance from the mean is an angle, however large the
+    covariance. The propagated mean's attitude is the quaternion average of the points
+    (:func:`quaternion_average`); the covariance is taken over their rotation vectors from it
+    (``log(q_k * q_mean^-1)``) and mapped back to the filter's 4-number parametrisation
+    through ``G`` (:func:`tangent_maps`). The regression matrix of the trail's cross-covariance
+    is formed in tangent coordinates and mapped the same way, ``A = M' A_t K``.
+
+    Args:
+        m_i: IMU-block mean, shape (22,) (its quaternion need not be unit).
+        P_ii: IMU-block covariance, shape (22, 22).
+        Qd: Noise covariance ``Q dt``, shape (15, 15), diagonal.
+        u: The IMU sample.
+        d_trail: Extra dimension counted in ``n`` whose points all give the centre (0: the
+            rule over the IMU block and the noise only).
+        jitter: Diagonal floor of the tangent covariance for its Cholesky factor.
+
+    Returns:
+        ``(m', P_ii', A)``: shapes (22,), (22, 22), (22, 22).
+    """
+    d, s = D_TANGENT, D_NOISE
+    n = d + d_trail + s
+    r = math.sqrt(n)
+    q_m = m_i[Q_] / math.sqrt(float(m_i[Q_] @ m_i[Q_]))
+    K, _ = tangent_maps(q_m)
+    Pe = K @ P_ii @ K.T
+    Pe = 0.5 * (Pe + Pe.T)
+    Pe.flat[:: d + 1] += jitter
+    L, info = _potrf(Pe, lower=1, clean=1)
+    if info != 0:
+        L = cholesky_psd(Pe, 'IMU-block tangent covariance')
+    dev = np.zeros((d, _N_TANGENT))
+    dev[:, :d] = r * L
+    dev[:, d : 2 * d] = -r * L
+    X = np.empty((D_IMU, _N_TANGENT))
+    X[0:6] = m_i[0:6, None] + dev[0:6]
+    X[10:22] = m_i[10:22, None] + dev[9:21]
+    X[Q_] = quat_mul(quat_exp(dev[_TQ].T), q_m).T
+    E = np.zeros((s, _N_TANGENT))
+    rq = r * np.sqrt(Qd.diagonal())
+    E.flat[_TNOISE_POS] = rq
+    E.flat[_TNOISE_NEG] = -rq
+    Y = propagate_columns(X, E, u)
+    w = np.full(_N_TANGENT, 1.0 / (2 * n))
+    w[-1] = d_trail / n
+    mu = Y @ w
+    q_mean = quaternion_average(Y[Q_].T, w, Y[Q_, -1])
+    mu[Q_] = q_mean
+    dY = np.empty((d, _N_TANGENT))
+    dY[0:6] = Y[0:6] - mu[0:6, None]
+    dY[9:21] = Y[10:22] - mu[10:22, None]
+    dY[_TQ] = quat_log(quat_mul(Y[Q_].T, quat_conj(q_mean))).T
+    Pt = (dY * w) @ dY.T
+    _, M = tangent_maps(q_mean)
+    # A_t = D L^-1 / (2 r), D[:, j] = dY_{+j} - dY_{-j}: solve L^T A_t^T = D^T / (2 r)
+    Dt = dY[:, :d] - dY[:, d : 2 * d]
+    At, _ = _trtrs(L, Dt.T / (2.0 * r), lower=1, trans=1)
+    Pn = M @ Pt @ M.T
+    return mu, 0.5 * (Pn + Pn.T), M @ At.T @ K
+
+
+def ukf_predict(state: FilterState, u: ImuStep, Qd: Array, rule: str = 'augmented') -> None:
     """Moment-matching prediction of the IMU block, in place (cross terms deferred in Phi).
 
-    Args: as :func:`ekf_predict`.
+    Args: as :func:`ekf_predict`, and ``rule`` (``Options.ukf_rule``): 'augmented' the
+    paper's rule over the whole state (:func:`ukf_moments` with the trail's dimension),
+    'imu' the rule over the IMU block and the noise, 'tangent' that rule with the attitude
+    in its tangent space (:func:`ukf_moments_tangent`).
     """
     xi = state.x[:D_IMU]
-    d_trail = state.n - D_IMU
-    mu, Pn, A = ukf_moments(xi, state.P[:D_IMU, :D_IMU], Qd, u, d_trail=d_trail)
+    Pii = state.P[:D_IMU, :D_IMU]
+    if rule == 'tangent':
+        mu, Pn, A = ukf_moments_tangent(xi, Pii, Qd, u)
+    else:
+        d_trail = state.n - D_IMU if rule == 'augmented' else 0
+        mu, Pn, A = ukf_moments(xi, Pii, Qd, u, d_trail=d_trail)
     state.x[:D_IMU] = mu
     state.P[:D_IMU, :D_IMU] = Pn
     state.Phi = A @ state.Phi
