@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
 from adf_vio.errors import ConfigError
 from adf_vio.vio.options import (
@@ -19,7 +20,7 @@ from adf_vio.vio.options import (
     options_to_flat,
 )
 
-CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'euroc.yaml'
+CONFIG = REPO / 'config' / 'euroc.yaml'
 
 
 def test_config_file_holds_every_parameter_at_its_default() -> None:

@@ -1,13 +1,13 @@
 """Issue 8, filter health: the covariance stays symmetric and positive definite for 10 minutes.
 
-600 s of the mini simulation (test/vio_minisim.py: an analytic 3D figure with rotation about
+600 s of the mini simulation (test/vio/vio_minisim.py: an analytic 3D figure with rotation about
 every axis, IMU with white noise and constant biases, projected landmarks with finite track
 lives) drive the real Estimator through ``feed_imu`` / ``feed_features`` (no rendering, no front
 end). The test runs at 100 Hz IMU and 10 Hz frames with 50 tracks to fit the test budget
 (~35 s); the full EuRoC rates (200 Hz, 20 Hz, 100 tracks) and both predictions are the
 benchmark::
 
-    python test/test_reliability_health.py --duration 600
+    python test/vio/test_reliability_health.py --duration 600
 
 At every frame after the update the whole covariance is checked: symmetric (to rounding,
 relative to its largest entry) and, in error-state coordinates, positive definite.

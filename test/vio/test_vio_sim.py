@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import SHARED_DATA
 from vio_minisim import run_sim_projections
 
 from adf_vio.vio.options import Options
@@ -38,7 +39,7 @@ def test_moment_matching_is_no_worse_than_the_ekf_on_the_mh01_flight(
     assert ukf.ate_rmse <= 1.05 * ekf.ate_rmse + 0.002
 
 
-V1_01_IMU = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'euroc' / 'V1_01_easy_imu'
+V1_01_IMU = SHARED_DATA / 'euroc' / 'V1_01_easy_imu'
 
 
 @pytest.mark.parametrize(('start', 'prediction'), [(0.0, 'ekf'), (60.0, 'ukf')])

@@ -7,12 +7,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import REPO
 
 from adf_vio.errors import ConfigError
 from adf_vio.experiments.sensitivity import main, option_config, summarise, table
 from adf_vio.vio.options import load_options
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def test_the_option_file_sets_one_key_on_the_base_options(tmp_path: Path) -> None:

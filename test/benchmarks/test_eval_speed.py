@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
 from adf_vio.benchmarks.speed import (
     MARK_END,
@@ -19,8 +20,6 @@ from adf_vio.benchmarks.speed import (
     sources,
     table,
 )
-
-REPO = Path(__file__).resolve().parents[1]
 
 ROW = {
     'sequence': 'MH_01_easy',

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA
 from scipy.spatial.transform import Rotation
 
 from adf_vio.cli import main
@@ -17,7 +18,7 @@ from adf_vio.sim.motion import SplineMotion
 from adf_vio.sim.realimu import RecordedImu, estimate_alignment, to_imu_frame
 from adf_vio.sim.sequence import SimSequence, make_sequence
 
-V1_01_IMU = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'euroc' / 'V1_01_easy_imu'
+V1_01_IMU = SHARED_DATA / 'euroc' / 'V1_01_easy_imu'
 
 
 @pytest.fixture(scope='module')
