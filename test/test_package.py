@@ -34,6 +34,7 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return ws / 'install'
 
 
+@pytest.mark.slow
 def test_colcon_build_gives_the_ros2_run_layout(colcon_install: Path) -> None:
     pkg = colcon_install / 'adf_vio'
     for exe in ('vio_node', 'bag_replay'):
@@ -46,6 +47,8 @@ def test_colcon_build_gives_the_ros2_run_layout(colcon_install: Path) -> None:
     assert list((share / 'launch').glob('*.launch.py'))
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_built_vio_node_logs_parameters_and_exits_cleanly_on_sigint(
     colcon_install: Path, ros_domain: int, tmp_path: Path
 ) -> None:
@@ -70,6 +73,7 @@ def test_built_vio_node_logs_parameters_and_exits_cleanly_on_sigint(
     assert 'Traceback' not in out
 
 
+@pytest.mark.slow
 def test_pip_wheel_puts_adf_vio_on_path_despite_setup_cfg(tmp_path: Path) -> None:
     wheel_dir = tmp_path / 'wheels'
     subprocess.run(
@@ -91,6 +95,8 @@ def test_pip_wheel_puts_adf_vio_on_path_despite_setup_cfg(tmp_path: Path) -> Non
     assert (prefix / 'bin' / 'vio_node').exists()
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_built_bag_replay_feeds_built_vio_node_in_lockstep(
     colcon_install: Path, ros_domain: int, tmp_path: Path
 ) -> None:

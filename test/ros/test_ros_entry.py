@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.ros
 
 ENTRY = 'import sys; from adf_vio.ros.entry import vio_node; sys.exit(vio_node())'
 

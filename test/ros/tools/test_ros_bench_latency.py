@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.ros
 
 
 def test_a_node_that_does_not_start_ends_the_benchmark_at_once(
