@@ -10,6 +10,7 @@ import pytest
 from adf_vio.benchmarks.pacing import main
 
 
+@pytest.mark.slow
 def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(
     sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -115,6 +115,7 @@ def test_baseline_must_be_a_source_checkout(tmp_path: Path, capsys: pytest.Captu
     assert 'not a source checkout (no adf_vio/cli.py)' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_sweep_runs_each_configuration_against_the_baseline_checkout(
     sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

@@ -6,7 +6,10 @@ import re
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_the_demo_prints_its_ate_and_warns_of_nothing() -> None:
     done = subprocess.run(
         [sys.executable, '-m', 'adf_vio.cli', 'demo', '--duration', '4'],

@@ -57,6 +57,7 @@ def test_eval_reads_odometry_topics_of_bags_like_tum_files(tmp_path: Path, ros1:
     assert 0.005 < from_bags['ate_m']['rmse'] < 0.03
 
 
+@pytest.mark.slow
 def test_eval_prints_the_ate_statistics_and_the_rpe(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -44,6 +44,7 @@ def run_args(source: Path, tmp_path: Path, *extra: str) -> list[str | Path]:
     return ['run', source, '--out', tmp_path / 'out.tum', '--no-progress', *extra]
 
 
+@pytest.mark.slow
 def test_a_missing_path_is_one_error_line_and_debug_shows_the_traceback(tmp_path: Path) -> None:
     missing = tmp_path / 'no_such_dataset'
     proc = adf_vio(*run_args(missing, tmp_path))
@@ -61,6 +62,7 @@ def test_an_empty_folder_is_one_error_line_naming_it(tmp_path: Path) -> None:
     assert_one_line_error(adf_vio(*run_args(empty, tmp_path)), str(empty), 'empty')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 @pytest.mark.parametrize('fraction', [0.3, 0.95])
 def test_a_truncated_bag_is_one_error_line_naming_it(
@@ -73,6 +75,7 @@ def test_a_truncated_bag_is_one_error_line_naming_it(
     assert_one_line_error(adf_vio(*run_args(bag, tmp_path)), str(bag), 'corrupt or truncated')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_a_bag_with_corrupt_bytes_is_one_error_line_naming_it(
     tmp_path: Path, storage: str
@@ -130,6 +133,7 @@ def test_a_sensor_yaml_with_a_missing_key_or_non_positive_noise_is_one_error_lin
     assert_one_line_error(adf_vio(*run_args(root, tmp_path)), str(yaml), needle)
 
 
+@pytest.mark.slow
 def test_a_config_with_an_unknown_key_names_it_and_lists_the_valid_keys(tmp_path: Path) -> None:
     root = write_asl(tmp_path / 'asl', small_stream(40))
     cfg = tmp_path / 'options.yaml'
@@ -151,6 +155,7 @@ def test_a_config_with_an_unknown_key_names_it_and_lists_the_valid_keys(tmp_path
     assert 'max_lost_s' in line.split('valid keys:')[1]
 
 
+@pytest.mark.slow
 def test_an_asl_folder_with_missing_images_and_bad_rows_runs_and_reports_them_at_the_end(
     euroc_micro: Path, tmp_path: Path
 ) -> None:
@@ -186,6 +191,7 @@ def test_an_asl_folder_with_missing_images_and_bad_rows_runs_and_reports_them_at
     assert stats.is_file()
 
 
+@pytest.mark.slow
 def test_a_bag_whose_images_do_not_match_the_calibration_is_an_error_naming_the_bag(
     tmp_path: Path,
 ) -> None:

@@ -41,6 +41,7 @@ def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_simulate_writes_an_asl_folder_a_bag_and_the_truth(generated: Path):
     asl = open_dataset(generated)
     imu, frames = _items(asl.stream())
@@ -77,6 +78,7 @@ def test_asl_to_bag_to_reader_gives_the_same_stream_as_the_asl_reader(generated:
     assert np.allclose(bag.groundtruth.positions, asl.groundtruth.positions)
 
 
+@pytest.mark.slow
 def test_the_in_memory_stream_equals_what_was_written(generated: Path):
     seq = make_sequence(None, duration=0.3, seed=2)
     _assert_same_stream(seq.stream(), open_dataset(generated).stream())
@@ -92,6 +94,7 @@ def test_mcap_and_ros1_bags_read_back_like_the_asl_folder(
     _assert_same_stream(open_dataset(out).stream(), open_dataset(out / name).stream())
 
 
+@pytest.mark.slow
 def test_no_bag_writes_only_the_asl_folder_and_trajectory_windows_are_named(
     tmp_path: Path, groundtruth_dir: Path
 ):

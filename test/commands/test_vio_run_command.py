@@ -11,6 +11,7 @@ from adf_vio import cli
 from adf_vio.io import read_tum
 
 
+@pytest.mark.slow
 def test_run_writes_the_trajectory_and_stats_and_prints_ate_and_speed(
     euroc_micro: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -101,6 +101,7 @@ def test_ate_equals_evo_ape_on_euroc_ground_truth(
         assert getattr(ours.stats, key) == pytest.approx(theirs[key], abs=TOL), key
 
 
+@pytest.mark.slow
 def test_the_eval_command_prints_what_the_evo_ape_command_computes(
     groundtruth_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -129,6 +130,7 @@ def with_repeated_stamps(traj: Trajectory, n: int, seed: int) -> Trajectory:
     return Trajectory(traj.stamps_ns[rows], positions, traj.orientations_wxyz[rows])
 
 
+@pytest.mark.slow
 def test_an_estimate_with_repeated_stamps_is_scored_as_evo_ape_scores_it(
     groundtruth_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -187,6 +187,7 @@ def test_the_bench_command_rejects_missing_sources_in_one_line(
     assert 'no <!-- bench-table:start --> ... <!-- bench-table:end --> block' in caplog.text
 
 
+@pytest.mark.slow
 def test_the_bench_runs_the_estimator_on_a_real_snippet_and_writes_the_table(
     euroc_micro: Path, tmp_path: Path
 ) -> None:

@@ -56,6 +56,7 @@ def test_the_summary_gives_medians_ranges_and_counts() -> None:
     assert '| no_gt | n/a (no ground truth) | 0 of 1 | n/a | n/a | 0 |' in text
 
 
+@pytest.mark.slow
 def test_a_two_value_sweep_runs_each_value_and_the_checkout(
     sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

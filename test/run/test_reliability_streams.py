@@ -90,6 +90,7 @@ def assert_finite(result: RunResult) -> None:
     assert set(result.statuses) <= {'initialising', 'tracking', 'lost', 'reset'}
 
 
+@pytest.mark.slow
 def test_the_clean_snippet_tracks_without_resets(clean: RunResult) -> None:
     assert_finite(clean)
     assert clean.resets == []
@@ -161,6 +162,7 @@ def test_an_imu_gap_longer_than_half_a_second_resets_visibly_while_frames_arrive
     assert res.statuses[k] == 'reset'
 
 
+@pytest.mark.slow
 def test_dropped_frames_and_a_dead_right_camera_keep_the_filter_tracking(
     micro: FaultyDataset, clean: RunResult
 ) -> None:
@@ -196,6 +198,7 @@ def test_a_frozen_camera_is_flagged_lost_and_reset_and_tracking_resumes(
     assert res.statuses[-1] == 'tracking'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('fault', ['black', 'blur'])
 def test_black_frames_reset_and_heavily_blurred_frames_do_not_break_the_filter(
     micro: FaultyDataset, fault: str

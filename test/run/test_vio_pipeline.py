@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
@@ -48,6 +49,7 @@ def _run(ds: Any, items: list[Any], track_ahead: int) -> tuple[RunResult, int]:
     return res, calls
 
 
+@pytest.mark.slow
 def test_tracking_ahead_equals_the_serial_run_through_a_reset_and_a_bad_frame(
     euroc_micro: Path,
 ) -> None:

@@ -65,6 +65,7 @@ def test_equalising_ahead_equals_the_tracking_thread_on_a_bag(sim_bag: Path) -> 
     _assert_same(ahead, inline)
 
 
+@pytest.mark.slow
 def test_equalising_ahead_equals_it_through_a_reset_and_a_bad_frame(euroc_micro: Path) -> None:
     ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
     ahead, inline = _run(ds.calibration, items, 3), _run(ds.calibration, items, 0)

@@ -59,6 +59,7 @@ def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path) -> None:
     assert other.defects.counts == ds.defects.counts
 
 
+@pytest.mark.slow
 def test_the_process_run_equals_the_serial_run_through_a_reset_and_a_bad_frame(
     euroc_micro: Path, tmp_path: Path
 ) -> None:

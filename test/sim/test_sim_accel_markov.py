@@ -87,6 +87,7 @@ def _accel_error_tracking(markov_std: float) -> tuple[float, float, float, float
     return r.ate_rmse, r.nees_orientation, err, float(np.sqrt(np.mean(truth[late] ** 2)))
 
 
+@pytest.mark.slow
 def test_the_slow_error_state_keeps_the_filter_consistent_on_an_imu_that_has_one() -> None:
     """With c_a the filter follows the simulated slow error and stays honest about its
     attitude; with the random-walk bias alone it is over-confident (measured on seed 5:

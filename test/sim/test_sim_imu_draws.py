@@ -43,6 +43,7 @@ def test_an_imu_seed_with_a_recorded_imu_is_refused() -> None:
         make_sequence('flight.txt', imu='imu0/data.csv', imu_seed=1)
 
 
+@pytest.mark.slow
 def test_an_imu_draw_takes_the_plain_sequences_images(
     tmp_path: Path, caplog: pytest.LogCaptureFixture, plain_sim_flight: tuple[Any, Path]
 ) -> None:

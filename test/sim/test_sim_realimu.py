@@ -120,6 +120,7 @@ def test_semi_real_sequence_keeps_the_recorded_samples_and_the_given_ground_trut
         make_sequence(gt_file, start=150.0, duration=5.0, imu=imu, render=False)
 
 
+@pytest.mark.slow
 def test_simulate_with_a_recorded_imu_writes_it_as_it_is(
     v1_01_imu: tuple[Path, Path],
     tmp_path: Path,

@@ -44,6 +44,7 @@ def test_moment_matching_degrades_less_under_swapped_observations() -> None:
     assert worse_ukf < 0.6 * worse_ekf
 
 
+@pytest.mark.slow
 def test_the_command_writes_the_csv_the_figures_and_the_summary(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -153,6 +153,7 @@ def ten_minutes() -> HealthRun:
 
 
 # The module's 10-minute run is this test's setup: ~35 s idle, 213 s seen at load 20.
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_the_covariance_is_symmetric_and_positive_definite_over_ten_minutes(
     ten_minutes: HealthRun,

@@ -14,6 +14,7 @@ from adf_vio.vio.options import HealthOptions, Options
 from adf_vio.vio.state import BA_, CA_
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('prediction', ['ekf', 'ukf'])
 def test_estimator_tracks_a_moving_start_within_two_centimetres(prediction: str) -> None:
     run = run_minisim(Options(prediction=prediction), 12.0)
@@ -26,6 +27,7 @@ def test_estimator_tracks_a_moving_start_within_two_centimetres(prediction: str)
     assert 0.05 < run.nees_orientation < 6.0
 
 
+@pytest.mark.slow
 def test_moment_matching_visual_update_and_hybrid_track_as_well() -> None:
     for update in ('ukf', 'hybrid'):
         run = run_minisim(Options(prediction='ukf', update=update, hybrid_frames=20), 4.0)

@@ -91,6 +91,7 @@ def _snippet_run(root: Path) -> tuple[Calibration, list[FrameFeatures]]:
 # --- the real EuRoC snippet (static, motors running) --------------------------------------
 
 
+@pytest.mark.slow
 def test_real_snippet_keeps_about_180_spread_tracks_that_live_through_the_whole_window(
     euroc_micro: Path,
 ) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from adf_vio.geometry.quaternion import rotate
 from adf_vio.io import open_dataset
@@ -13,6 +14,7 @@ from adf_vio.vio.estimator import Estimator
 from adf_vio.vio.options import Options
 
 
+@pytest.mark.slow
 def test_real_snippet_starts_at_rest_with_gravity_within_a_degree_and_little_drift(
     euroc_micro: Path,
 ) -> None:

@@ -18,6 +18,7 @@ from adf_vio.vio.options import Options
 WINDOWS = [('MH_01_easy.txt', 20.0), ('V1_02_medium.csv', 10.0), ('V2_01_easy.csv', 10.0)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(('name', 'start'), WINDOWS)
 def test_moment_matching_prediction_is_accurate_and_consistent_on_real_flights(
     groundtruth_dir: Path, name: str, start: float
@@ -30,6 +31,7 @@ def test_moment_matching_prediction_is_accurate_and_consistent_on_real_flights(
     assert 0.1 < run.nees_orientation < 6.0
 
 
+@pytest.mark.slow
 def test_moment_matching_is_no_worse_than_the_ekf_on_the_mh01_flight(
     groundtruth_dir: Path,
 ) -> None:
@@ -42,6 +44,7 @@ def test_moment_matching_is_no_worse_than_the_ekf_on_the_mh01_flight(
 V1_01_IMU = SHARED_DATA / 'euroc' / 'V1_01_easy_imu'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(('start', 'prediction'), [(0.0, 'ekf'), (60.0, 'ukf')])
 def test_the_real_v1_01_imu_gives_an_accurate_and_consistent_filter(
     start: float, prediction: str
