@@ -160,3 +160,29 @@ def test_the_checks_catch_an_upward_import_and_a_circle(tmp_path: Path) -> None:
         'adf_vio.io.a (io, layer 1) imports adf_vio.vio.b (layer 3)',
     ]
     assert cycles(graph) == [['adf_vio.io.a', 'adf_vio.vio.b'], ['adf_vio.io.c', 'adf_vio.io.d']]
+
+
+def test_no_function_is_longer_than_a_hundred_lines() -> None:
+    long = []
+    for path in sorted((REPO / 'adf_vio').rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > 100:
+                    long.append(f'{path.relative_to(REPO)}:{node.lineno} {node.name} ({n} lines)')
+    assert long == []
+
+
+def test_the_model_starts_no_threads_or_processes() -> None:
+    # adf_vio/vio is fed one item at a time; threads and processes belong to adf_vio/run
+    banned = {'threading', 'multiprocessing', 'concurrent', 'queue', '_thread'}
+    found = []
+    for path in sorted((REPO / 'adf_vio' / 'vio').glob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or '']
+            found += [f'{path.name}: {n}' for n in names if n.split('.')[0] in banned]
+    assert found == []
