@@ -54,7 +54,7 @@ def test_a_renamed_key_is_an_error_that_names_its_replacement(tmp_path: Path) ->
         '  accel_markov_time: 0\n',
     ):
         cfg.write_text('noise:\n' + bad)
-        with pytest.raises(ConfigError, match='accel_markov_std must be >= 0'):
+        with pytest.raises(ConfigError, match=r'accel_markov_(std|time) must be (>=|>) 0'):
             load_options(cfg)
 
 
@@ -123,3 +123,34 @@ def test_the_speed_preset_changes_only_the_front_end_knobs_it_documents() -> Non
     }
     text = preset.read_text()
     assert all(f'{k.split(".")[1]}: {v}' in text for k, v in changed.items())
+
+
+def test_every_option_but_the_flags_has_a_range_and_a_description() -> None:
+    from adf_vio.vio.options import option_descriptions, option_ranges
+
+    flat = options_to_flat(Options())
+    ranges = option_ranges()
+    assert sorted(ranges) == sorted(k for k, v in flat.items() if not isinstance(v, bool))
+    for key, allowed in ranges.items():
+        assert allowed.accepts(flat[key]), f'{key}: the default is out of its own range'
+    descriptions = option_descriptions()
+    assert sorted(descriptions) == sorted(flat)
+    assert all(descriptions.values()), [k for k, v in descriptions.items() if not v]
+
+
+@pytest.mark.parametrize(
+    ('key', 'value', 'text'),
+    [
+        ('visual.pixel_sigma', -1.0, 'options: visual.pixel_sigma must be > 0, got -1.0'),
+        ('visual.chi2_prob', 1.0, 'options: visual.chi2_prob must be in (0, 1), got 1.0'),
+        ('noise.noise_scale', float('nan'), 'noise.noise_scale must be > 0, got nan'),
+        ('init.velocity_body', (0.0, float('inf'), 0.0), 'init.velocity_body must be finite'),
+        ('gravity', 0.0, 'options: gravity must be > 0, got 0.0'),
+    ],
+)
+def test_an_option_out_of_its_range_is_named_with_the_allowed_values(
+    key: str, value: object, text: str
+) -> None:
+    with pytest.raises(ConfigError) as info:
+        options_from_flat({key: value})  # type: ignore[dict-item]
+    assert text in str(info.value)

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from adf_vio.errors import ConfigError
 
@@ -26,6 +27,98 @@ _EQUALIZE = ('none', 'hist', 'clahe')
 #: The narrowest local mean of the shading removal [px]: about half the LK windows (15-21 px);
 #: a narrower one takes the tracked texture with it.
 _SHADING_MIN_SIGMA = 8.0
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values an option accepts: checked by the options and by vio_node's parameters.
+
+    Numbers must be finite and within ``low`` / ``high`` (excluded when ``*_open``); ``odd``
+    asks for an odd integer, ``zero`` also accepts 0 (off) outside the bounds; strings must be
+    one of ``choices``; a sequence is checked item by item.
+    """
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    odd: bool = False
+    zero: bool = False
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` (a number, a string or a sequence of numbers) is in range."""
+        if isinstance(value, (tuple, list)):
+            return all(self.accepts(v) for v in value)
+        if isinstance(value, str) or self.choices:
+            return not self.choices or value in self.choices
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return True
+        if self.zero and value == 0:
+            return True
+        if not math.isfinite(value):
+            return False
+        lo, hi = self.low, self.high
+        if lo is not None and (value < lo or (self.low_open and value == lo)):
+            return False
+        if hi is not None and (value > hi or (self.high_open and value == hi)):
+            return False
+        return not self.odd or value % 2 == 1
+
+    def text(self) -> str:
+        """The allowed values in words: ``> 0``, ``in [0, 1]``, ``one of a, b``, ``odd, >= 3``."""
+        if self.choices:
+            return f'one of {", ".join(self.choices)}'
+        lo, hi = self.low, self.high
+        if lo is not None and hi is not None:
+            left, right = '(' if self.low_open else '[', ')' if self.high_open else ']'
+            bounds = f'in {left}{lo:g}, {hi:g}{right}'
+        elif lo is not None:
+            bounds = f'{">" if self.low_open else ">="} {lo:g}'
+        elif hi is not None:
+            bounds = f'{"<" if self.high_open else "<="} {hi:g}'
+        else:
+            bounds = 'finite'
+        if self.odd:
+            bounds = f'odd, {bounds}'
+        return f'0 (off) or {bounds}' if self.zero else bounds
+
+
+def at_least(low: float) -> Range:
+    """``>= low``."""
+    return Range(low=low)
+
+
+def above(low: float) -> Range:
+    """``> low``."""
+    return Range(low=low, low_open=True)
+
+
+def between(low: float, high: float, *, low_open: bool = False, high_open: bool = False) -> Range:
+    """``low <= x <= high`` (``<`` where open)."""
+    return Range(low=low, high=high, low_open=low_open, high_open=high_open)
+
+
+def one_of(*choices: str) -> Range:
+    """One of the strings ``choices``."""
+    return Range(choices=choices)
+
+
+FINITE = Range()
+
+
+def check_ranges(opts: Any, where: str) -> None:
+    """Check each field of ``opts`` against its class's ``RANGES`` (``where``: the message's
+    prefix, e.g. ``options: visual.``).
+
+    Raises:
+        ConfigError: ``options: visual.pixel_sigma must be > 0, got -1.0``.
+    """
+    for name, allowed in type(opts).RANGES.items():
+        value = getattr(opts, name)
+        if not allowed.accepts(value):
+            msg = f'{where}{name} must be {allowed.text()}, got {value!r}'
+            raise ConfigError(msg)
 
 
 @dataclass(frozen=True)
@@ -169,61 +262,57 @@ class FrontEndOptions:
     drop_frozen: bool = True
     equalize_ahead: int = 2
 
+    #: The allowed values of each option (:class:`Range`), checked when the options are made.
+    RANGES: ClassVar[dict[str, Range]] = {
+        'max_features': at_least(1),
+        'min_distance_px': at_least(0),
+        'quality_level': between(0, 1, low_open=True, high_open=True),
+        'min_corner_eigenvalue': at_least(0),
+        'block_size': at_least(1),
+        'detect_level': between(0, 3),
+        'grid_cols': at_least(1),
+        'grid_rows': at_least(1),
+        'detect_threshold': between(0, 1, low_open=True),
+        'border_px': at_least(0),
+        'lk_window_px': Range(low=3, odd=True),
+        'lk_levels': between(0, 8),
+        'lk_max_iterations': at_least(1),
+        'lk_epsilon': above(0),
+        'lk_min_eigenvalue': at_least(0),
+        'fb_threshold_px': above(0),
+        'fb_lk_levels': between(0, 8),
+        'ransac_threshold_px': above(0),
+        'ransac_confidence': between(0, 1, low_open=True, high_open=True),
+        'ransac_min_parallax_px': at_least(0),
+        'ransac_two_point_hypotheses': at_least(1),
+        'stereo_lk_levels': between(0, 8),
+        'stereo_lk_levels_seeded': between(0, 8),
+        'stereo_lk_window_px': Range(low=3, odd=True),
+        'stereo_lk_max_iterations': at_least(1),
+        'stereo_depth_guess_m': above(0),
+        'stereo_depth_hypotheses_m': above(0),
+        'stereo_retry_interval': at_least(1),
+        'stereo_epipolar_threshold_px': above(0),
+        'stereo_lr_threshold_px': above(0),
+        'stereo_min_depth_m': at_least(0),
+        'equalize': one_of(*_EQUALIZE),
+        'clahe_clip_limit': above(0),
+        'shading_sigma_px': Range(low=_SHADING_MIN_SIGMA, zero=True),
+        'low_texture_std': at_least(0),
+        'equalize_ahead': at_least(0),
+    }
+
     def __post_init__(self) -> None:
-        """Validate the options.
+        """Validate the options against :attr:`RANGES`.
 
         Raises:
-            ConfigError: On a value out of range, naming the option.
+            ConfigError: On a value out of range, naming the option and the allowed values.
         """
-        checks = (
-            ('max_features', self.max_features >= 1),
-            ('min_distance_px', self.min_distance_px >= 0),
-            ('quality_level', 0 < self.quality_level < 1),
-            ('block_size', self.block_size >= 1),
-            ('detect_level', 0 <= self.detect_level <= 3),
-            ('stereo_lk_levels', 0 <= self.stereo_lk_levels <= 8),
-            ('stereo_lk_levels_seeded', 0 <= self.stereo_lk_levels_seeded <= 8),
-            (
-                'stereo_lk_window_px',
-                self.stereo_lk_window_px >= 3 and self.stereo_lk_window_px % 2 == 1,
-            ),
-            ('stereo_lk_max_iterations', self.stereo_lk_max_iterations >= 1),
-            ('grid_cols', self.grid_cols >= 1),
-            ('grid_rows', self.grid_rows >= 1),
-            ('detect_threshold', 0 < self.detect_threshold <= 1),
-            ('border_px', self.border_px >= 0),
-            ('lk_window_px', self.lk_window_px >= 3 and self.lk_window_px % 2 == 1),
-            ('lk_levels', 0 <= self.lk_levels <= 8),
-            ('lk_max_iterations', self.lk_max_iterations >= 1),
-            ('lk_epsilon', self.lk_epsilon > 0),
-            ('fb_threshold_px', self.fb_threshold_px > 0),
-            ('fb_lk_levels', 0 <= self.fb_lk_levels <= 8),
-            ('ransac_threshold_px', self.ransac_threshold_px > 0),
-            ('ransac_confidence', 0 < self.ransac_confidence < 1),
-            ('ransac_two_point_hypotheses', self.ransac_two_point_hypotheses >= 1),
-            ('stereo_depth_guess_m', self.stereo_depth_guess_m > 0),
-            ('stereo_depth_hypotheses_m', all(d > 0 for d in self.stereo_depth_hypotheses_m)),
-            ('stereo_retry_interval', self.stereo_retry_interval >= 1),
-            ('stereo_epipolar_threshold_px', self.stereo_epipolar_threshold_px > 0),
-            ('stereo_lr_threshold_px', self.stereo_lr_threshold_px > 0),
-            ('equalize', self.equalize in _EQUALIZE),
-            ('clahe_clip_limit', self.clahe_clip_limit > 0),
-            (
-                'shading_sigma_px',
-                self.shading_sigma_px == 0
-                or _SHADING_MIN_SIGMA <= self.shading_sigma_px < float('inf'),
-            ),
-            ('equalize_ahead', self.equalize_ahead >= 0),
-        )
-        for name, ok in checks:
-            if not ok:
-                msg = f'front end option {name}={getattr(self, name)!r} is out of range'
-                if name == 'equalize':
-                    msg += f' (one of {", ".join(_EQUALIZE)})'
-                if name == 'shading_sigma_px':
-                    msg += f' (0: off, or finite and at least {_SHADING_MIN_SIGMA:g} px)'
+        for name, allowed in self.RANGES.items():
+            value = getattr(self, name)
+            if not allowed.accepts(value):
+                msg = f'front end option {name}={value!r} is out of range ({allowed.text()})'
                 raise ConfigError(msg)
-
 
 
 @dataclass(frozen=True)
@@ -282,6 +371,24 @@ class NoiseOptions:
     accel_markov_std: float = 0.05
     accel_markov_time: float = 5.0
 
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'gyro_noise_density': FINITE,
+        'accel_noise_density': FINITE,
+        'gyro_random_walk': FINITE,
+        'accel_random_walk': FINITE,
+        'noise_scale': above(0),
+        'gyro_random_walk_scale': above(0),
+        'accel_random_walk_scale': above(0),
+        'gyro_vibration': at_least(0),
+        'accel_vibration': at_least(0),
+        'accel_markov_std': at_least(0),
+        'accel_markov_time': above(0),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: noise.')
+
 
 @dataclass(frozen=True)
 class InitOptions:
@@ -329,6 +436,26 @@ class InitOptions:
     gyro_bias_from_rest: bool = True
     gyro_bias_std_rest: float = 0.002
 
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'gravity_samples': at_least(1),
+        'static_accel_std': at_least(0),
+        'static_gyro_std': at_least(0),
+        'static_gyro_norm': at_least(0),
+        'velocity_std': above(0),
+        'velocity_body': FINITE,
+        'orientation_var': above(0),
+        'orientation_var_moving': above(0),
+        'yaw_var': at_least(0),
+        'gyro_bias_std': above(0),
+        'accel_bias_std': above(0),
+        'accel_scale_std': above(0),
+        'gyro_bias_std_rest': above(0),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: init.')
+
 
 @dataclass(frozen=True)
 class TrailOptions:
@@ -342,6 +469,15 @@ class TrailOptions:
 
     size: int = 20
     recent: int = 14
+
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'size': at_least(3),
+        'recent': at_least(1),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: trail.')
 
 
 @dataclass(frozen=True)
@@ -402,6 +538,27 @@ class VisualOptions:
     ukf_retriangulate: bool = False
     track_drift: float = 0.0
 
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'pixel_sigma': above(0),
+        'chi2_prob': between(0, 1, low_open=True, high_open=True),
+        'max_updates': at_least(0),
+        'min_observations': at_least(2),
+        'max_track_length': at_least(2),
+        'max_frames_per_track': at_least(0),
+        'min_depth': at_least(0),
+        'max_depth': above(0),
+        'min_parallax': at_least(0),
+        'triangulation_iterations': at_least(1),
+        'max_reprojection_px': above(0),
+        'startup_frames': at_least(0),
+        'spare_candidates': at_least(0),
+        'track_drift': at_least(0),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: visual.')
+
 
 @dataclass(frozen=True)
 class ZuptOptions:
@@ -419,6 +576,16 @@ class ZuptOptions:
     gyro_threshold: float = 0.05
     velocity_sigma: float = 0.01
 
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'pixel_threshold': at_least(0),
+        'gyro_threshold': at_least(0),
+        'velocity_sigma': above(0),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: zupt.')
+
 
 @dataclass(frozen=True)
 class HealthOptions:
@@ -433,6 +600,16 @@ class HealthOptions:
     min_tracks: int = 8
     max_lost_s: float = 2.0
     max_position_std: float = 50.0
+
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'min_tracks': at_least(0),
+        'max_lost_s': above(0),
+        'max_position_std': above(0),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: health.')
 
 
 @dataclass(frozen=True)
@@ -474,6 +651,17 @@ class Options:
     health: HealthOptions = field(default_factory=HealthOptions)
     frontend: FrontEndOptions = field(default_factory=FrontEndOptions)
 
+    #: The allowed values of each option (:class:`Range`; the sub-options have their own).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'prediction': one_of('ekf', 'ukf'),
+        'update': one_of('ekf', 'ukf', 'hybrid'),
+        'hybrid_frames': at_least(0),
+        'imu_integration': one_of('midpoint', 'forward'),
+        'blas_threads': at_least(0),
+        'opencv_threads': at_least(0),
+        'gravity': above(0),
+    }
+
     def __post_init__(self) -> None:
         if self.prediction not in ('ekf', 'ukf'):
             msg = f"options: prediction must be 'ekf' or 'ukf', got {self.prediction!r}"
@@ -508,10 +696,57 @@ class Options:
             got = self.visual.min_observations
             msg = f'options: visual.min_observations must be >= 2, got {got}'
             raise ConfigError(msg)
+        check_ranges(self, 'options: ')
 
 
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
+
+
+def option_ranges(cls: type | None = None, prefix: str = '') -> dict[str, Range]:
+    """Dotted option name -> its :class:`Range`, for every option that has one."""
+    cls = Options if cls is None else cls
+    out: dict[str, Range] = {}
+    hints = _hints(cls)
+    ranges: dict[str, Range] = getattr(cls, 'RANGES', {})
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            out.update(option_ranges(hints[f.name], f'{prefix}{f.name}.'))
+        elif f.name in ranges:
+            out[f'{prefix}{f.name}'] = ranges[f.name]
+    return out
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The ``Attributes:`` section of a class's docstring: name -> its text, on one line."""
+    docs: dict[str, str] = {}
+    lines = (cls.__doc__ or '').splitlines()
+    if not any(line.strip() == 'Attributes:' for line in lines):
+        return docs
+    name = None
+    for line in lines[[ln.strip() for ln in lines].index('Attributes:') + 1 :]:
+        text = line.strip()
+        head, sep, rest = text.partition(': ')
+        if sep and len(line) - len(line.lstrip()) == 8 and head.replace('_', '').isalnum():
+            name = head
+            docs[name] = rest
+        elif name is not None and text:
+            docs[name] += ' ' + text
+    return docs
+
+
+def option_descriptions(cls: type | None = None, prefix: str = '') -> dict[str, str]:
+    """Dotted option name -> its documentation (from the option classes' docstrings)."""
+    cls = Options if cls is None else cls
+    out: dict[str, str] = {}
+    hints = _hints(cls)
+    docs = _attribute_docs(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            out.update(option_descriptions(hints[f.name], f'{prefix}{f.name}.'))
+        else:
+            out[f'{prefix}{f.name}'] = docs.get(f.name, '')
+    return out
 
 
 #: Keys that were renamed, with what replaces them (named in the unknown-key error).
