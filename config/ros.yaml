@@ -5,8 +5,10 @@
 # estimator option with the same nesting as config/euroc.yaml (dotted ROS names such as
 # visual.pixel_sigma). options_file (an euroc.yaml-style file) replaces the built-in defaults,
 # and every estimator value given here (or with -p) still overrides it: delete the lines that
-# should come from options_file. The node logs each effective value and each override.
-vio_node:
+# should come from options_file. The node logs the overrides (--log-level debug: every value).
+# Keyed /** (any node name and namespace): a file keyed vio_node: sets nothing under a namespace
+# (-r __ns:=/robot1 makes the node /robot1/vio_node); the node warns of such a file.
+/**:
   ros__parameters:
     imu_topic: /imu0
     left_topic: /cam0/image_raw
@@ -25,6 +27,7 @@ vio_node:
     publish_imu_odometry: false
     publish_debug_image: false
     path_max_length: 2000
+    log_frame_status: false
     qos_reliability: auto
     qos_depth: 100
     stereo_sync_tolerance_s: 0.005

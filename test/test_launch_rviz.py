@@ -31,7 +31,7 @@ def test_the_launch_file_compiles_and_declares_its_arguments() -> None:
         'params_file', 'use_sim_time', 'imu_topic', 'left_topic', 'right_topic', 'namespace',
         'rviz', 'rviz_config', 'log_level',
     }  # fmt: skip
-    from adf_vio.ros.node import PARAMETERS
+    from adf_vio.ros.parameters import PARAMETERS
 
     for name in ('imu_topic', 'left_topic', 'right_topic'):
         assert args[name] == PARAMETERS[name]  # the remapping's identity by default

@@ -108,7 +108,7 @@ def test_the_node_default_queue_absorbs_a_stretch_of_slow_frames_that_ten_would_
     """Measured on V2_01 at real time (bench_latency): for ~4 s the frames cost 50-80 ms wall
     (the machine busier) against 25 ms otherwise; with 10 pending frames the node dropped 19,
     with the default 30 none. The same pattern through the Sequencer alone:"""
-    from adf_vio.ros.node import PARAMETERS
+    from adf_vio.ros.parameters import PARAMETERS
 
     def cost(t: float) -> float:
         return 0.065 if 10.0 <= t < 14.0 else 0.025

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from conftest import REPO
 
-from adf_vio.ros.node import PARAMETERS
+from adf_vio.ros.parameters import PARAMETERS
 from adf_vio.ros.params import flatten, nested, ros_params_yaml
 from adf_vio.vio.options import Options, options_to_flat
 
@@ -35,7 +35,7 @@ def _interrupt_when_up(proc: subprocess.Popen[str], timeout_s: float = 60.0) -> 
 
 def test_ros_yaml_has_every_estimator_option_and_node_parameter() -> None:
     data = yaml.safe_load(CONFIG.read_text())
-    params = flatten(data['vio_node']['ros__parameters'])
+    params = flatten(data['/**']['ros__parameters'])
     expected = {**PARAMETERS, **options_to_flat(Options())}
     assert sorted(params) == sorted(expected), 'regenerate: python -m adf_vio.ros.params'
     assert CONFIG.read_text() == ros_params_yaml()
@@ -60,19 +60,33 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
         '--params-file',
         str(CONFIG),
     ]
+    overrides = ['-p', 'visual.pixel_sigma:=2', '-p', 'update:=ukf', '-p', 'noise.no_such:=2.0']
+    overrides += ['-p', 'publish_imu_odometry:=true']
     proc = subprocess.Popen(
-        [*base, '-p', 'visual.pixel_sigma:=2', '-p', 'update:=ukf', '-p', 'noise.no_such:=2.0'],
+        [*base, *overrides, '--log-level', 'vio_node:=debug'],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
     out = _interrupt_when_up(proc)
     assert proc.returncode == 0, out
-    assert "parameter imu_topic = '/imu0'" in out
+    # each value at DEBUG, the overrides marked (the node's own parameters too) ...
+    assert "[DEBUG] [" in out and "parameter imu_topic = '/imu0'" in out
     assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in out
     assert "parameter update = 'ukf' (override; default 'ekf')" in out
-    assert 'parameter trail.size = 20' in out
+    assert 'parameter publish_imu_odometry = True (override; default False)' in out
+    assert 'parameter trail.size = 20\n' in out
+    # ... and one INFO line lists the overrides
+    info = [ln for ln in out.splitlines() if '[INFO]' in ln and 'parameters: ' in ln]
+    assert len(info) == 1, out
+    assert 'parameters: 3 of ' in info[0]
+    for text in ('publish_imu_odometry = True (default False)', "update = 'ukf' (default 'ekf')"):
+        assert text in info[0]
     assert 'parameter noise.no_such is not a parameter of vio_node: ignored' in out
+    quiet = subprocess.Popen(base, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = _interrupt_when_up(quiet)
+    assert 'parameters: the defaults (' in out
+    assert sum(']: parameter' in ln for ln in out.splitlines()) == 1, out  # not ~140 lines
     bad = subprocess.run(
         [*base, '-p', 'update:=magic', '-p', 'path_max_length:=long'],
         capture_output=True, text=True, timeout=30, check=False,
@@ -84,7 +98,9 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
         [*base, '-p', 'update:=magic'], capture_output=True, text=True, timeout=30, check=False
     )
     assert bad.returncode == 1
-    assert "update must be 'ekf', 'ukf' or 'hybrid', got 'magic'" in bad.stderr + bad.stdout
+    assert "parameter update = 'magic' is out of range: must be one of ekf, ukf, hybrid" in (
+        bad.stderr + bad.stdout
+    )
 
 
 def _calib_args(drop: str = '') -> list[str]:

@@ -17,6 +17,7 @@ is kept.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import sys
@@ -34,9 +35,53 @@ def _interrupted(_signum: int, _frame: FrameType | None) -> None:
     os._exit(130)
 
 
+#: Python modules the executables need (module -> what provides it), checked at start: a
+#: colcon build does not install them, and a missing one was a ModuleNotFoundError traceback.
+REQUIRED = {
+    'numpy': 'numpy',
+    'cv2': 'OpenCV',
+    'yaml': 'PyYAML',
+    'scipy': 'SciPy',
+    'rosbags': 'rosbags',
+}
+#: How to install them, named in the error.
+INSTALL = (
+    'rosdep install --from-paths src -y --ignore-src (in the colcon workspace), or where there '
+    'is no rosdep: pip install -r src/adf_vio/requirements/core.txt'
+)
+
+
+def missing_module_text(name: str) -> str:
+    """The one-line error for a missing Python module."""
+    what = REQUIRED.get(name.split('.', maxsplit=1)[0])
+    also = f' ({what})' if what and what != name else ''
+    return f'missing Python module {name!r}{also}; install the dependencies: {INSTALL}'
+
+
+def missing_modules(names: tuple[str, ...] = tuple(REQUIRED)) -> list[str]:
+    """The modules among ``names`` that cannot be imported (found without importing them)."""
+    missing = []
+    for name in names:
+        try:
+            if importlib.util.find_spec(name) is None:
+                missing.append(name)
+        except (ImportError, ValueError):
+            missing.append(name)
+    return missing
+
+
+def _check_modules(names: tuple[str, ...]) -> bool:
+    missing = missing_modules(names)
+    if missing:
+        print(f'[ERROR] [adf_vio]: {missing_module_text(missing[0])}', file=sys.stderr, flush=True)
+    return not missing
+
+
 def vio_node() -> int:
     """``ros2 run adf_vio vio_node``: :func:`adf_vio.ros.node.main`."""
     signal.signal(signal.SIGINT, _interrupted)
+    if not _check_modules(('numpy', 'cv2', 'yaml', 'scipy')):
+        return 1
     quiet_opencv_pool()
     from adf_vio.ros.node import main
 
@@ -47,6 +92,8 @@ def vio_node() -> int:
 def bag_replay() -> int:
     """``ros2 run adf_vio bag_replay``: :func:`adf_vio.ros.replay.main`."""
     signal.signal(signal.SIGINT, _interrupted)
+    if not _check_modules(('numpy', 'yaml', 'rosbags')):
+        return 1
     from adf_vio.ros.replay import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)

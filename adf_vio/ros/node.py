@@ -26,14 +26,15 @@ import json
 import sys
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -44,7 +45,9 @@ from std_srvs.srv import Trigger
 from adf_vio.errors import AdfVioError, ConfigError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.ros import convert
+from adf_vio.ros import parameters as params
 from adf_vio.ros.pairing import Sequencer, StereoPairer
+from adf_vio.ros.parameters import CALIB, LIVE, NODE, PARAMETERS
 from adf_vio.ros.qos import (
     describe_qos,
     ensure_dds_profile,
@@ -54,90 +57,9 @@ from adf_vio.ros.qos import (
 )
 from adf_vio.vio.state import BW_
 
-#: Node parameter name -> default (the estimator options are added from adf_vio.vio.options).
-PARAMETERS: dict[str, object] = {
-    'imu_topic': '/imu0',
-    'left_topic': '/cam0/image_raw',
-    'right_topic': '/cam1/image_raw',
-    'odom_frame': 'odom',
-    'base_frame': 'base_link',
-    'cam0_frame': 'cam0',
-    'cam1_frame': 'cam1',
-    # Calibration: a calibration YAML or a sensor.yaml folder, or the three sensor.yaml files;
-    # empty: the packaged EuRoC calibration.
-    'calibration': '',
-    'cam0_yaml': '',
-    'cam1_yaml': '',
-    'imu_yaml': '',
-    # sensor_msgs/CameraInfo beside each image topic (/cam0/image_raw -> /cam0/camera_info):
-    # compare (log once if it differs from the calibration), use (size, intrinsics and
-    # distortion from it, T_BS and IMU from the calibration; frames wait for it) or ignore.
-    'camera_info': 'compare',
-    # Estimator options file (config/euroc.yaml layout); the ROS parameters override it.
-    'options_file': '',
-    'publish_tf': True,
-    'publish_imu_odometry': False,
-    'publish_debug_image': False,
-    'path_max_length': 2000,
-    # QoS of the subscriptions: auto (reliable, best effort once a best-effort publisher is
-    # seen), reliable or best_effort.
-    'qos_reliability': 'auto',
-    'qos_depth': 100,
-    # Ordering and bounded queues.
-    'stereo_sync_tolerance_s': 0.005,
-    'imu_timeout_s': 0.5,
-    'image_delay_s': 0.1,
-    # IMU stamped less than this fraction of the camera's frame interval after the last frame
-    # is propagated once IMU imu_reorder_s newer is in, not when the next frame is there (0: off).
-    'imu_release_fraction': 0.8,
-    'imu_reorder_s': 0.01,
-    # 30 stereo frames (1.5 s at 20 Hz, 22 MB of 752x480 pairs) absorb a few seconds of frames
-    # that cost more than the frame interval (measured on a busy 2-core machine: 10 dropped).
-    'max_pending_frames': 30,
-    'max_pending_imu': 4000,
-    'wait_warning_s': 5.0,
-    # A stamp this much older than the stream position is a jump back (bag loop): reset.
-    'time_jump_back_s': 0.5,
-    # Stream time without a stereo frame after which vio/status says 'imu_only' (the filter
-    # propagates on IMU alone), at most every imu_only_status_s of stream time.
-    'camera_timeout_s': 1.0,
-    'imu_only_status_s': 0.2,
-    # The executor that runs the callbacks: events (rclpy's C++ EventsExecutor, a fraction of
-    # the CPU per message) or single (rclpy's SingleThreadedExecutor, written in Python).
-    'executor': 'events',
-}
-
-
-#: Calibration given as ROS parameters (not in config/ros.yaml: unset unless given), the
-#: layout of the calibration YAML (``adf_vio/data/euroc_calibration.yaml``); T_BS is 16
-#: numbers, row major.
-CALIB_PARAMETERS: tuple[str, ...] = tuple(
-    [
-        f'calib.{cam}.{key}'
-        for cam in ('cam0', 'cam1')
-        for key in ('width', 'height', 'intrinsics', 'distortion', 'T_BS', 'rate_hz')
-    ]
-    + [
-        f'calib.imu.{key}'
-        for key in (
-            'gyro_noise_density',
-            'gyro_random_walk',
-            'accel_noise_density',
-            'accel_random_walk',
-            'rate_hz',
-            'T_BS',
-        )
-    ]
-)
-
-_DYNAMIC = ParameterDescriptor(dynamic_typing=True)
-
-
-def _coerce(value: Any, default: Any) -> Any:
-    """An int given for a float parameter becomes a float (``-p imu_timeout_s:=1``)."""
-    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
+#: The node's timers run on the steady clock: with use_sim_time and no /clock yet, ROS time
+#: stands still and timers on it would never fire (the node said nothing for as long).
+WALL_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 def same_value(value: Any, default: Any) -> bool:
@@ -190,27 +112,86 @@ class _FeatureTap:
 class VioNode(Node):
     """Subscribes to IMU + stereo, feeds the estimator in stamp order, publishes its outputs."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, argv: Sequence[str] = (), **kwargs: Any) -> None:
+        """``argv``: the command line given to ``rclpy.init`` (its ``-p`` values and params
+        files are checked, see :func:`~adf_vio.ros.parameters.command_line_values`)."""
         super().__init__('vio_node', **kwargs)
-        log = self.get_logger()
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default, _DYNAMIC)
-        self.p = {}
-        for name, default in PARAMETERS.items():
-            value = _coerce(self.get_parameter(name).value, default)
-            if type(value) is not type(default):
-                kind = type(default).__name__
-                msg = f'parameter {name} must be of type {kind}, got {value!r}'
-                raise ConfigError(msg)
-            self.p[name] = value
-        for name in PARAMETERS:
-            log.info(f'parameter {name} = {self.p[name]!r}')
+        self._argv = list(argv)
+        self._command_line = params.command_line_values(self._argv)
+        self._parameter_lines: list[tuple[str, Any, Any]] = []  # name, value, default
+        self.p: dict[str, Any] = {}
+        for name, spec in NODE.items():
+            self.p[name] = self._declare(name, spec.default, spec.text, spec.allowed, spec.live)
         self.options = self._declare_options()
         self._unset_cameras: set[str] = set()  # camera_info use: calib.* without intrinsics
         self.calibration = self._load_calibration()
+        self._log_parameters()
         self._given = {'left': self.calibration.cam0, 'right': self.calibration.cam1}
         self.estimator = self._make_estimator()
+        self._setup_queues()
+        self._setup_outputs()
+        self._setup_inputs()
+        self.create_service(Trigger, 'vio/reset', self._on_reset)
+        self._setup_timers()
+        self._warn_unknown_parameters()
+        self._warn_unmatched_params_files()
+        self.add_on_set_parameters_callback(self._check_set)
+        self.add_post_set_parameters_callback(self._apply_set)
+        self._running = True
+        self.worker = threading.Thread(target=self._work, name='vio_worker', daemon=True)
+        self.worker.start()
+        outputs = ', '.join(self.resolve_topic_name(t) for t in ('vio/odometry', 'vio/path'))
+        status = self.resolve_topic_name('vio/status')
+        self.get_logger().info(
+            f'waiting for {self.names["imu"]}, {self.names["left"]} and '
+            f'{self.names["right"]}; publishing {outputs}, {status}'
+        )
 
+    # ----------------------------------------------------------------------------- setup
+    def _declare(
+        self, name: str, default: Any, text: str, allowed: Any, live: bool = False
+    ) -> Any:
+        """Declare one parameter with a descriptor of its own; its value (the override, an
+        integer given for a double made a double) is checked first: a ConfigError names the
+        parameter, the value and the allowed values, before rclpy sees it."""
+        from rclpy.parameter import Parameter
+
+        override = self._parameter_overrides.get(name)
+        if name in self._command_line:  # rcl may have dropped it (see command_line_values)
+            override = Parameter(name, value=self._command_line[name])
+        value = default if override is None else params.coerce(override.value, default)
+        why = params.problem(name, value, default, allowed)
+        if why is not None:
+            raise ConfigError(why)
+        if override is not None:
+            self._parameter_overrides[name] = Parameter(name, value=value)
+        desc = params.descriptor(name, default, text, allowed, read_only=not live)
+        self.declare_parameter(name, default, desc)
+        self._parameter_lines.append((name, value, default))
+        return tuple(value) if isinstance(default, tuple) else value
+
+    def _log_parameters(self) -> None:
+        """Each parameter at DEBUG, and one INFO line with those that differ from the default
+        (the estimator's defaults are those of options_file when one is given)."""
+        log = self.get_logger()
+        changed = []
+        for name, value, default in self._parameter_lines:
+            if same_value(value, default):
+                log.debug(f'parameter {name} = {value!r}')
+            else:
+                log.debug(f'parameter {name} = {value!r} (override; default {default!r})')
+                changed.append(f'{name} = {value!r} (default {default!r})')
+        n = len(self._parameter_lines)
+        if changed:
+            log.info(
+                f'parameters: {len(changed)} of {n} differ from the defaults: '
+                + '; '.join(changed)
+            )
+        else:
+            log.info(f'parameters: the defaults ({n} parameters; --log-level debug lists them)')
+
+    def _setup_queues(self) -> None:
+        """Counters, the lock and the ordering of the inputs (pairer, sequencer)."""
         self.counts: Counter[str] = Counter()
         self.drops: Counter[str] = Counter()
         self.lock = threading.Condition()
@@ -237,41 +218,68 @@ class VioNode(Node):
         self._started = time.monotonic()
         self._worker_cpu_s = float('nan')  # the worker thread's CPU time, set when it ends
         self._arrival: dict[int, float] = {}
+        self._latency_ms: deque[float] = deque(maxlen=100)  # arrival to published, per frame
         self._last_gyro: np.ndarray | None = None
         self._last_frame_ns: int | None = None  # stream position of the last processed frame
         self._imu_only_ns: int | None = None  # stamp of the last 'imu_only' status
+        self._last_state = 'waiting'
 
-        # Publishers.
+    def _setup_outputs(self) -> None:
+        """Publishers; vio/odometry_imu and vio/debug_image once turned on."""
         self.odom_pub = self.create_publisher(Odometry, 'vio/odometry', 100)
         self.path_pub = self.create_publisher(Path, 'vio/path', 10)
         self.status_pub = self.create_publisher(String, 'vio/status', 100)
-        self.imu_odom_pub = (
-            self.create_publisher(Odometry, 'vio/odometry_imu', 100)
-            if self.p['publish_imu_odometry']
-            else None
-        )
-        self.debug_pub = (
-            self.create_publisher(Image, 'vio/debug_image', 5)
-            if self.p['publish_debug_image']
-            else None
-        )
+        self.imu_odom_pub: Any = None
+        self.debug_pub: Any = None
+        self._update_optional_publishers()
         # The path's last poses: stamps, positions, orientations (w x y z); the newest last.
-        cap = max(1, int(self.p['path_max_length']))
-        self._path = (np.zeros(cap, np.int64), np.zeros((cap, 3)), np.zeros((cap, 4)))
         self._path_len = 0
+        self._resize_path(int(self.p['path_max_length']))
         self.tf_pub = None
+        self._tf_static = None
         self._setup_tf()
+        from diagnostic_msgs.msg import DiagnosticArray
 
-        # Subscriptions (created and, in auto mode, re-created best effort).
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def _update_optional_publishers(self) -> None:
+        if self.p['publish_imu_odometry'] and self.imu_odom_pub is None:
+            self.imu_odom_pub = self.create_publisher(Odometry, 'vio/odometry_imu', 100)
+        if self.p['publish_debug_image'] and self.debug_pub is None:
+            self.debug_pub = self.create_publisher(Image, 'vio/debug_image', 5)
+
+    def _resize_path(self, cap: int) -> None:
+        """Keep the newest ``cap`` poses of vio/path."""
+        with self.lock:
+            n = min(self._path_len, cap)
+            old = getattr(self, '_path', None)
+            new = (np.zeros(cap, np.int64), np.zeros((cap, 3)), np.zeros((cap, 4)))
+            if old is not None and n:
+                for a, b in zip(new, old, strict=True):
+                    a[:n] = b[self._path_len - n : self._path_len]
+            self._path, self._path_len = new, n
+
+    def _setup_inputs(self) -> None:
+        """The IMU and image subscriptions (in auto mode re-created best effort) and CameraInfo."""
+        for key in (*params.TOPICS, *params.FRAMES):
+            value = str(self.p[key])
+            try:
+                if not value:
+                    raise ValueError('empty')
+                if key in params.TOPICS:
+                    self.resolve_topic_name(value)
+            except Exception as exc:
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ConfigError(
+                    f'parameter {key} = {value!r} is not a valid name ({why})'
+                ) from None
         mode = str(self.p['qos_reliability'])
-        if mode not in ('auto', 'reliable', 'best_effort'):
-            msg = f'parameter qos_reliability must be auto, reliable or best_effort, got {mode!r}'
-            raise ConfigError(msg)
         self.topics = {
             'imu': (str(self.p['imu_topic']), Imu),
             'left': (str(self.p['left_topic']), image_type(str(self.p['left_topic']))),
             'right': (str(self.p['right_topic']), image_type(str(self.p['right_topic']))),
         }
+        self.names: dict[str, str] = {}  # key -> the topic's resolved (remapped) name
         self.subs: dict[str, Any] = {}
         self.reliable: dict[str, bool] = {}
         # Set when a subscription was re-created: the EventsExecutor then needs the node
@@ -283,22 +291,47 @@ class VioNode(Node):
             self._subscribe(key, reliable=mode != 'best_effort')
         self._setup_camera_info()
 
-        self.create_service(Trigger, 'vio/reset', self._on_reset)
+    def _setup_timers(self) -> None:
+        """Housekeeping (5 Hz), stream checks (every wait_warning_s) and /diagnostics (1 Hz),
+        on the steady clock (see :data:`WALL_CLOCK`)."""
         self._trim = heap_trimmer()
         self._housekeeping_ticks = 0
-        self.create_timer(0.2, self._housekeeping)
+        self.create_timer(0.2, self._housekeeping, clock=WALL_CLOCK)
         self._diagnose_ticks = 0
-        self.create_timer(float(self.p['wait_warning_s']), self._diagnose)
-        self._warn_unknown_parameters()
-        self._running = True
-        self.worker = threading.Thread(target=self._work, name='vio_worker', daemon=True)
-        self.worker.start()
-        log.info(
-            f'waiting for {self.topics["imu"][0]}, {self.topics["left"][0]} and '
-            f'{self.topics["right"][0]}; publishing vio/odometry, vio/path, vio/status'
-        )
+        self._clock_seen = not self._sim_time()
+        self.create_timer(float(self.p['wait_warning_s']), self._diagnose, clock=WALL_CLOCK)
+        from adf_vio.ros.diagnostics import Diagnostics
 
-    # ----------------------------------------------------------------------------- setup
+        self.diagnostics = Diagnostics(self)
+        self.create_timer(1.0, self._publish_diagnostics, clock=WALL_CLOCK)
+
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter('use_sim_time').value)
+
+    def _check_set(self, parameters: list[Any]) -> SetParametersResult:
+        """``ros2 param set``: the live parameters' values checked (the read-only ones rclpy
+        refuses before this, with 'Trying to set a read-only parameter')."""
+        for p in parameters:
+            if p.name in LIVE:
+                spec = NODE[p.name]
+                why = params.problem(p.name, p.value, spec.default, spec.allowed)
+                if why is not None:
+                    return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
+
+    def _apply_set(self, parameters: list[Any]) -> None:
+        """Apply the live parameters that were set."""
+        for p in parameters:
+            if p.name not in LIVE:
+                continue
+            self.p[p.name] = p.value
+            self.get_logger().info(f'parameter {p.name} = {p.value!r} (set while running)')
+            if p.name == 'path_max_length':
+                self._resize_path(int(p.value))
+        self._update_optional_publishers()
+        if self.p['publish_tf'] and self.tf_pub is None:
+            self._setup_tf()
+
     def _warn_unknown_parameters(self) -> None:
         """Warn once per parameter given on the command line or in a file that the node lacks.
 
@@ -313,10 +346,23 @@ class VioNode(Node):
                 '(config/ros.yaml lists every parameter)'
             )
 
+    def _warn_unmatched_params_files(self) -> None:
+        """Warn for each ``--params-file`` whose node keys do not match this node's name (under
+        a namespace, a file keyed ``vio_node:`` sets nothing: key it ``/**:``)."""
+        full = self.get_fully_qualified_name()
+        for path, keys in params.unmatched_files(params.params_files(self._argv), full):
+            self.get_logger().warning(
+                f'parameter file {path}: no key matches this node ({full}; its keys: '
+                f'{", ".join(keys)}): none of its parameters apply; key it /**: (any node '
+                f'name) or {full}:'
+            )
+
     def _declare_options(self) -> Any:
         from adf_vio.vio.options import (
             Options,
             load_options,
+            option_descriptions,
+            option_ranges,
             options_from_flat,
             options_to_flat,
         )
@@ -328,16 +374,11 @@ class VioNode(Node):
         if clash:  # pragma: no cover - a programming error
             msg = f'estimator options clash with node parameters: {clash}'
             raise ConfigError(msg)
-        values = {}
-        log = self.get_logger()
-        for key, default in flat.items():
-            self.declare_parameter(key, default, _DYNAMIC)
-            value = _coerce(self.get_parameter(key).value, default)
-            values[key] = value
-            if not same_value(value, default):
-                log.info(f'parameter {key} = {value!r} (override; default {default!r})')
-            else:
-                log.info(f'parameter {key} = {value!r}')
+        ranges, texts = option_ranges(), option_descriptions()
+        values = {
+            key: self._declare(key, default, f'estimator option: {texts[key]}', ranges.get(key))
+            for key, default in flat.items()
+        }
         return options_from_flat(values, base)
 
     def _load_calibration(self) -> Calibration:
@@ -357,9 +398,8 @@ class VioNode(Node):
         path = str(self.p['calibration'])
         files = [str(self.p[k]) for k in ('cam0_yaml', 'cam1_yaml', 'imu_yaml')]
         inline = {}
-        for name in CALIB_PARAMETERS:
-            self.declare_parameter(name, None, _DYNAMIC)
-            value = self.get_parameter(name).value
+        for name, kind in CALIB.items():
+            value = self._declare_calib(name, kind)
             if value is not None:
                 inline[name] = value
         if inline:
@@ -393,6 +433,25 @@ class VioNode(Node):
         )
         self._calibration_source = 'the packaged EuRoC calibration'
         return default_calibration()
+
+    def _declare_calib(self, name: str, kind: type) -> Any:
+        """Declare a calibration parameter (typed, unset unless given); its value or None."""
+        from rclpy.parameter import Parameter
+
+        override = self._parameter_overrides.get(name)
+        value = None
+        if override is not None:
+            value = override.value
+            why = params.calib_problem(name, value)
+            if why is not None:
+                raise ConfigError(why)
+            value = [float(v) for v in value] if kind is list else kind(value)
+            self._parameter_overrides[name] = Parameter(name, value=value)
+        types = {int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE}
+        text = 'calibration given as a parameter (the calibration YAML layout; T_BS row major)'
+        desc = params.descriptor(name, None, text, None, read_only=True)
+        self.declare_parameter(name, types.get(kind, Parameter.Type.DOUBLE_ARRAY), desc)
+        return value
 
     def _inline_calibration(self, values: dict[str, Any]) -> Calibration:
         """A calibration from ``calib.*`` parameters, checked by the calibration YAML loader."""
@@ -519,12 +578,10 @@ class VioNode(Node):
 
     def _make_estimator(self) -> Any:
         from adf_vio.vio.estimator import Estimator
+        from adf_vio.vio.frontend import FrontEnd
 
-        self.tap = None
-        if self.p['publish_debug_image']:
-            from adf_vio.vio.frontend import FrontEnd
-
-            self.tap = _FeatureTap(FrontEnd(self.calibration, self.options.frontend))
+        # The front end in a tap (always: publish_debug_image can be turned on while running).
+        self.tap = _FeatureTap(FrontEnd(self.calibration, self.options.frontend))
         return Estimator(self.options, self.calibration, frontend=self.tap)
 
     def _setup_tf(self) -> None:
@@ -543,6 +600,7 @@ class VioNode(Node):
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
         static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
         base = str(self.p['base_frame'])
+        stamp = self.get_clock().now().nanoseconds  # the node's clock at start (sim time too)
         transforms = []
         for cam, frame in (
             (self.calibration.cam0, 'cam0_frame'),
@@ -550,7 +608,9 @@ class VioNode(Node):
         ):
             T = np.asarray(cam.T_BS)
             q = convert.rotation_to_quat_wxyz(T[:3, :3])
-            transforms.append(convert.transform_stamped(0, base, str(self.p[frame]), T[:3, 3], q))
+            transforms.append(
+                convert.transform_stamped(stamp, base, str(self.p[frame]), T[:3, 3], q)
+            )
         static.publish(TFMessage(transforms=transforms))
         self._tf_static = static
 
@@ -568,8 +628,9 @@ class VioNode(Node):
         cb = self._on_imu if key == 'imu' else (lambda m, k=key: self._on_image(k, m))
         self.subs[key] = self.create_subscription(msg_type, topic, cb, qos, event_callbacks=events)
         self.reliable[key] = reliable
+        self.names[key] = self.subs[key].topic_name  # after remapping (-r /imu0:=/imu/data)
         self.get_logger().info(
-            f'subscribed to {topic} ({_topic_type(msg_type)}, {describe_qos(qos)})'
+            f'subscribed to {self.names[key]} ({_topic_type(msg_type)}, {describe_qos(qos)})'
         )
 
     # ---------------------------------------------------------------------- callbacks
@@ -579,8 +640,8 @@ class VioNode(Node):
         else:
             self._warn_once(
                 f'incompatible:{key}',
-                f'{self.topics[key][0]}: a publisher has incompatible QoS '
-                f'({publishers_description(self, self.topics[key][0])})',
+                f'{self.names[key]}: a publisher has incompatible QoS '
+                f'({publishers_description(self, self.names[key])})',
             )
 
     def _on_lost(self, key: str, event: Any) -> None:
@@ -596,7 +657,7 @@ class VioNode(Node):
         except convert.NonFiniteError as exc:
             with self.lock:
                 self.drops['imu_nonfinite'] += 1
-            self._warn_once('imu_nonfinite', f'{self.topics["imu"][0]}: {exc}; skipped (counted)')
+            self._warn_once('imu_nonfinite', f'{self.names["imu"]}: {exc}; skipped (counted)')
             return
         with self.lock:
             self.sequencer.push_imu(sample)
@@ -606,7 +667,7 @@ class VioNode(Node):
         now = time.monotonic()
         self._received(key, now)
         self.counts[f'{key}_in'] += 1
-        topic = self.topics[key][0]
+        topic = self.names[key]
         try:
             if isinstance(msg, CompressedImage):
                 img = convert.compressed_to_mono8(msg)
@@ -719,7 +780,7 @@ class VioNode(Node):
             self.counts['imu_processed'] += 1
             self._last_gyro = item.gyro
             out = self.estimator.feed_imu(item)
-            if out is not None and self.imu_odom_pub is not None:
+            if out is not None and self.p['publish_imu_odometry'] and self.imu_odom_pub:
                 # the filter's covariance and gyro bias at this sample (ImuOutput carries
                 # neither; no flush: the filter's arithmetic must not depend on this output);
                 # at 200 Hz the message is serialised by hand (convert.odometry_cdr)
@@ -747,9 +808,12 @@ class VioNode(Node):
             self.odom_pub.publish(odom)
             self._publish_path(odom)
             self._publish_tf(out)
-        if self.debug_pub is not None:
+        if self.p['publish_debug_image'] and self.debug_pub is not None:
             self._publish_debug(frame)
         arrival = self._arrival.pop(frame.stamp_ns, None)
+        if arrival is not None:
+            self._latency_ms.append((time.monotonic() - arrival) * 1e3)
+        self._last_state = str(getattr(out, 'status', 'no output')) if out else 'no output'
         self._publish_status(frame.stamp_ns, out, odom is not None, t0, arrival)
 
     def _imu_only_status(self, stamp_ns: int, out: Any) -> None:
@@ -838,20 +902,21 @@ class VioNode(Node):
     def _publish_path(self, odom: Odometry) -> None:
         # Serialised by hand: rclpy takes ~100 ms for a Path of 2000 poses, this ~2 ms.
         stamp, position, q = convert.odometry_to_arrays(odom)
-        n = self._path_len
-        if n == len(self._path[0]):  # full: drop the oldest
-            for a in self._path:
-                a[:-1] = a[1:]
-            n -= 1
-        for a, v in zip(self._path, (stamp, position, q), strict=True):
-            a[n] = v
-        self._path_len = n = n + 1
-        stamps, positions, orientations = (a[:n] for a in self._path)
+        with self.lock:  # path_max_length can change (_resize_path)
+            n = self._path_len
+            if n == len(self._path[0]):  # full: drop the oldest
+                for a in self._path:
+                    a[:-1] = a[1:]
+                n -= 1
+            for a, v in zip(self._path, (stamp, position, q), strict=True):
+                a[n] = v
+            self._path_len = n = n + 1
+            stamps, positions, orientations = (a[:n].copy() for a in self._path)
         frame = str(self.p['odom_frame'])
         self.path_pub.publish(convert.path_cdr(stamp, frame, stamps, positions, orientations))
 
     def _publish_tf(self, out: Any) -> None:
-        if self.tf_pub is None:
+        if self.tf_pub is None or not self.p['publish_tf']:
             return
         tf = convert.transform_stamped(
             int(out.stamp_ns),
@@ -911,14 +976,20 @@ class VioNode(Node):
         if state == 'imu_only' and self._last_frame_ns is not None:
             status['since_frame_s'] = round((stamp_ns - self._last_frame_ns) * 1e-9, 3)
         self.status_pub.publish(String(data=json.dumps(status)))
+        if self.p['log_frame_status']:
+            self.get_logger().info(
+                f'frame {stamp_ns}: {state}, {status["n_tracks"]} tracks, process '
+                f'{status["process_ms"]} ms, queue {status["queue_ms"]} ms, '
+                f'dropped {status["dropped_total"]}'
+            )
 
     def _streams(self) -> dict[str, str]:
         """Topic -> ``waiting`` (nothing yet), ``receiving`` or ``stopped``."""
         return {
-            topic: 'stopped'
+            self.names[key]: 'stopped'
             if key in self._stopped
             else ('receiving' if key in self._last_rx else 'waiting')
-            for key, (topic, _) in self.topics.items()
+            for key in self.topics
         }
 
     def _publish_streams_event(self, event: str, keys: list[str]) -> None:
@@ -928,7 +999,7 @@ class VioNode(Node):
         status = {
             'stamp_ns': None,
             'event': event,
-            'topics': [self.topics[k][0] for k in keys],
+            'topics': [self.names[k] for k in keys],
             'streams': self._streams(),
             'counts': counts,
             'drops': drops,
@@ -941,7 +1012,7 @@ class VioNode(Node):
         if key in self._stopped:
             gap = now - self._last_rx.get(key, now)
             self._stopped.discard(key)
-            self.get_logger().info(f'{self.topics[key][0]}: messages again after {gap:.1f} s')
+            self.get_logger().info(f'{self.names[key]}: messages again after {gap:.1f} s')
             self._publish_streams_event('streams_resumed', [key])
         self._last_rx[key] = now
 
@@ -952,14 +1023,26 @@ class VioNode(Node):
         self._warned.add(key)
         (self.get_logger().error if error else self.get_logger().warning)(text)
 
+    def _publish_diagnostics(self) -> None:
+        try:
+            self.diag_pub.publish(self.diagnostics.message())
+        except Exception as exc:  # a timer's exception would stop the executor
+            self._warn_once('diagnostics', f'/diagnostics not published: {exc!r}', error=True)
+
     def _housekeeping(self) -> None:
         self._housekeeping_ticks += 1
+        if not self._clock_seen and self.get_clock().now().nanoseconds:
+            # The stream checks count from here: the time before the clock came is not theirs.
+            self._clock_seen = True
+            self._started = time.monotonic()
+            self._diagnose_ticks = 0
+            self.get_logger().info('/clock came: ROS time runs (use_sim_time)')
         if self._trim is not None and self._housekeeping_ticks % 5 == 0:
             self._trim(0)  # once a second: freed image buffers go back to the OS
         self._find_compressed()
         for key in sorted(self._switch):
             self._switch.discard(key)
-            topic = self.topics[key][0]
+            topic = self.names[key]
             self.get_logger().warning(
                 f'{topic}: a best-effort publisher appeared; re-subscribing best effort '
                 f'({publishers_description(self, topic)})'
@@ -990,6 +1073,13 @@ class VioNode(Node):
             self._subscribe(key, reliable=self.reliable[key])
 
     def _diagnose(self) -> None:
+        if not self._clock_seen:
+            clock = self.resolve_topic_name('/clock')
+            self.get_logger().warning(
+                f'waiting for {clock} (use_sim_time is true and nothing was published on it '
+                f'yet: ROS time stands at 0); the stream checks start when it comes'
+            )
+            return
         now = time.monotonic()
         wait = float(self.p['wait_warning_s'])
         log = self.get_logger()
@@ -1000,7 +1090,7 @@ class VioNode(Node):
         ticks = self._diagnose_ticks
         if waiting and (ticks & (ticks - 1) == 0 or ticks % 64 == 0):
             for key in waiting:
-                topic, msg_type = self.topics[key]
+                topic, msg_type = self.names[key], self.topics[key][1]
                 qos = 'reliable' if self.reliable[key] else 'best effort'
                 log.warning(
                     f'nothing received on {topic} ({_topic_type(msg_type)}, subscribed {qos}) '
@@ -1013,7 +1103,7 @@ class VioNode(Node):
             # Said once; quiet until the stream returns (vio/status keeps the state).
             self._stopped.update(stopped)
             gap = min(now - self._last_rx[k] for k in stopped)
-            topics = ', '.join(self.topics[k][0] for k in stopped)
+            topics = ', '.join(self.names[k] for k in stopped)
             imu_only = 'imu' not in self._stopped and any(k != 'imu' for k in stopped)
             extra = ' (propagating on IMU only)' if imu_only else ''
             log.warning(
@@ -1131,10 +1221,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     profile = ensure_dds_profile()
-    rclpy.init(
-        args=list(argv) if argv is not None else sys.argv,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    args = list(argv) if argv is not None else sys.argv
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's argument parser: a bad --ros-args or params file
+        text = ' '.join(str(exc).split())
+        print(f'[ERROR] [vio_node]: bad ROS arguments: {text}', file=sys.stderr, flush=True)
+        return 1
     if profile:
         rclpy.logging.get_logger('vio_node').info(
             f'Fast DDS profile {profile} (16 MB SHM segment)'
@@ -1142,12 +1235,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     node = None
     code = 0
     try:
-        node = VioNode()
+        node = VioNode(args)
         spin(node, str(node.p['executor']), stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except AdfVioError as exc:
         rclpy.logging.get_logger('vio_node').error(str(exc))
+        code = 1
+    except ModuleNotFoundError as exc:  # a dependency loaded late (cv2 by the estimator)
+        from adf_vio.ros.entry import missing_module_text
+
+        rclpy.logging.get_logger('vio_node').error(missing_module_text(exc.name or str(exc)))
         code = 1
     except Exception:
         # The context was shut down under the node being built (RCLError 'context is not

@@ -1,9 +1,11 @@
 """The ROS parameter file of ``vio_node``: node parameters plus every estimator option.
 
 ``python -m adf_vio.ros.params > config/ros.yaml`` regenerates ``config/ros.yaml`` from the
-node's :data:`~adf_vio.ros.node.PARAMETERS` and the estimator's defaults
+node's :data:`~adf_vio.ros.parameters.PARAMETERS` and the estimator's defaults
 (:func:`adf_vio.vio.options.options_to_flat`), so that every estimator option is a ROS
 parameter under the same dotted name as in ``config/euroc.yaml`` (``visual.pixel_sigma``).
+The file is keyed ``/**`` (any node name, any namespace): keyed ``vio_node`` it set nothing
+for ``/robot1/vio_node``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ HEADER = """\
 # estimator option with the same nesting as config/euroc.yaml (dotted ROS names such as
 # visual.pixel_sigma). options_file (an euroc.yaml-style file) replaces the built-in defaults,
 # and every estimator value given here (or with -p) still overrides it: delete the lines that
-# should come from options_file. The node logs each effective value and each override.
+# should come from options_file. The node logs the overrides (--log-level debug: every value).
+# Keyed /** (any node name and namespace): a file keyed vio_node: sets nothing under a namespace
+# (-r __ns:=/robot1 makes the node /robot1/vio_node); the node warns of such a file.
 """
 
 
@@ -50,13 +54,13 @@ def flatten(data: dict[str, Any], prefix: str = '') -> dict[str, Any]:
 
 def ros_params_yaml() -> str:
     """The text of ``config/ros.yaml``."""
-    from adf_vio.ros.node import PARAMETERS
+    from adf_vio.ros.parameters import PARAMETERS
     from adf_vio.vio.options import Options, options_to_flat
 
     params: dict[str, Any] = dict(PARAMETERS)
     params.update(nested(options_to_flat(Options())))
     body = yaml.safe_dump(
-        {'vio_node': {'ros__parameters': params}}, sort_keys=False, default_flow_style=False
+        {'/**': {'ros__parameters': params}}, sort_keys=False, default_flow_style=False
     )
     return HEADER + body
 
