@@ -6,19 +6,22 @@ Arguments (``name:=value``):
     imu_topic, left_topic, right_topic: remap the node's inputs (default /imu0,
         /cam0/image_raw, /cam1/image_raw); CameraInfo is read beside the remapped images.
     namespace: the node's namespace (its outputs become <namespace>/vio/...).
-    rviz: ``true`` also starts rviz2 with rviz_config.
+    rviz: ``true`` also starts rviz2 with rviz_config (checked first: without rviz2 the launch
+        stops with one error line and starts nothing).
     rviz_config: the RViz layout (default: the installed config/adf_vio.rviz).
     log_level: the node's log level (debug, info, warn, error).
 """
 
 import os
 
-from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from adf_vio.ros.launch_check import rviz_problem
 
 #: (name, default, description) of every launch argument.
 ARGUMENTS = (
@@ -46,8 +49,17 @@ def generate_launch_description() -> LaunchDescription:
         )
         for name, default, text in ARGUMENTS
     ]
+    actions.append(OpaqueFunction(function=_checked_actions))
+    return LaunchDescription(actions)
+
+
+def _checked_actions(context: LaunchContext) -> list[Node]:
+    """vio_node and rviz2, once the rviz check passed (else an error and nothing started)."""
+    problem = rviz_problem(LaunchConfiguration('rviz').perform(context), get_package_prefix)
+    if problem is not None:
+        raise RuntimeError(problem)  # launch: one "[ERROR] [launch]: ..." line, exit 1
     arg = LaunchConfiguration
-    actions.append(
+    return [
         Node(
             package='adf_vio',
             executable='vio_node',
@@ -61,9 +73,7 @@ def generate_launch_description() -> LaunchDescription:
                 ('/cam1/image_raw', arg('right_topic')),
             ],
             ros_arguments=['--log-level', arg('log_level')],
-        )
-    )
-    actions.append(
+        ),
         Node(
             package='rviz2',
             executable='rviz2',
@@ -72,6 +82,5 @@ def generate_launch_description() -> LaunchDescription:
             arguments=['-d', arg('rviz_config')],
             parameters=[{'use_sim_time': arg('use_sim_time')}],
             condition=IfCondition(arg('rviz')),
-        )
-    )
-    return LaunchDescription(actions)
+        ),
+    ]

@@ -71,7 +71,8 @@ def test_the_node_logs_effective_parameters_overrides_and_rejects_bad_ones(
     out = _interrupt_when_up(proc)
     assert proc.returncode == 0, out
     # each value at DEBUG, the overrides marked (the node's own parameters too) ...
-    assert "[DEBUG] [" in out and "parameter imu_topic = '/imu0'" in out
+    assert '[DEBUG] [' in out
+    assert "parameter imu_topic = '/imu0'" in out
     assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in out
     assert "parameter update = 'ukf' (override; default 'ekf')" in out
     assert 'parameter publish_imu_odometry = True (override; default False)' in out

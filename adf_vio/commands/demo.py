@@ -30,8 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from adf_vio.io import AslWriter, open_dataset
     from adf_vio.io.types import StereoFrame
     from adf_vio.sim import make_sequence
-    from adf_vio.vio.options import FrontEndOptions
-    from adf_vio.vio.options import Options
+    from adf_vio.vio.options import FrontEndOptions, Options
     from adf_vio.vio.runner import groundtruth_of, run_dataset
 
     t0 = time.perf_counter()

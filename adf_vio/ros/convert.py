@@ -34,6 +34,10 @@ class EncodingError(DataError):
     """An image message cannot be converted (unsupported encoding or inconsistent size)."""
 
 
+class TruncatedError(EncodingError):
+    """An image whose data or step does not fit its size (a truncated or corrupt message)."""
+
+
 class NonFiniteError(DataError):
     """A message holds NaN or Inf values."""
 
@@ -70,7 +74,7 @@ def image_to_mono8(msg: Image) -> NDArray[np.uint8]:
     row = w * channels * nbytes
     if h <= 0 or w <= 0 or step < row or len(msg.data) < step * (h - 1) + row:
         msg_ = f'image {w}x{h} {enc} with step {step} does not fit its {len(msg.data)} data bytes'
-        raise EncodingError(msg_)
+        raise TruncatedError(msg_)
     buf = np.frombuffer(msg.data, dtype=np.uint8)
     if len(buf) < step * h:  # last row may be unpadded
         buf = np.concatenate([buf, np.zeros(step * h - len(buf), np.uint8)])
@@ -198,6 +202,10 @@ def rotation_to_quat_wxyz(R: NDArray[np.float64]) -> NDArray[np.float64]:
     return out if out[0] >= 0 else -out
 
 
+#: Covariance entries smaller than this in magnitude are published as 0.
+COVARIANCE_FLUSH = 1e-30
+
+
 def odometry_values(
     position: NDArray[np.float64],
     orientation_wxyz: NDArray[np.float64],
@@ -213,6 +221,7 @@ def odometry_values(
     Position (3), orientation x y z w (4, normalised), pose covariance (36, symmetrised), linear
     and angular twist (3 + 3, in the body frame: v_B = R_BtoW^T v_W), twist covariance (36: the
     velocity block R^T P_vv R, the angular-rate block as given); what is None stays zero.
+    Covariance entries below :data:`COVARIANCE_FLUSH` in magnitude are 0.
     Arguments as :func:`odometry_message`.
     """
     out = np.zeros(85)
@@ -237,6 +246,8 @@ def odometry_values(
         if angular_velocity_covariance is not None:
             twist_cov[3:, 3:] = np.asarray(angular_velocity_covariance)
     twist_cov[:] = 0.5 * (twist_cov + twist_cov.T)
+    for block in (out[7:43], out[49:85]):  # denormals such as -4.4e-41 read as noise
+        block[np.abs(block) < COVARIANCE_FLUSH] = 0.0
     return out
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import threading
 import time
@@ -295,6 +296,8 @@ class VioNode(Node):
         """Housekeeping (5 Hz), stream checks (every wait_warning_s) and /diagnostics (1 Hz),
         on the steady clock (see :data:`WALL_CLOCK`)."""
         self._trim = heap_trimmer()
+        self._ppid = os.getppid()
+        self.stop_requested = False  # spin() returns once set
         self._housekeeping_ticks = 0
         self.create_timer(0.2, self._housekeeping, clock=WALL_CLOCK)
         self._diagnose_ticks = 0
@@ -535,17 +538,25 @@ class VioNode(Node):
             )
 
     def _on_camera_info(self, key: str, msg: CameraInfo) -> None:
+        try:
+            self._take_camera_info(key, msg)
+        except Exception as exc:
+            self._bad_message(f'info:{key}', exc, self._info_topics.get(key))
+
+    def _take_camera_info(self, key: str, msg: CameraInfo) -> None:
         from adf_vio.errors import DataError
         from adf_vio.ros.camera_info import camera_from_info, describe, differences
 
         use = self.p['camera_info'] == 'use'
         topic = self._info_topics[key]
+        self.counts['camera_info_in'] += 1
         try:
             cam = camera_from_info(msg, self._given[key])
         except DataError as exc:
             then = 'frames wait for a usable one' if use else 'not compared'
-            self._warn_once(f'info:{key}', f'{topic}: {exc}; {then}', error=use)
+            self._drop('camera_info_bad', f'info:{key}', f'{topic}: {exc}; {then}', error=use)
             return
+        self.counts['camera_info_ok'] += 1
         if key in self._info:
             if differences(cam, self._info[key]):
                 self._warn_once(
@@ -649,39 +660,72 @@ class VioNode(Node):
         with self.lock:
             self.drops[f'dds_lost_{key}'] += n
 
+    def _drop(self, cause: str, warn_key: str, text: str, error: bool = False) -> None:
+        """Count a dropped message by its cause; say it once (per ``warn_key``)."""
+        with self.lock:
+            self.drops[cause] += 1
+        self._warn_once(warn_key, text, error=error)
+
+    def _bad_message(self, key: str, exc: Exception, topic: str | None = None) -> None:
+        """A message a callback could not handle: counted (``bad_message``), never raised (an
+        exception out of a callback stops the executor)."""
+        topic = topic or self.names.get(key, key)
+        self._drop(
+            'bad_message',
+            f'bad:{key}',
+            f'{topic}: unusable message ({type(exc).__name__}: {exc}); skipped (counted)',
+            error=True,
+        )
+
     def _on_imu(self, msg: Imu) -> None:
+        try:
+            self._take_imu(msg)
+        except Exception as exc:
+            self._bad_message('imu', exc)
+
+    def _take_imu(self, msg: Imu) -> None:
         self._received('imu', time.monotonic())
         self.counts['imu_in'] += 1
         try:
             sample = convert.imu_to_sample(msg)
         except convert.NonFiniteError as exc:
-            with self.lock:
-                self.drops['imu_nonfinite'] += 1
-            self._warn_once('imu_nonfinite', f'{self.names["imu"]}: {exc}; skipped (counted)')
+            text = f'{self.names["imu"]}: {exc}; skipped (counted)'
+            self._drop('imu_nonfinite', 'imu_nonfinite', text)
             return
+        self.counts['imu_ok'] += 1
         with self.lock:
             self.sequencer.push_imu(sample)
             self.lock.notify()
 
     def _on_image(self, key: str, msg: Image | CompressedImage) -> None:
+        try:
+            self._take_image(key, msg)
+        except Exception as exc:
+            self._bad_message(key, exc)
+
+    def _to_mono8(self, key: str, msg: Image | CompressedImage) -> np.ndarray | None:
+        """The message's grey image, or None (dropped: counted by cause, said once)."""
+        topic = self.names[key]
+        try:
+            if isinstance(msg, CompressedImage):
+                return convert.compressed_to_mono8(msg)
+            return convert.image_to_mono8(msg)
+        except convert.TruncatedError as exc:
+            text = f'{topic}: {exc}; frames dropped (counted)'
+            self._drop('image_truncated', f'trunc:{key}', text, error=True)
+        except convert.EncodingError as exc:
+            kind = msg.format if isinstance(msg, CompressedImage) else msg.encoding
+            text = f'{topic}: {exc}; frames dropped (counted)'
+            self._drop('bad_encoding', f'enc:{key}:{kind}', text, error=True)
+        return None
+
+    def _take_image(self, key: str, msg: Image | CompressedImage) -> None:
         now = time.monotonic()
         self._received(key, now)
         self.counts[f'{key}_in'] += 1
         topic = self.names[key]
-        try:
-            if isinstance(msg, CompressedImage):
-                img = convert.compressed_to_mono8(msg)
-            else:
-                img = convert.image_to_mono8(msg)
-        except convert.EncodingError as exc:
-            with self.lock:
-                self.drops['bad_encoding'] += 1
-            kind = msg.format if isinstance(msg, CompressedImage) else msg.encoding
-            self._warn_once(
-                f'enc:{key}:{kind}',
-                f'{topic}: {exc}; frames dropped (counted)',
-                error=True,
-            )
+        img = self._to_mono8(key, msg)
+        if img is None:
             return
         if not self._info_ready:
             with self.lock:
@@ -704,6 +748,7 @@ class VioNode(Node):
             )
             return
         stamp = convert.stamp_to_ns(msg.header.stamp)
+        self.counts[f'{key}_ok'] += 1
         with self.lock:
             frame = self.pairer.add(key, stamp, img)
             if frame is not None:
@@ -1031,6 +1076,11 @@ class VioNode(Node):
 
     def _housekeeping(self) -> None:
         self._housekeeping_ticks += 1
+        if os.getppid() != self._ppid and not self.stop_requested:
+            # The parent (ros2 launch, ros2 run) is gone, killed or crashed: do not stay on as
+            # an orphan that keeps publishing /tf.
+            self.get_logger().warning(f'parent process {self._ppid} exited: stopping')
+            self.stop_requested = True
         if not self._clock_seen and self.get_clock().now().nanoseconds:
             # The stream checks count from here: the time before the clock came is not theirs.
             self._clock_seen = True
@@ -1083,10 +1133,12 @@ class VioNode(Node):
         now = time.monotonic()
         wait = float(self.p['wait_warning_s'])
         log = self.get_logger()
-        waiting = [k for k in self.topics if k not in self._last_rx]
+        # not before a whole period since the start (or since /clock came, with sim time)
+        early = now - self._started < 0.9 * wait
+        waiting = [] if early else [k for k in self.topics if k not in self._last_rx]
         # Said at 1, 2, 4, 8 ... times the period (then every 64): a topic that never comes
         # should not fill the log.
-        self._diagnose_ticks += 1
+        self._diagnose_ticks += 0 if early else 1
         ticks = self._diagnose_ticks
         if waiting and (ticks & (ticks - 1) == 0 or ticks % 64 == 0):
             for key in waiting:
@@ -1168,7 +1220,9 @@ def spin(node: VioNode, kind: str, stop: threading.Event | None = None) -> None:
     executor = make_executor(kind)
     try:
         executor.add_node(node)
-        while node.context.ok() and not (stop is not None and stop.is_set()):
+        while node.context.ok() and not node.stop_requested:
+            if stop is not None and stop.is_set():
+                break
             executor.spin_once(timeout_sec=0.1)
             if node.entities_changed:
                 node.entities_changed = False

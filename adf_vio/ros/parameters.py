@@ -180,8 +180,8 @@ def calib_problem(name: str, value: Any) -> str | None:
     else:
         ok = isinstance(value, int) and not isinstance(value, bool)
     if not ok:
-        want = {list: 'list of numbers', float: 'number', int: 'int'}[kind]
-        return f'parameter {name} must be a {want}, got {value!r}'
+        want = {list: 'a list of numbers', float: 'a number', int: 'an integer'}[kind]
+        return f'parameter {name} must be {want}, got {value!r}'
     return None
 
 

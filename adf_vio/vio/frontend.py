@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from adf_vio.errors import ConfigError, DataError
+from adf_vio.errors import DataError
 from adf_vio.geometry.camera import StereoGeometry, epipolar_distance
 from adf_vio.io.ahead import map_ahead
 from adf_vio.io.dataset import reader_prepares
