@@ -858,7 +858,7 @@ class VioNode(Node):
         arrival = self._arrival.pop(frame.stamp_ns, None)
         if arrival is not None:
             self._latency_ms.append((time.monotonic() - arrival) * 1e3)
-        self._last_state = str(getattr(out, 'status', 'no output')) if out else 'no output'
+        self._last_state = 'no output' if out is None else str(getattr(out, 'status', ''))
         self._publish_status(frame.stamp_ns, out, odom is not None, t0, arrival)
 
     def _imu_only_status(self, stamp_ns: int, out: Any) -> None:

@@ -35,7 +35,7 @@ class Range:
 
     Numbers must be finite and within ``low`` / ``high`` (excluded when ``*_open``); ``odd``
     asks for an odd integer, ``zero`` also accepts 0 (off) outside the bounds; strings must be
-    one of ``choices``; a sequence is checked item by item.
+    one of ``choices``; a sequence is checked item by item; ``inf`` also accepts +inf (off).
     """
 
     low: float | None = None
@@ -45,6 +45,7 @@ class Range:
     choices: tuple[str, ...] = ()
     odd: bool = False
     zero: bool = False
+    inf: bool = False
 
     def accepts(self, value: Any) -> bool:
         """Whether ``value`` (a number, a string or a sequence of numbers) is in range."""
@@ -54,7 +55,7 @@ class Range:
             return not self.choices or value in self.choices
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return True
-        if self.zero and value == 0:
+        if (self.zero and value == 0) or (self.inf and value == math.inf):
             return True
         if not math.isfinite(value):
             return False
@@ -81,6 +82,8 @@ class Range:
             bounds = 'finite'
         if self.odd:
             bounds = f'odd, {bounds}'
+        if self.inf:
+            bounds += ' (inf: off)'
         return f'0 (off) or {bounds}' if self.zero else bounds
 
 
@@ -550,7 +553,7 @@ class VisualOptions:
         'max_depth': above(0),
         'min_parallax': at_least(0),
         'triangulation_iterations': at_least(1),
-        'max_reprojection_px': above(0),
+        'max_reprojection_px': Range(low=0, low_open=True, inf=True),  # inf: startup_frames
         'startup_frames': at_least(0),
         'spare_candidates': at_least(0),
         'track_drift': at_least(0),
