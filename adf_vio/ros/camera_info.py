@@ -54,6 +54,9 @@ def camera_from_info(msg: Any, base: CameraCalibration) -> CameraCalibration:
         msg_ = f'distortion {d}: expected 4 or 5 coefficients ({model})'
         raise DataError(msg_)
     k = [float(v) for v in msg.k]
+    if not np.all(np.isfinite(k + d)):
+        msg_ = f'camera matrix K {k} or distortion {d} is not finite'
+        raise DataError(msg_)
     width, height = int(msg.width), int(msg.height)
     if width <= 0 or height <= 0 or len(k) != 9 or k[0] <= 0 or k[4] <= 0:
         msg_ = f'unusable camera: {width}x{height}, K {k}'

@@ -1066,7 +1066,11 @@ class VioNode(Node):
         if key in self._warned:
             return
         self._warned.add(key)
-        (self.get_logger().error if error else self.get_logger().warning)(text)
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if error:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().warning(text)
 
     def _publish_diagnostics(self) -> None:
         try:
