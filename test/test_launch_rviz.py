@@ -69,3 +69,40 @@ def test_the_rviz_layout_shows_odometry_with_covariance_path_tf_and_the_debug_im
         if 'Topic' in d:  # vio_node's outputs are reliable, volatile
             assert d['Topic']['Reliability Policy'] == 'Reliable'
             assert d['Topic']['Durability Policy'] == 'Volatile'
+
+
+def test_the_rviz_check_stops_the_launch_before_anything_starts(tmp_path: Any) -> None:
+    import os
+
+    from adf_vio.ros.launch_check import rviz_problem
+
+    def missing(package: str) -> str:
+        raise KeyError(package)  # ament_index_python's PackageNotFoundError is a KeyError
+
+    installed = tmp_path / 'opt'
+    exe = installed / 'lib' / 'rviz2' / 'rviz2'
+    exe.parent.mkdir(parents=True)
+    exe.write_text('#!/bin/sh\n')
+    for off in ('false', 'False', '0', ''):
+        assert rviz_problem(off, missing) is None  # not asked for: nothing to check
+    problem = rviz_problem('true', missing)
+    assert problem is not None
+    assert problem.startswith('rviz:=true but the rviz2 package is not installed')
+    assert problem.endswith('nothing started')
+    assert '\n' not in problem
+    assert 'is not an executable' in str(rviz_problem('True', lambda _: str(installed)))
+    os.chmod(exe, 0o755)
+    assert rviz_problem('1', lambda _: str(installed)) is None
+    # The launch file: the nodes come from the one function that asks rviz_problem first
+    # and raises (launch prints one error line and exits 1) before it returns any node.
+    tree = ast.parse(LAUNCH.read_text())
+    (fn,) = [
+        n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == '_checked_actions'
+    ]
+    kinds = [type(stmt).__name__ for stmt in fn.body if not isinstance(stmt, ast.Expr)]
+    assert kinds[:2] == ['Assign', 'If'], kinds
+    assert 'rviz_problem' in ast.unparse(fn.body[1])
+    assert isinstance(fn.body[2].body[0], ast.Raise)
+    assert 'OpaqueFunction(function=_checked_actions)' in LAUNCH.read_text()
+    assert LAUNCH.read_text().count('Node(\n') == 2  # both nodes inside _checked_actions
+    assert ast.unparse(fn).count('Node(') == 2

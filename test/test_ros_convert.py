@@ -250,3 +250,19 @@ def test_hand_serialised_odometry_deserialises_to_the_message(frame_id: str, chi
     np.testing.assert_allclose(twist_cov[:3, :3], R.T @ kw['velocity_covariance_world'] @ R)
     np.testing.assert_allclose(twist_cov[3:, 3:], W @ W.T)
     np.testing.assert_array_equal(twist_cov[:3, 3:], 0.0)
+
+
+def test_tiny_covariance_entries_are_published_as_zero() -> None:
+    cov = np.eye(6) * 1e-4
+    cov[0, 1] = cov[1, 0] = -4.4e-41  # a denormal, as seen on /vio/odometry
+    cov[2, 3] = cov[3, 2] = 2e-30
+    vcov = np.eye(3) * 1e-40
+    values = convert.odometry_values(
+        np.zeros(3), np.array([1.0, 0, 0, 0]), velocity_world=np.zeros(3),
+        pose_covariance=cov, velocity_covariance_world=vcov,
+    )  # fmt: skip
+    pose = values[7:43].reshape(6, 6)
+    assert pose[0, 1] == 0.0
+    assert pose[2, 3] == 2e-30  # above the threshold: kept
+    assert pose[0, 0] == 1e-4
+    assert np.all(values[49:52] == 0.0)

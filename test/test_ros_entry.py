@@ -125,3 +125,23 @@ def test_entry_sets_the_opencv_pool_before_opencv_loads(
         values['OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER'],
         values['OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN'],
     ] == expected
+
+
+@pytest.mark.parametrize(('entry', 'module'), [('vio_node', 'cv2'), ('bag_replay', 'rosbags')])
+def test_a_missing_dependency_is_one_line_naming_it_and_the_install_command(
+    ros_domain: int, entry: str, module: str
+) -> None:
+    code = (
+        f'import sys; sys.modules[{module!r}] = None\n'  # as if it were not installed
+        f'from adf_vio.ros.entry import {entry}; sys.exit({entry}())'
+    )
+    proc = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=60, check=False
+    )
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, text
+    assert 'Traceback' not in text
+    (line,) = text.strip().splitlines()
+    assert f"missing Python module '{module}'" in line
+    assert 'rosdep install --from-paths src -y --ignore-src' in line
+    assert 'pip install -r src/adf_vio/requirements/core.txt' in line

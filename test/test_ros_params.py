@@ -152,3 +152,49 @@ def test_the_calibration_can_be_given_as_ros_parameters(ros_domain: int) -> None
     text = bad.stderr + bad.stdout
     assert 'ROS parameters calib.*: calibration is missing key(s) cam1' in text
     assert 'Traceback' not in text
+
+
+def test_params_file_keys_match_node_names_as_rcl_reads_them() -> None:
+    from adf_vio.ros.parameters import name_matches
+
+    for key in ('/**', '**', '/**/vio_node', '/*/vio_node', 'robot1/vio_node', '/robot1/*'):
+        assert name_matches(key, '/robot1/vio_node'), key
+    for key in ('vio_node', '/vio_node', '/*/vio_node/x', '/robot2/vio_node', '/robot1/vio'):
+        assert not name_matches(key, '/robot1/vio_node'), key
+    assert name_matches('vio_node', '/vio_node')
+    assert name_matches('/**/vio_node', '/vio_node')
+    assert not name_matches('/*/vio_node', '/vio_node')
+
+
+def test_the_command_line_values_after_the_last_params_file_are_read() -> None:
+    from adf_vio.ros.parameters import command_line_values, params_files
+
+    argv = [
+        'vio_node', '--ros-args', '-p', 'a:=1', '--params-file', 'x.yaml', '-p', 'b:=1',
+        '-p', 'c:=1e-3', '-p', 'd:=true', '-p', 'e:=[1, 2]', '-p', 'f:=long', '--',
+        '-p', 'g:=2', '--ros-args', '--params-file', 'y.yaml',
+    ]  # fmt: skip
+    assert params_files(argv) == ['x.yaml', 'y.yaml']
+    assert command_line_values(argv[:-2]) == {
+        'b': 1, 'c': 0.001, 'd': True, 'e': [1, 2], 'f': 'long',
+    }  # fmt: skip
+    assert command_line_values(argv) == {}  # y.yaml came last: the file wins, as in rcl
+
+
+def test_values_are_coerced_and_checked_with_one_line_naming_the_range() -> None:
+    from adf_vio.ros.parameters import NODE, coerce, problem
+
+    spec = NODE['imu_timeout_s']
+    assert coerce(1, 0.5) == 1.0
+    assert isinstance(coerce(1, 0.5), float)
+    assert coerce(True, 0.5) is True  # a bool is not a number here
+    assert coerce([0, 1, 2], (0.0, 0.0, 0.0)) == [0.0, 1.0, 2.0]
+    assert problem('imu_timeout_s', 1.0, 0.5, spec.allowed) is None
+    assert problem('imu_timeout_s', 0.0, 0.5, spec.allowed) == (
+        'parameter imu_timeout_s = 0.0 is out of range: must be > 0'
+    )
+    assert problem('imu_timeout_s', True, 0.5, spec.allowed) == (
+        'parameter imu_timeout_s must be of type float, got True'
+    )
+    assert problem('init.velocity_body', [0.0, 'x'], (0.0,), None) is not None
+    assert all(s.text for s in NODE.values())
