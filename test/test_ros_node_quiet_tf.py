@@ -93,10 +93,12 @@ def test_streams_that_stop_are_reported_once_and_their_return_too(
     # (the very last status may already say stopped again: wait_warning_s is 0.5 s here)
     receiving = dict.fromkeys(('/imu0', '/cam0/image_raw', '/cam1/image_raw'), 'receiving')
     assert any(f['streams'] == receiving for f in frames)
-    # A list parameter equal to its default is not an override; a changed float is.
-    assert 'parameter frontend.stereo_depth_hypotheses_m = [0.6, 1.2, 6.0]' in text
-    assert 'frontend.stereo_depth_hypotheses_m = [0.6, 1.2, 6.0] (override' not in text
-    assert 'parameter visual.pixel_sigma = 2.0 (override; default 1.5)' in text
+    # A list parameter equal to its default is not an override; a changed float is (the one
+    # INFO line of overrides).
+    (overrides,) = [ln for ln in text.splitlines() if ']: parameters: ' in ln]
+    assert 'parameters: 2 of ' in overrides  # and wait_warning_s
+    assert 'visual.pixel_sigma = 2.0 (default 1.5)' in overrides
+    assert 'stereo_depth_hypotheses_m' not in overrides
     assert 'Traceback' not in text
 
 
@@ -142,7 +144,7 @@ def test_tf_and_tf_static_reach_a_real_subscriber(tester: Peer, tmp_path: Path) 
     static: list[Any] = []
     try:
         peer.wait_matched()
-        assert node.wait_for('publishing vio/odometry')
+        assert node.wait_for('publishing /vio/odometry')
         time.sleep(0.5)  # /tf_static went out before anyone listened: transient local
         sub = peer.node.create_subscription
         sub(tf_message, '/tf_static', static.append, latched_qos())

@@ -80,9 +80,9 @@ def _check_modules(names: tuple[str, ...]) -> bool:
 def vio_node() -> int:
     """``ros2 run adf_vio vio_node``: :func:`adf_vio.ros.node.main`."""
     signal.signal(signal.SIGINT, _interrupted)
+    quiet_opencv_pool()  # before anything looks for OpenCV
     if not _check_modules(('numpy', 'cv2', 'yaml', 'scipy')):
         return 1
-    quiet_opencv_pool()
     from adf_vio.ros.node import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
