@@ -198,3 +198,12 @@ def test_values_are_coerced_and_checked_with_one_line_naming_the_range() -> None
     )
     assert problem('init.velocity_body', [0.0, 'x'], (0.0,), None) is not None
     assert all(s.text for s in NODE.values())
+
+
+def test_docs_ros_md_has_the_generated_parameter_tables() -> None:
+    from adf_vio.ros.params import parameters_markdown
+
+    doc = (REPO / 'docs' / 'ROS.md').read_text()
+    assert parameters_markdown() in doc, 'regenerate: python -m adf_vio.ros.params --markdown'
+    for name in (*PARAMETERS, *options_to_flat(Options())):
+        assert f'| `{name}` |' in doc, name

@@ -65,5 +65,31 @@ def ros_params_yaml() -> str:
     return HEADER + body
 
 
+def _cell(value: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()
+    return f'`{text}`' if text not in ('', "''") else "`''`"
+
+
+def parameters_markdown() -> str:
+    """The parameter tables of docs/ROS.md (``python -m adf_vio.ros.params --markdown``)."""
+    from adf_vio.ros.parameters import NODE
+    from adf_vio.vio.options import Options, option_ranges, options_to_flat
+
+    rows = ['| Parameter | Default | Allowed | Live | Meaning |', '|---|---|---|---|---|']
+    for name, spec in NODE.items():
+        allowed = spec.allowed.text() if spec.allowed is not None else ''
+        live = 'yes' if spec.live else ''
+        rows.append(f'| `{name}` | {_cell(spec.default)} | {allowed} | {live} | {spec.text} |')
+    rows += ['', '| Estimator option | Default | Allowed |', '|---|---|---|']
+    ranges = option_ranges()
+    for key, default in options_to_flat(Options()).items():
+        allowed = ranges[key].text() if key in ranges else 'true or false'
+        value = _cell(list(default) if isinstance(default, tuple) else default)
+        rows.append(f'| `{key}` | {value} | {allowed} |')
+    return '\n'.join(rows) + '\n'
+
+
 if __name__ == '__main__':
-    sys.stdout.write(ros_params_yaml())
+    sys.stdout.write(
+        parameters_markdown() if sys.argv[1:] == ['--markdown'] else ros_params_yaml()
+    )

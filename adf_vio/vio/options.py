@@ -73,11 +73,11 @@ class Range:
         lo, hi = self.low, self.high
         if lo is not None and hi is not None:
             left, right = '(' if self.low_open else '[', ')' if self.high_open else ']'
-            bounds = f'in {left}{lo:g}, {hi:g}{right}'
+            bounds = f'in {left}{_number_text(lo)}, {_number_text(hi)}{right}'
         elif lo is not None:
-            bounds = f'{">" if self.low_open else ">="} {lo:g}'
+            bounds = f'{">" if self.low_open else ">="} {_number_text(lo)}'
         elif hi is not None:
-            bounds = f'{"<" if self.high_open else "<="} {hi:g}'
+            bounds = f'{"<" if self.high_open else "<="} {_number_text(hi)}'
         else:
             bounds = 'finite'
         if self.odd:
@@ -85,6 +85,11 @@ class Range:
         if self.inf:
             bounds += ' (inf: off)'
         return f'0 (off) or {bounds}' if self.zero else bounds
+
+
+def _number_text(x: float) -> str:
+    """1000000 for 1e6 (an integer-valued bound), else the shortest form (0.005, 1e-06)."""
+    return str(int(x)) if float(x).is_integer() else f'{x:g}'
 
 
 def at_least(low: float) -> Range:
