@@ -66,7 +66,7 @@ def test_built_vio_node_logs_parameters_and_exits_cleanly_on_sigint(
             proc.kill()
     out = log.read_text(errors='replace')
     assert proc.returncode == 0, out
-    assert 'parameter imu_topic' in out
+    assert 'parameters: the defaults (' in out  # one INFO line; each value at DEBUG
     assert 'Traceback' not in out
 
 

@@ -271,6 +271,7 @@ def test_describe_parameters_gives_each_its_own_name_type_range_and_description(
         ),
         ('imu_topic:=a b', "parameter imu_topic = 'a b' is not a valid name"),
         ('calib.cam0.width:=wide', "parameter calib.cam0.width must be an integer, got 'wide'"),
+        ('use_sim_time:=1', "Trying to set parameter 'use_sim_time' to '1' of type 'INTEGER'"),
     ],
 )
 def test_each_bad_value_is_one_error_line_and_exit_1(ros_domain: int, arg: str, line: str) -> None:

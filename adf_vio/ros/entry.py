@@ -17,12 +17,12 @@ is kept.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import sys
 from types import FrameType
 
+from adf_vio.ros.deps import missing_module_text, missing_modules
 from adf_vio.vio.threads import quiet_opencv_pool
 
 
@@ -33,41 +33,6 @@ def _interrupted(_signum: int, _frame: FrameType | None) -> None:
     print('interrupted while starting', file=sys.stderr, flush=True)
     sys.stdout.flush()
     os._exit(130)
-
-
-#: Python modules the executables need (module -> what provides it), checked at start: a
-#: colcon build does not install them, and a missing one was a ModuleNotFoundError traceback.
-REQUIRED = {
-    'numpy': 'numpy',
-    'cv2': 'OpenCV',
-    'yaml': 'PyYAML',
-    'scipy': 'SciPy',
-    'rosbags': 'rosbags',
-}
-#: How to install them, named in the error.
-INSTALL = (
-    'rosdep install --from-paths src -y --ignore-src (in the colcon workspace), or where there '
-    'is no rosdep: pip install -r src/adf_vio/requirements/core.txt'
-)
-
-
-def missing_module_text(name: str) -> str:
-    """The one-line error for a missing Python module."""
-    what = REQUIRED.get(name.split('.', maxsplit=1)[0])
-    also = f' ({what})' if what and what != name else ''
-    return f'missing Python module {name!r}{also}; install the dependencies: {INSTALL}'
-
-
-def missing_modules(names: tuple[str, ...] = tuple(REQUIRED)) -> list[str]:
-    """The modules among ``names`` that cannot be imported (found without importing them)."""
-    missing = []
-    for name in names:
-        try:
-            if importlib.util.find_spec(name) is None:
-                missing.append(name)
-        except (ImportError, ValueError):
-            missing.append(name)
-    return missing
 
 
 def _check_modules(names: tuple[str, ...]) -> bool:

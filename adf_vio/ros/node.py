@@ -37,6 +37,7 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu
@@ -1300,8 +1301,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except AdfVioError as exc:
         rclpy.logging.get_logger('vio_node').error(str(exc))
         code = 1
+    except (ParameterException, NameValidationException) as exc:  # rclpy's (use_sim_time)
+        rclpy.logging.get_logger('vio_node').error(' '.join(str(exc).split()))
+        code = 1
     except ModuleNotFoundError as exc:  # a dependency loaded late (cv2 by the estimator)
-        from adf_vio.ros.entry import missing_module_text
+        from adf_vio.ros.deps import missing_module_text
 
         rclpy.logging.get_logger('vio_node').error(missing_module_text(exc.name or str(exc)))
         code = 1
