@@ -150,7 +150,8 @@ def test_diagnostics_are_received_during_a_replay_with_their_fields(
     assert during, values  # the replay's 200 Hz IMU at 0.25x: about 50 Hz
     assert any(v['state'] == 'tracking' for v in values), [v['state'] for v in values]
     assert any(v['latency_p95_ms'] != 'n/a' for v in values), values
-    assert float(during[0]['rate_imu_hz']) == pytest.approx(50, rel=0.4)
+    # the first and last windows hold part of the replay: the fullest one is about 50 Hz
+    assert 35 < max(float(v['rate_imu_hz']) for v in during) < 80, during
     # The static transforms: stamped with the node's clock at its start, not 0.
     assert static, 'no /tf_static'
     stamp = static[-1].transforms[0].header.stamp
