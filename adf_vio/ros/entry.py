@@ -22,6 +22,7 @@ import signal
 import sys
 from types import FrameType
 
+from adf_vio.ros.deps import missing_module_text, missing_modules
 from adf_vio.threads import quiet_opencv_pool
 
 
@@ -34,10 +35,19 @@ def _interrupted(_signum: int, _frame: FrameType | None) -> None:
     os._exit(130)
 
 
+def _check_modules(names: tuple[str, ...]) -> bool:
+    missing = missing_modules(names)
+    if missing:
+        print(f'[ERROR] [adf_vio]: {missing_module_text(missing[0])}', file=sys.stderr, flush=True)
+    return not missing
+
+
 def vio_node() -> int:
     """``ros2 run adf_vio vio_node``: :func:`adf_vio.ros.node.main`."""
     signal.signal(signal.SIGINT, _interrupted)
-    quiet_opencv_pool()
+    quiet_opencv_pool()  # before anything looks for OpenCV
+    if not _check_modules(('numpy', 'cv2', 'yaml', 'scipy')):
+        return 1
     from adf_vio.ros.node import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -47,6 +57,8 @@ def vio_node() -> int:
 def bag_replay() -> int:
     """``ros2 run adf_vio bag_replay``: :func:`adf_vio.ros.tools.replay.main`."""
     signal.signal(signal.SIGINT, _interrupted)
+    if not _check_modules(('numpy', 'yaml', 'rosbags')):
+        return 1
     from adf_vio.ros.tools.replay import main
 
     signal.signal(signal.SIGINT, signal.default_int_handler)

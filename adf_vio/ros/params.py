@@ -1,9 +1,11 @@
 """The ROS parameter file of ``vio_node``: node parameters plus every estimator option.
 
 ``python -m adf_vio.ros.params > config/ros.yaml`` regenerates ``config/ros.yaml`` from the
-node's :data:`~adf_vio.ros.node.PARAMETERS` and the estimator's defaults
+node's :data:`~adf_vio.ros.parameters.PARAMETERS` and the estimator's defaults
 (:func:`adf_vio.vio.options.options_to_flat`), so that every estimator option is a ROS
 parameter under the same dotted name as in ``config/euroc.yaml`` (``visual.pixel_sigma``).
+The file is keyed ``/**`` (any node name, any namespace): keyed ``vio_node`` it set nothing
+for ``/robot1/vio_node``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ HEADER = """\
 # estimator option with the same nesting as config/euroc.yaml (dotted ROS names such as
 # visual.pixel_sigma). options_file (an euroc.yaml-style file) replaces the built-in defaults,
 # and every estimator value given here (or with -p) still overrides it: delete the lines that
-# should come from options_file. The node logs each effective value and each override.
+# should come from options_file. The node logs the overrides (--log-level debug: every value).
+# Keyed /** (any node name and namespace): a file keyed vio_node: sets nothing under a namespace
+# (-r __ns:=/robot1 makes the node /robot1/vio_node); the node warns of such a file.
 """
 
 
@@ -50,16 +54,42 @@ def flatten(data: dict[str, Any], prefix: str = '') -> dict[str, Any]:
 
 def ros_params_yaml() -> str:
     """The text of ``config/ros.yaml``."""
-    from adf_vio.ros.node import PARAMETERS
+    from adf_vio.ros.parameters import PARAMETERS
     from adf_vio.vio.options import Options, options_to_flat
 
     params: dict[str, Any] = dict(PARAMETERS)
     params.update(nested(options_to_flat(Options())))
     body = yaml.safe_dump(
-        {'vio_node': {'ros__parameters': params}}, sort_keys=False, default_flow_style=False
+        {'/**': {'ros__parameters': params}}, sort_keys=False, default_flow_style=False
     )
     return HEADER + body
 
 
+def _cell(value: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()
+    return f'`{text}`' if text not in ('', "''") else "`''`"
+
+
+def parameters_markdown() -> str:
+    """The parameter tables of docs/ROS.md (``python -m adf_vio.ros.params --markdown``)."""
+    from adf_vio.ros.parameters import NODE
+    from adf_vio.vio.options import Options, option_ranges, options_to_flat
+
+    rows = ['| Parameter | Default | Allowed | Live | Meaning |', '|---|---|---|---|---|']
+    for name, spec in NODE.items():
+        allowed = spec.allowed.text() if spec.allowed is not None else ''
+        live = 'yes' if spec.live else ''
+        rows.append(f'| `{name}` | {_cell(spec.default)} | {allowed} | {live} | {spec.text} |')
+    rows += ['', '| Estimator option | Default | Allowed |', '|---|---|---|']
+    ranges = option_ranges()
+    for key, default in options_to_flat(Options()).items():
+        allowed = ranges[key].text() if key in ranges else 'true or false'
+        value = _cell(list(default) if isinstance(default, tuple) else default)
+        rows.append(f'| `{key}` | {value} | {allowed} |')
+    return '\n'.join(rows) + '\n'
+
+
 if __name__ == '__main__':
-    sys.stdout.write(ros_params_yaml())
+    sys.stdout.write(
+        parameters_markdown() if sys.argv[1:] == ['--markdown'] else ros_params_yaml()
+    )
