@@ -154,8 +154,10 @@ visual:
   # Triangulated point rejected above this RMS reprojection [px]. Default: 4.0.
   max_reprojection_px: 4.0
   # For this many frames after start-up the reprojection check is off (the chi-square gate
-  # stays): starting in motion, the trail poses are off by centimetres per frame until the
-  # velocity is known [-]. Default: 10.
+  # stays) and each track is linearised at the state the updates before it left (no batch):
+  # starting in motion, the trail poses are off by centimetres per frame or more until the
+  # velocity is known, and a batch linearised at a prior that far off makes the first updates
+  # over-confident [-]. Default: 10.
   startup_frames: 10
   # Use right-camera observations (stereo) [-]. Default: true.
   use_right: true

@@ -515,8 +515,10 @@ class VisualOptions:
         triangulation_iterations: Gauss-Newton iterations of the triangulation [-].
         max_reprojection_px: Triangulated point rejected above this RMS reprojection [px].
         startup_frames: For this many frames after start-up the reprojection check is off
-            (the chi-square gate stays): starting in motion, the trail poses are off by
-            centimetres per frame until the velocity is known [-].
+            (the chi-square gate stays) and each track is linearised at the state the updates
+            before it left (no batch): starting in motion, the trail poses are off by
+            centimetres per frame or more until the velocity is known, and a batch
+            linearised at a prior that far off makes the first updates over-confident [-].
         use_right: Use right-camera observations (stereo) [-].
         batch_linearize: Linearise all of a frame's candidate tracks at once, at the frame's
             prior state (vectorised; the sequential updates correct each innovation to first

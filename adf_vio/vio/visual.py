@@ -50,11 +50,16 @@ class VisualResult:
 
 
 def frame_visual_options(visual: VisualOptions, frame: int) -> VisualOptions:
-    """The visual options at frame ``frame``: while starting (in motion, the velocity is
-    still unknown) the trail poses can be off by centimetres per frame, so there is no
-    reprojection check for the first ``startup_frames``; the chi-square gate remains."""
+    """The visual options at frame ``frame``. While starting (in motion, the velocity is
+    still unknown) the trail poses can be off by centimetres per frame or more, so for the
+    first ``startup_frames`` there is no reprojection check (the chi-square gate remains),
+    and each candidate is linearised at the state the updates before it left instead of all
+    at the frame's prior: from a prior 2 m/s off, a batch linearised at the prior took the
+    velocity std from 2 to 0.16 m/s in one frame with the error still 1.4 m/s, and the gate
+    then rejected every later track; one at a time, the error was 0.05 m/s after that frame
+    (V1_02_medium projections, seed 1)."""
     if frame <= visual.startup_frames:
-        return dataclasses.replace(visual, max_reprojection_px=float('inf'))
+        return dataclasses.replace(visual, max_reprojection_px=float('inf'), batch_linearize=False)
     return visual
 
 
