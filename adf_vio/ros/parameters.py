@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from adf_vio.ros.pairing import MAX_PENDING_FRAMES
 from adf_vio.vio.options import Range, above, at_least, between, one_of
 
 
@@ -80,7 +81,9 @@ NODE: dict[str, Spec] = {
         between(0, 1),
     ),
     'imu_reorder_s': Spec(0.01, 'IMU reorder window [s]', at_least(0)),
-    'max_pending_frames': Spec(30, 'stereo frames queued at most', between(1, 100_000)),
+    'max_pending_frames': Spec(
+        MAX_PENDING_FRAMES, 'stereo frames queued at most', between(1, 100_000)
+    ),
     'max_pending_imu': Spec(4000, 'IMU samples queued at most', between(1, 10_000_000)),
     'wait_warning_s': Spec(5.0, 'warn of a missing or stopped stream after this [s]', _TIME),
     'time_jump_back_s': Spec(0.5, 'a stamp this much older is a jump back: reset [s]', _TIME),
