@@ -38,7 +38,13 @@ from adf_vio.vio.state import BA_, BW_, CA_, P_, Q_, TA_, V_, FilterState
 from adf_vio.vio.tracks import TrackStore
 from adf_vio.vio.update import Rig
 from adf_vio.vio.visual import frame_visual_options, visual_updates
-from adf_vio.vio.zupt import StillDetector, images_still, rest_gyro_update, zero_velocity_update
+from adf_vio.vio.zupt import (
+    MIN_MOTION_TRACKS,
+    StillDetector,
+    images_still,
+    rest_gyro_update,
+    zero_velocity_update,
+)
 
 log = logging.getLogger(__name__)
 
@@ -342,7 +348,7 @@ class Estimator:
         present = self._tracks.add_frame(frame, ids[good].tolist(), left[good], right[good])
         motion = self._still.image_motion(ids[good], (left * self.rig.focal)[good])
         still = images_still(motion, opts.zupt.pixel_threshold)
-        if self._rest_gyro is not None and motion.size >= 5:
+        if self._rest_gyro is not None and motion.size >= MIN_MOTION_TRACKS:
             if still:
                 rest_gyro_update(st, self._rest_gyro, opts.init.gyro_bias_std_rest)
                 self.start_static = True
