@@ -22,9 +22,6 @@ import signal
 import sys
 from types import FrameType
 
-from adf_vio.ros.deps import missing_module_text, missing_modules
-from adf_vio.threads import quiet_opencv_pool
-
 
 def _interrupted(_signum: int, _frame: FrameType | None) -> None:
     # Exit at once: an exception raised here surfaces wherever the import is, and inside a C
@@ -36,6 +33,8 @@ def _interrupted(_signum: int, _frame: FrameType | None) -> None:
 
 
 def _check_modules(names: tuple[str, ...]) -> bool:
+    from adf_vio.ros.deps import missing_module_text, missing_modules
+
     missing = missing_modules(names)
     if missing:
         print(f'[ERROR] [adf_vio]: {missing_module_text(missing[0])}', file=sys.stderr, flush=True)
@@ -45,6 +44,11 @@ def _check_modules(names: tuple[str, ...]) -> bool:
 def vio_node() -> int:
     """``ros2 run adf_vio vio_node``: :func:`adf_vio.ros.node.main`."""
     signal.signal(signal.SIGINT, _interrupted)
+    # every import after the handler: a SIGINT that Python's own handler turns into a
+    # KeyboardInterrupt inside importlib's lock callbacks is ignored there, and the node ran on
+    # (a fresh-clone dry run, SIGINT 0.05 s after the start)
+    from adf_vio.threads import quiet_opencv_pool
+
     quiet_opencv_pool()  # before anything looks for OpenCV
     if not _check_modules(('numpy', 'cv2', 'yaml', 'scipy')):
         return 1
