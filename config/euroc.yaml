@@ -78,6 +78,8 @@ noise:
 init:
   # Accelerometer samples averaged for the gravity direction [-]. Default: 20.
   gravity_samples: 20
+  # The start-up window also ends once its samples span this long [s]. Default: 0.1.
+  gravity_window: 0.1
   # Below this accel std over the window the start counts as at rest [m/s^2]. Default: 0.3.
   static_accel_std: 0.3
   # ... and below this gyro std per axis [rad/s] ... Default: 0.02.

@@ -64,6 +64,7 @@
       accel_markov_time: 5.0
     init:
       gravity_samples: 20
+      gravity_window: 0.1
       static_accel_std: 0.3
       static_gyro_std: 0.02
       static_gyro_norm: 0.15

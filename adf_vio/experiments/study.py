@@ -432,11 +432,11 @@ def _flight_start(
 
     axis, level = canonical(task.axis, task.level)
     gt = dataset.groundtruth
-    n = options.init.gravity_samples
     if gt.velocities is None:
         msg = f'study: {task.window} has no ground-truth velocities (needed to start in flight)'
         raise ConfigError(msg)
-    imu_stamps = _imu_stamps(dataset, n)
+    imu_stamps = _imu_stamps(dataset, options)
+    n = len(imu_stamps)
     k = int(np.clip(np.searchsorted(gt.stamps_ns, imu_stamps[-1]), 0, len(gt) - 1))
     R_WB = quat_to_rot(gt.orientations_wxyz[k])
     up_body = R_WB.T @ np.array([0.0, 0.0, 1.0])
@@ -460,14 +460,16 @@ def _flight_start(
     return options, corrupt.tilted_start(items, n, up, options.gravity)
 
 
-def _imu_stamps(dataset: Any, n: int) -> list[int]:
-    stamps: list[int] = []
+def _imu_stamps(dataset: Any, options: Any) -> list[int]:
+    """The stamps of the start-up window (:func:`adf_vio.vio.startup.window_complete`)."""
     from adf_vio.io.types import ImuSample
+    from adf_vio.vio.startup import window_complete
 
+    stamps: list[int] = []
     for item in dataset.stream():
         if isinstance(item, ImuSample):
             stamps.append(item.stamp_ns)
-            if len(stamps) >= n:
+            if window_complete(options, len(stamps), stamps[-1] - stamps[0]):
                 break
     return stamps
 

@@ -10,7 +10,8 @@ the replay all go through this class (:mod:`adf_vio.run.runner`).
 Per frame: propagate to the frame stamp, add the pose to the trail, update the tracks, use the
 ended (or long) tracks for visual updates (at most ``max_updates`` successful ones, longest
 first), a zero-velocity update when the images and the gyro are still, then health checks.
-Start-up: gravity from the mean of the first ``gravity_samples`` accelerometer samples
+Start-up: gravity from the mean of the first ``gravity_samples`` accelerometer samples (or of
+those within ``gravity_window`` s)
 (from rest or in motion: a start is 'at rest' when the accel std and gyro norm are small,
 which tightens the initial velocity and sets the gyro bias to the mean rate).
 """
@@ -33,7 +34,7 @@ from adf_vio.vio.health import HealthMonitor
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
-from adf_vio.vio.startup import initial_state
+from adf_vio.vio.startup import anchor_position, initial_state, window_complete
 from adf_vio.vio.state import BA_, BW_, CA_, P_, Q_, TA_, V_, FilterState
 from adf_vio.vio.tracks import TrackStore
 from adf_vio.vio.update import Rig
@@ -127,13 +128,16 @@ class Output:
 
 @dataclass
 class _Imu:
-    stamp_ns: int
+    stamp_ns: int  # propagated up to here
     gyro: Array
     accel: Array
+    sample_ns: int  # the sample's own stamp (``stamp_ns`` moves on with steps up to frames)
+    slope: tuple[Array, Array] | None = None  # (gyro, accel) change per second since the last
 
 
 @dataclass
 class _Init:
+    first_ns: int = -1
     gyro: list[Array] = field(default_factory=list)
     accel: list[Array] = field(default_factory=list)
 
@@ -264,11 +268,15 @@ class Estimator:
             ekf_predict(self.state, u, Qd)
 
     def _advance(self, stamp_ns: int, new: _Imu | None = None) -> None:
-        """Propagate from the last sample's stamp to ``stamp_ns``.
+        """Propagate from the last propagated stamp to ``stamp_ns``.
 
-        With the next sample ``new`` (``imu_integration: midpoint``) the interval uses the
-        mean of the two samples (second order); otherwise the last sample is held (the
-        partial interval up to a frame, and ``imu_integration: forward``).
+        ``imu_integration: midpoint`` takes the rates and specific forces as linear in time
+        between samples (second order) and integrates an interval at their value in its middle:
+        with the next sample ``new``, on the line between the two samples (their mean over a
+        whole interval); up to a frame that comes before the next sample, on the line through
+        the last two samples (extrapolated: holding the last sample instead leaves an error of
+        half the rate's change over the interval, which at a 25 Hz IMU made the position NEES
+        2.0 instead of 0.8). ``imu_integration: forward`` holds the last sample.
         """
         last = self._last
         if last is None or self.state is None:
@@ -277,10 +285,17 @@ class Estimator:
         if dt <= 0.0:
             return
         t0 = time.perf_counter()
-        if new is not None and self.options.imu_integration == 'midpoint':
-            self._step(dt, 0.5 * (last.gyro + new.gyro), 0.5 * (last.accel + new.accel))
-        else:
-            self._step(dt, last.gyro, last.accel)
+        gyro, accel = last.gyro, last.accel
+        if self.options.imu_integration == 'midpoint':
+            mid_s = (0.5 * (last.stamp_ns + stamp_ns) - last.sample_ns) * 1e-9
+            if new is not None:
+                f = mid_s / ((new.sample_ns - last.sample_ns) * 1e-9)
+                gyro = last.gyro + f * (new.gyro - last.gyro)
+                accel = last.accel + f * (new.accel - last.accel)
+            elif last.slope is not None:
+                gyro = last.gyro + mid_s * last.slope[0]
+                accel = last.accel + mid_s * last.slope[1]
+        self._step(dt, gyro, accel)
         self._predict_s += time.perf_counter() - t0
         last.stamp_ns = stamp_ns
 
@@ -305,13 +320,19 @@ class Estimator:
             self.reset(f'IMU gap of {(sample.stamp_ns - last_ns) * 1e-9:.2f} s')
         self._last_imu_ns = sample.stamp_ns
         if self.state is None:
+            if not self._init.accel:
+                self._init.first_ns = sample.stamp_ns
             self._init.gyro.append(gyro)
             self._init.accel.append(accel)
-            self._last = _Imu(sample.stamp_ns, gyro, accel)
-            if len(self._init.accel) >= self.options.init.gravity_samples:
+            self._last = _Imu(sample.stamp_ns, gyro, accel, sample.stamp_ns)
+            span = sample.stamp_ns - self._init.first_ns
+            if window_complete(self.options, len(self._init.accel), span):
                 self._initialise(sample.stamp_ns)
             return None
-        new = _Imu(sample.stamp_ns, gyro, accel)
+        new = _Imu(sample.stamp_ns, gyro, accel, sample.stamp_ns)
+        if self._last is not None:
+            gap = (sample.stamp_ns - self._last.sample_ns) * 1e-9
+            new.slope = ((gyro - self._last.gyro) / gap, (accel - self._last.accel) / gap)
         self._advance(sample.stamp_ns, new)
         self._last = new
         self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
@@ -340,6 +361,8 @@ class Estimator:
         opts = self.options
         self._frame += 1
         frame = self._frame
+        if frame == 1:
+            anchor_position(st)
         st.augment(frame, stamp_ns)
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)

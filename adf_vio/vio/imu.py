@@ -117,69 +117,95 @@ def propagate_columns(XT: Array, ET: Array, u: ImuStep) -> Array:
     N = XT.shape[1]
     out = XT.copy()
     q = XT[6:10]
-    # velocity increment (T_a a - b_a - c_a) dt + e_v in the body, rotated by R(q / |q|)
+    # the rotation increment theta = (omega - b_w) dt + e_th: q' = q * exp(theta), and the
+    # specific force is rotated at the interval's middle, q_m = q * exp(theta / 2)
+    th = np.reshape(gyro, (3, 1)) - XT[16:19]
+    th *= dt
+    th += ET[3:6]
+    e, e_half = _exp_columns(th)
+    qm = _LEFT_QE @ (q[:, None, :] * e_half[None, :, :]).reshape(16, N)
+    # velocity increment (T_a a - b_a - c_a) dt + e_v in the body, rotated by R(q_m / |q_m|)
     d = XT[10:13] * np.reshape(accel, (3, 1))
     d -= XT[13:16]
     d -= XT[19:22]
     d *= dt
     d += ET[0:3]
-    qq = (q[:, None, :] * q[None, :, :]).reshape(16, N)
+    qq = (qm[:, None, :] * qm[None, :, :]).reshape(16, N)
     n2 = qq[0] + qq[5] + qq[10] + qq[15]
-    out[0:3] += XT[3:6] * dt
-    out[3:6] += (_ROT_QQD @ (qq[:, None, :] * d[None, :, :]).reshape(48, N)) / n2
-    out[5] -= g * dt
-    # q' = q * exp((omega - b_w) dt + e_th)
-    th = np.reshape(gyro, (3, 1)) - XT[16:19]
-    th *= dt
-    th += ET[3:6]
-    a2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
-    a = np.sqrt(a2)
-    e = np.empty((4, N))
-    small = a < SMALL_ANGLE
-    if small.any():
-        safe = np.where(small, 1.0, a)
-        e[0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
-        e[1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe) * th
-    else:
-        half = 0.5 * a
-        np.cos(half, out=e[0])
-        np.multiply(np.sin(half) / a, th, out=e[1:])
+    dv = (_ROT_QQD @ (qq[:, None, :] * d[None, :, :]).reshape(48, N)) / n2
+    dv[2] -= g * dt
+    out[0:3] += (XT[3:6] + 0.5 * dv) * dt
+    out[3:6] += dv
     out[6:10] = _LEFT_QE @ (q[:, None, :] * e[None, :, :]).reshape(16, N)
     out[13:19] += ET[6:12]
     out[19:22] = decay * XT[19:22] + ET[12:15]
     return out
 
 
+def _exp_columns(th: Array) -> tuple[Array, Array]:
+    """``(exp(theta), exp(theta / 2))`` of rotation vectors stored as columns (3, N)."""
+    N = th.shape[1]
+    a2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
+    a = np.sqrt(a2)
+    e = np.empty((4, N))
+    e_half = np.empty((4, N))
+    small = a < SMALL_ANGLE
+    if small.any():
+        safe = np.where(small, 1.0, a)
+        e[0] = np.where(small, 1.0 - a2 / 8.0, np.cos(0.5 * safe))
+        e[1:] = np.where(small, 0.5 - a2 / 48.0, np.sin(0.5 * safe) / safe) * th
+        e_half[0] = np.where(small, 1.0 - a2 / 32.0, np.cos(0.25 * safe))
+        e_half[1:] = np.where(small, 0.25 - a2 / 384.0, np.sin(0.25 * safe) / safe) * th
+    else:
+        np.cos(0.5 * a, out=e[0])
+        np.multiply(np.sin(0.5 * a) / a, th, out=e[1:])
+        np.cos(0.25 * a, out=e_half[0])
+        np.multiply(np.sin(0.25 * a) / a, th, out=e_half[1:])
+    return e, e_half
+
+
 def propagate_mean(x: Array, u: ImuStep) -> Array:
     """:func:`propagate` of one IMU block with zero noise, shape (22,) (scalar code)."""
     gyro, accel, dt, g, decay = u
-    p0, p1, p2, v0, v1, v2, w, ux, uy, uz = (float(c) for c in x[:10])
+    v0, v1, v2 = (float(c) for c in x[3:6])
+    w, ux, uy, uz = (float(c) for c in x[6:10])
     t0, t1, t2, a0, a1, a2, g0, g1, g2 = (float(c) for c in x[10:19])
     c0, c1, c2 = (float(c) for c in x[19:22])
-    dx = (t0 * float(accel[0]) - a0 - c0) * dt
-    dy = (t1 * float(accel[1]) - a1 - c1) * dt
-    dz = (t2 * float(accel[2]) - a2 - c2) * dt
-    n2 = w * w + ux * ux + uy * uy + uz * uz
-    cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
-    ud = ux * dx + uy * dy + uz * dz
-    s0 = w * w - (ux * ux + uy * uy + uz * uz)
     th0 = (float(gyro[0]) - g0) * dt
     th1 = (float(gyro[1]) - g1) * dt
     th2 = (float(gyro[2]) - g2) * dt
     a = math.sqrt(th0 * th0 + th1 * th1 + th2 * th2)
-    if a < 1e-6:
+    if a < SMALL_ANGLE:
         sa, ca = 0.5 - a * a / 48.0, 1.0 - a * a / 8.0
+        sh, ch = 0.25 - a * a / 384.0, 1.0 - a * a / 32.0
     else:
         sa, ca = math.sin(0.5 * a) / a, math.cos(0.5 * a)
+        sh, ch = math.sin(0.25 * a) / a, math.cos(0.25 * a)
+    # q_m = q * exp(theta / 2), the attitude at the interval's middle
+    hx, hy, hz = sh * th0, sh * th1, sh * th2
+    mw = w * ch - ux * hx - uy * hy - uz * hz
+    mx = w * hx + ux * ch + uy * hz - uz * hy
+    my = w * hy - ux * hz + uy * ch + uz * hx
+    mz = w * hz + ux * hy - uy * hx + uz * ch
+    dx = (t0 * float(accel[0]) - a0 - c0) * dt
+    dy = (t1 * float(accel[1]) - a1 - c1) * dt
+    dz = (t2 * float(accel[2]) - a2 - c2) * dt
+    n2 = mw * mw + mx * mx + my * my + mz * mz
+    cx, cy, cz = my * dz - mz * dy, mz * dx - mx * dz, mx * dy - my * dx
+    ud = mx * dx + my * dy + mz * dz
+    s0 = mw * mw - (mx * mx + my * my + mz * mz)
+    e0 = (s0 * dx + 2.0 * (ud * mx + mw * cx)) / n2
+    e1 = (s0 * dy + 2.0 * (ud * my + mw * cy)) / n2
+    e2 = (s0 * dz + 2.0 * (ud * mz + mw * cz)) / n2 - g * dt
     bx, by, bz = sa * th0, sa * th1, sa * th2
     out = x.copy()
     out[:10] = (
-        p0 + v0 * dt,
-        p1 + v1 * dt,
-        p2 + v2 * dt,
-        v0 + (s0 * dx + 2.0 * (ud * ux + w * cx)) / n2,
-        v1 + (s0 * dy + 2.0 * (ud * uy + w * cy)) / n2,
-        v2 + (s0 * dz + 2.0 * (ud * uz + w * cz)) / n2 - g * dt,
+        x[0] + (v0 + 0.5 * e0) * dt,
+        x[1] + (v1 + 0.5 * e1) * dt,
+        x[2] + (v2 + 0.5 * e2) * dt,
+        v0 + e0,
+        v1 + e1,
+        v2 + e2,
         w * ca - ux * bx - uy * by - uz * bz,
         w * bx + ux * ca + uy * bz - uz * by,
         w * by - ux * bz + uy * ca + uz * bx,
@@ -259,24 +285,33 @@ def jacobians(x: Array, u: ImuStep) -> tuple[Array, Array]:
     gyro, accel, dt, _, decay = u
     q = x[6:10]
     at = x[10:13] * accel - x[13:16] - x[19:22]
-    R = _rot1(q)
-    n2 = float(q @ q)
+    dq, dexp = quat_exp_with_jacobian((gyro - x[16:19]) * dt)
+    half, dhalf = quat_exp_with_jacobian((gyro - x[16:19]) * (0.5 * dt))
+    Lq = _left1(q)
+    qm = Lq @ half  # the attitude at the interval's middle
+    R = _rot1(qm)
+    n2 = float(qm @ qm)
     Ra = R @ at
     Rdt = R * dt
+    D = _d_rotate_dq1(qm, at) / n2 - 2.0 * np.outer(Ra, qm) / n2  # d(R(q_m) a~) / d q_m
+    Dth = (D @ Lq @ dhalf) * (0.5 * dt)  # d(dv) / d theta through q_m
     F = _F0.copy()
     F.flat[_F_DT] = dt
-    F[3:6, 6:10] = (_d_rotate_dq1(q, at) / n2 - 2.0 * np.outer(Ra, q) / n2) * dt
+    F[3:6, 6:10] = (D @ _omega1(half)) * dt
     F[3:6, 10:13] = R * (accel * dt)
     F[3:6, 13:16] = -Rdt
+    F[3:6, 16:19] = -Dth * dt
     F[3:6, 19:22] = -Rdt
     F.flat[_F_DECAY] = decay
-    dq, dexp = quat_exp_with_jacobian((gyro - x[16:19]) * dt)
     F[6:10, 6:10] = _omega1(dq)
-    Jq = _left1(q) @ dexp  # d(q * exp(theta)) / d theta, (4, 3)
+    Jq = Lq @ dexp  # d(q * exp(theta)) / d theta, (4, 3)
     F[6:10, 16:19] = -Jq * dt
+    F[0:3, 6:22] = (0.5 * dt) * F[3:6, 6:22]  # p' = p + (v + dv / 2) dt
     G = _G0.copy()
     G[3:6, 0:3] = R
+    G[3:6, 3:6] = Dth
     G[6:10, 3:6] = Jq
+    G[0:3, 0:6] = (0.5 * dt) * G[3:6, 0:6]
     return F, G
 
 

@@ -407,6 +407,10 @@ class InitOptions:
 
     Attributes:
         gravity_samples: Accelerometer samples averaged for the gravity direction [-].
+        gravity_window: The start-up window also ends once its samples span this long [s]
+            (at least two samples): at a 25 Hz IMU, 20 samples would span 0.8 s of a moving
+            start, whose mean specific force is not the gravity of the last sample's attitude
+            (measured: position NEES 11 at 25 Hz, 1.1 with a 0.1 s window).
         static_accel_std: Below this accel std over the window the start counts as at rest
             [m/s^2].
         static_gyro_std: ... and below this gyro std per axis [rad/s] ...
@@ -433,6 +437,7 @@ class InitOptions:
     """
 
     gravity_samples: int = 20
+    gravity_window: float = 0.1
     static_accel_std: float = 0.3
     static_gyro_std: float = 0.02
     static_gyro_norm: float = 0.15
@@ -450,6 +455,7 @@ class InitOptions:
     #: The allowed values of each option (:class:`Range`).
     RANGES: ClassVar[dict[str, Range]] = {
         'gravity_samples': at_least(1),
+        'gravity_window': above(0),
         'static_accel_std': at_least(0),
         'static_gyro_std': at_least(0),
         'static_gyro_norm': at_least(0),
@@ -641,8 +647,10 @@ class Options:
             points at ``sqrt(37)``), or 'tangent' (as 'imu', with the attitude's points as
             rotation vectors composed with the mean by the exponential map, ``n = 36``;
             docs/METHOD.md §6).
-        imu_integration: 'midpoint' (the mean of consecutive samples over their interval,
-            second order) or 'forward' (each sample held until the next one).
+        imu_integration: 'midpoint' (rates and specific forces linear in time between
+            samples, each interval integrated at its middle value: the mean of consecutive
+            samples, and up to a frame between samples the line through the last two, second
+            order) or 'forward' (each sample held until the next one).
         blas_threads: BLAS threads of the process, set when an Estimator is built (0: leave
             as is). The filter's matrices are small; multithreaded OpenBLAS made the test
             suite 15x slower on the 2-core machine (7 min 52 s vs 30 s).

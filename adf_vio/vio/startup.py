@@ -20,7 +20,10 @@ from adf_vio.vio.state import BA_, BW_, CA_, D_IMU, P_, Q_, TA_, V_, FilterState
 
 Array = npt.NDArray[np.float64]
 
-__all__ = ['Start', 'initial_state']
+#: The start position's variance [m^2] (the world origin is where the body starts: known).
+START_POSITION_VAR = 1e-8
+
+__all__ = ['START_POSITION_VAR', 'Start', 'anchor_position', 'initial_state', 'window_complete']
 
 
 @dataclass(frozen=True)
@@ -40,11 +43,20 @@ class Start:
     rest_gyro: Array | None
 
 
+def window_complete(options: Options, n_samples: int, span_ns: int) -> bool:
+    """The start-up window is complete: ``init.gravity_samples`` samples, or at least two
+    spanning ``init.gravity_window`` (first to last stamp)."""
+    o = options.init
+    return n_samples >= o.gravity_samples or (
+        n_samples >= 2 and span_ns >= round(o.gravity_window * 1e9)
+    )
+
+
 def _imu_covariance(options: Options, q: Array, static: bool) -> Array:
     """The IMU block's prior covariance (D_IMU, D_IMU) at attitude ``q``."""
     o = options.init
     P = np.zeros((D_IMU, D_IMU))
-    P[P_, P_] = 1e-8 * np.eye(3)
+    P[P_, P_] = START_POSITION_VAR * np.eye(3)
     P[V_, V_] = o.velocity_std**2 * np.eye(3)
     G = 0.5 * quat_right(q)[:, 1:]  # dq / dtheta (world frame)
     qvar = o.orientation_var if static else o.orientation_var_moving
@@ -56,6 +68,21 @@ def _imu_covariance(options: Options, q: Array, static: bool) -> Array:
     P[BW_, BW_] = o.gyro_bias_std**2 * np.eye(3)
     P[CA_, CA_] = options.noise.accel_markov_std**2 * np.eye(3)
     return P
+
+
+def anchor_position(st: FilterState) -> None:
+    """The first frame fixes the world origin: its position is known.
+
+    The state starts at the start-up window's last IMU sample, and the first frame comes up
+    to one IMU period later (40 ms at 25 Hz), by when the position has taken the velocity's
+    uncertainty (40 mm at 1 m/s). The estimate starts at the first frame's pose, so the
+    origin is that pose's position: its covariance rows are set back to the start's (a
+    choice of gauge; the absolute position is not observable).
+    """
+    st.flush()
+    st.P[P_, :] = 0.0
+    st.P[:, P_] = 0.0
+    st.P[P_, P_] = START_POSITION_VAR * np.eye(3)
 
 
 def _fill_trail(st: FilterState, P: Array) -> None:

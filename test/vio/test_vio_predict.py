@@ -274,3 +274,33 @@ def test_the_tangent_rule_keeps_the_mean_under_a_large_attitude_error_better_tha
         assert rotation_angle(quat_normalize(mu[6:10]), ref[6:10]) < np.deg2rad(0.2)
     # MC standard error of the velocity mean ~ 2e-3 m/s here
     assert errs['tangent'] < 0.7 * errs['imu'] < 0.7 * errs['augmented'], errs
+
+
+def _dead_reckon_turning_body(rate: float, duration: float = 2.0) -> float:
+    """Velocity error after dead reckoning a body that turns at a constant rate about a
+    tilted axis at a constant velocity (the specific force is gravity, turning in the body),
+    with the mean of consecutive point samples over each interval (imu_integration midpoint)."""
+    w = np.array([0.6, -0.4, 1.0])
+    dt = 1.0 / rate
+    n = round(duration * rate)
+    q0 = quat_normalize(np.array([0.9, 0.1, -0.2, 0.3]))
+    qs = [quat_normalize(predict.quat_mul(q0, quat_exp(w * (k * dt)))) for k in range(n + 1)]
+    from adf_vio.geometry.quaternion import rotate
+
+    accel = [rotate(predict.quat_conj(q), np.array([0.0, 0.0, G])) for q in qs]
+    st = FilterState(2, 2)
+    st.x[3:6] = [0.5, -0.2, 0.1]
+    st.x[6:10] = q0
+    st.P[:D_IMU, :D_IMU] = 1e-12 * np.eye(D_IMU)
+    Qd = 1e-14 * np.eye(imu.D_NOISE)
+    for k in range(n):
+        predict.ekf_predict(st, imu.ImuStep(w, 0.5 * (accel[k] + accel[k + 1]), dt, G), Qd)
+    return float(np.linalg.norm(st.x[3:6] - np.array([0.5, -0.2, 0.1])))
+
+
+def test_the_mechanization_is_second_order_in_the_sample_interval() -> None:
+    # the specific force is rotated by the interval's middle attitude: halving the interval
+    # quarters the error (the start attitude gave a first-order error: 0.19 m/s at 25 Hz here)
+    e25, e50 = _dead_reckon_turning_body(25.0), _dead_reckon_turning_body(50.0)
+    assert e25 < 0.01
+    assert e25 / e50 > 3.5

@@ -1,9 +1,9 @@
 """A tiny simulation for the filter tests: analytic trajectory, exact discrete IMU, landmarks.
 
 Not a test module (no ``test_`` prefix): shared helpers of test_vio_*.py. The IMU is generated
-consistently with the filter's discretisation (``p' = p + v dt``, ``v' = v + (R a - g) dt``,
-``q' = q exp(w dt)``), so noiseless dead reckoning reproduces the trajectory to rounding, and
-the filter's errors come from the estimation alone.
+consistently with the filter's discretisation (``q' = q exp(w dt)``, ``v' = v + (R(q_m) a - g)
+dt`` with ``q_m = q exp(w dt / 2)``, ``p' = p + (v + v') dt / 2``), so noiseless dead reckoning
+reproduces the trajectory to rounding, and the filter's errors come from the estimation alone.
 """
 
 from __future__ import annotations
@@ -59,20 +59,19 @@ def trajectory(
     dt = 1.0 / rate
     n = round(duration * rate) + 2
     t = np.arange(n) * dt
+
+    def position(t: Array) -> Array:
+        tm = np.clip(t - static, 0.0, None)
+        ramp = np.clip(tm / 2.0, 0.0, 1.0) ** 2 if static > 0 else np.ones_like(tm)
+        xyz = [
+            1.5 * np.sin(0.5 * tm),
+            1.0 * np.sin(0.35 * tm) + 0.5 * np.cos(0.2 * tm),
+            0.3 * np.sin(0.7 * tm),
+        ]
+        return scale * np.stack(xyz, 1) * ramp[:, None]
+
     tm = np.clip(t - static, 0.0, None)
     ramp = np.clip(tm / 2.0, 0.0, 1.0) ** 2 if static > 0 else np.ones_like(tm)
-    p = (
-        scale
-        * np.stack(
-            [
-                1.5 * np.sin(0.5 * tm),
-                1.0 * np.sin(0.35 * tm) + 0.5 * np.cos(0.2 * tm),
-                0.3 * np.sin(0.7 * tm),
-            ],
-            1,
-        )
-        * ramp[:, None]
-    )
     ang = (
         np.stack(
             [0.15 * np.sin(0.9 * tm), 0.1 * np.sin(0.6 * tm + 1.0), 0.6 * np.sin(0.3 * tm)], 1
@@ -80,14 +79,18 @@ def trajectory(
         * ramp[:, None]
     )
     q = quat_exp(ang)
-    v = np.zeros_like(p)
-    v[:-1] = (p[1:] - p[:-1]) / dt
+    # the velocity of the analytic path; the position its trapezoid sum (the discrete model)
+    h = 1e-5
+    v = (position(t + h) - position(t - h)) / (2.0 * h)
+    p = position(t[:1]) + np.concatenate(
+        [np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)]
+    )
     a_w = np.zeros_like(p)
     a_w[:-1] = (v[1:] - v[:-1]) / dt
-    R = quat_to_rot(q)
-    accel = np.einsum('nji,nj->ni', R, a_w + np.array([0.0, 0.0, G]))
     gyro = np.zeros_like(p)
     gyro[:-1] = quat_log(quat_mul(quat_conj(q[:-1]), q[1:])) / dt
+    R = quat_to_rot(quat_mul(q, quat_exp(0.5 * gyro * dt)))  # the interval's middle
+    accel = np.einsum('nji,nj->ni', R, a_w + np.array([0.0, 0.0, G]))
     m = n - 2
     stamps = (np.arange(m) * round(dt * 1e9)).astype(np.int64)
     return MiniSequence(stamps, p[:m], v[:m], q[:m], gyro[:m], accel[:m], dt)
