@@ -115,6 +115,10 @@ init:
   gyro_bias_from_rest: true
   # The std of that measurement [rad/s]. Default: 0.002.
   gyro_bias_std_rest: 0.002
+  # Before the first track updates, measure the displacement between the first frame and frame
+  # ``visual.min_observations`` from the tracks seen in stereo at both, and apply it to the trail
+  # (it corrects the start velocity; ungated: :mod:`adf_vio.vio.stereo_start`). Default: false.
+  stereo_velocity: false
 
 # Pose trail (HybVIO-like slots).
 trail:
@@ -173,6 +177,9 @@ visual:
   # In the moment-matching update, re-triangulate the point at every sigma point (PIVO's X(x))
   # instead of keeping the mean's triangulation [-]. Default: false.
   ukf_retriangulate: false
+  # In the moment-matching update, keep the mean's triangulated point fixed in the body frame of
+  # the track's first observing slot instead of fixed in the world [-]. Default: false.
+  ukf_anchor: false
   # Random-walk std per frame of a track's pixel position, common to both cameras (KLT drift: the
   # tracked point slides over the texture and the stereo match follows it), added to
   # ``pixel_sigma`` in each track's measurement covariance [px] (0: white errors only).

@@ -81,6 +81,7 @@
       accel_scale_std: 0.005
       gyro_bias_from_rest: true
       gyro_bias_std_rest: 0.002
+      stereo_velocity: false
     trail:
       size: 20
       recent: 14
@@ -101,6 +102,7 @@
       batch_linearize: true
       spare_candidates: 10
       ukf_retriangulate: false
+      ukf_anchor: false
       track_drift: 0.0
     zupt:
       enabled: true

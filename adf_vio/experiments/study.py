@@ -12,6 +12,8 @@ front end). The axes (:data:`AXES`):
   (``init.orientation_var*``), the velocity std covers the velocity error the tilt makes;
 - ``velocity``: the filter starts in flight with the true attitude and the velocity wrong by
   0-2 m/s (``init.velocity_body``, ``init.velocity_std`` saying so);
+- ``velocity_untold``: the same start, but ``init.velocity_std`` left at its default, as a
+  restarted node that is told nothing has it;
 - ``outage``: every frame dropped for 0-4 s from the middle of the flight (IMU only), then
   tracking must resume (:func:`adf_vio.experiments.corrupt.drop_frames`);
 - ``imu_rate``: the 200 Hz IMU decimated to 100, 50, 25 Hz (block means), frames at 20 Hz;
@@ -79,6 +81,12 @@ AXES: dict[str, Axis] = {
     for a in (
         Axis('attitude', (0.0, 2.0, 5.0, 10.0, 20.0), 'initial roll/pitch error [deg]', 0.0),
         Axis('velocity', (0.0, 0.5, 1.0, 2.0), 'initial velocity error [m/s]', 0.0),
+        Axis(
+            'velocity_untold',
+            (0.0, 2.0, 3.0),
+            'initial velocity error, std not told [m/s]',
+            math.nan,
+        ),
         Axis('outage', (0.0, 0.5, 1.0, 2.0, 4.0), 'camera outage mid-flight [s]', 0.0),
         Axis('imu_rate', (200.0, 100.0, 50.0, 25.0), 'IMU rate [Hz] (frames at 20 Hz)', 200.0),
         Axis('track_swap', (0.0, 0.05, 0.10, 0.15), 'proportion of swapped tracks', 0.0),
@@ -92,7 +100,7 @@ AXES: dict[str, Axis] = {
 REAL_IMU_START = 60.0
 
 #: Axes whose runs start in flight from a given state (the others start as the package does).
-FLIGHT_START_AXES = ('attitude', 'velocity')
+FLIGHT_START_AXES = ('attitude', 'velocity', 'velocity_untold')
 
 #: The configurations of the study (prediction-update).
 CONFIGS: tuple[str, ...] = ('ekf-ekf', 'ukf-ekf', 'ekf-ukf', 'ukf-ukf', 'ukf-hybrid')
@@ -442,7 +450,7 @@ def _flight_start(
     up_body = R_WB.T @ np.array([0.0, 0.0, 1.0])
     v_body = R_WB.T @ gt.velocities[k]
     tilt = math.radians(level) if axis == 'attitude' else 0.0
-    dv = level if axis == 'velocity' else 0.0
+    dv = level if axis in ('velocity', 'velocity_untold') else 0.0
     direction = rng.normal(size=3)
     v0 = v_body + dv * direction / np.linalg.norm(direction)
     up = corrupt.tilted_gravity(up_body, tilt, rng)
@@ -456,6 +464,8 @@ def _flight_start(
         'init.velocity_std': v_std,
         'init.gyro_bias_from_rest': False,
     }
+    if axis == 'velocity_untold':
+        del flat['init.velocity_std']
     options = options_from_flat(flat, options)
     return options, corrupt.tilted_start(items, n, up, options.gravity)
 

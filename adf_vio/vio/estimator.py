@@ -36,6 +36,7 @@ from adf_vio.vio.options import Options, format_options
 from adf_vio.vio.predict import ekf_predict, ukf_predict
 from adf_vio.vio.startup import anchor_position, initial_state, window_complete
 from adf_vio.vio.state import BA_, BW_, CA_, P_, Q_, TA_, V_, FilterState
+from adf_vio.vio.stereo_start import stereo_displacement_update
 from adf_vio.vio.tracks import TrackStore
 from adf_vio.vio.update import Rig
 from adf_vio.vio.visual import frame_visual_options, visual_updates
@@ -377,6 +378,10 @@ class Estimator:
                 self.start_static = True
                 log.info('start at rest confirmed by the images: gyro bias measured')
             self._rest_gyro = None
+        if opts.init.stereo_velocity and frame == opts.visual.min_observations:
+            stereo_displacement_update(
+                st, self._tracks.tracks, 1, frame, self.rig, sigma=self.sigma
+            )
         cand_ids = self._tracks.candidates(frame, present, opts.visual)
         cands = [self._tracks.tracks[t] for t in cand_ids]
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)

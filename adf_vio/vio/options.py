@@ -434,6 +434,10 @@ class InitOptions:
         gyro_bias_from_rest: When the start is at rest (IMU window quiet, confirmed by still
             images at the second frame), measure the gyro bias with the window's mean rate.
         gyro_bias_std_rest: The std of that measurement [rad/s].
+        stereo_velocity: Before the first track updates, measure the displacement between the
+            first frame and frame ``visual.min_observations`` from the tracks seen in stereo
+            at both, and apply it to the trail (it corrects the start velocity; ungated:
+            :mod:`adf_vio.vio.stereo_start`).
     """
 
     gravity_samples: int = 20
@@ -451,6 +455,7 @@ class InitOptions:
     accel_scale_std: float = 0.005
     gyro_bias_from_rest: bool = True
     gyro_bias_std_rest: float = 0.002
+    stereo_velocity: bool = False
 
     #: The allowed values of each option (:class:`Range`).
     RANGES: ClassVar[dict[str, Range]] = {
@@ -533,6 +538,11 @@ class VisualOptions:
             linearised (replacements for rejected tracks) [-].
         ukf_retriangulate: In the moment-matching update, re-triangulate the point at every
             sigma point (PIVO's X(x)) instead of keeping the mean's triangulation [-].
+        ukf_anchor: In the moment-matching update, keep the mean's triangulated point fixed in
+            the body frame of the track's first observing slot (it moves with that slot's
+            sigma points) instead of fixed in the world: a common motion of all slots, which
+            the images cannot see, then leaves the predicted measurement unchanged, as it
+            does in the EKF's null-space measurement to first order [-].
         track_drift: Random-walk std per frame of a track's pixel position, common to both
             cameras (KLT drift: the tracked point slides over the texture and the stereo
             match follows it), added to ``pixel_sigma`` in each track's measurement
@@ -555,6 +565,7 @@ class VisualOptions:
     batch_linearize: bool = True
     spare_candidates: int = 10
     ukf_retriangulate: bool = False
+    ukf_anchor: bool = False
     track_drift: float = 0.0
 
     #: The allowed values of each option (:class:`Range`).

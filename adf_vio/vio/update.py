@@ -665,6 +665,9 @@ def ukf_update(
     slot_pos = {int(j): i for i, j in enumerate(meas.slots)}
     obs_local = np.array([slot_pos[int(j)] for j in meas.obs_slot], dtype=np.intp)
     iters = opts.triangulation_iterations
+    anchor = int(obs_local[0])  # the first observing slot, in the block's slot order
+    mean_blk = state.x[meas.cols].reshape(-1, D_SLOT)[anchor]
+    point_in_anchor = quat_to_rot(mean_blk[3:]).T @ (meas.point - mean_blk[:3])
 
     def h(Xb: Array) -> Array:
         B = Xb.shape[0]
@@ -673,6 +676,9 @@ def ukf_update(
         R, c = _camera_poses(p, q, obs_cam, rig)
         if opts.ukf_retriangulate:
             X = triangulate(R, c, y, iters).point
+        elif opts.ukf_anchor:
+            a = Xb.reshape(B, -1, D_SLOT)[:, anchor]
+            X = np.einsum('bij,j->bi', quat_to_rot(a[:, 3:]), point_in_anchor) + a[:, :3]
         else:
             X = np.repeat(meas.point[None, :], B, axis=0)
         Xc = np.einsum('bkji,bkj->bki', R, X[:, None, :] - c)

@@ -61,7 +61,8 @@ def trajectory(
     t = np.arange(n) * dt
 
     def position(t: Array) -> Array:
-        tm = np.clip(t - static, 0.0, None)
+        # unclipped without a static start, so that the central difference at t = 0 holds
+        tm = np.clip(t - static, 0.0, None) if static > 0 else t
         ramp = np.clip(tm / 2.0, 0.0, 1.0) ** 2 if static > 0 else np.ones_like(tm)
         xyz = [
             1.5 * np.sin(0.5 * tm),
@@ -203,7 +204,7 @@ def run_minisim(
     pixel_sigma: float = 0.5,
 ) -> MiniRun:
     """Run the estimator on projected landmarks (feed_features) and evaluate it."""
-    from adf_vio.eval.metrics import ate, pose_nees
+    from adf_vio.eval.metrics import ate, gauge_nees
     from adf_vio.io.types import Trajectory
     from adf_vio.vio.estimator import Estimator
 
@@ -234,7 +235,8 @@ def run_minisim(
     ref_t = Trajectory(seq.stamps_ns[gt], seq.p[gt], seq.q[gt])
     r = ate(ref_t, est_t)
     C = np.array([o.pose_covariance for o in outs])
-    n_p, n_o = pose_nees(ref_t, est_t, C, r.alignment)
+    n_p, n_o = gauge_nees(r, est_t, C)  # in the filter's gauge, as run and bench score it
+    assert n_o is not None
     return MiniRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean)
 
 
