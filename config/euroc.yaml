@@ -13,8 +13,8 @@ hybrid_frames: 40
 # The moment-matching prediction's cubature rule: 'augmented' (the paper's, over the whole
 # state and the noise: points at sqrt(d_imu + d_trail + s) = sqrt(177) stds with a full trail),
 # 'imu' (over the IMU block and the noise: sqrt(37)), or 'tangent' (as 'imu', the attitude's
-# points as rotation vectors through the exponential map: sqrt(36)). Default: 'augmented'.
-ukf_rule: 'augmented'
+# points as rotation vectors through the exponential map: sqrt(36)). Default: 'tangent'.
+ukf_rule: 'tangent'
 # 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
 # (each sample held until the next one). Default: 'midpoint'.
 imu_integration: 'midpoint'
@@ -117,8 +117,8 @@ init:
   gyro_bias_std_rest: 0.002
   # Before the first track updates, measure the displacement between the first frame and frame
   # ``visual.min_observations`` from the tracks seen in stereo at both, and apply it to the trail
-  # (it corrects the start velocity; ungated: :mod:`adf_vio.vio.stereo_start`). Default: false.
-  stereo_velocity: false
+  # (it corrects the start velocity; ungated: :mod:`adf_vio.vio.stereo_start`). Default: true.
+  stereo_velocity: true
 
 # Pose trail (HybVIO-like slots).
 trail:
@@ -178,8 +178,12 @@ visual:
   # instead of keeping the mean's triangulation [-]. Default: false.
   ukf_retriangulate: false
   # In the moment-matching update, keep the mean's triangulated point fixed in the body frame of
-  # the track's first observing slot instead of fixed in the world [-]. Default: false.
-  ukf_anchor: false
+  # the track's first observing slot instead of fixed in the world [-]. Default: true.
+  ukf_anchor: true
+  # In the moment-matching update, place the slots' sigma points in their tangent space
+  # (attitudes as rotation vectors composed with the mean) instead of additive offsets on the four
+  # quaternion numbers [-]. Default: false.
+  ukf_tangent: false
   # Random-walk std per frame of a track's pixel position, common to both cameras (KLT drift: the
   # tracked point slides over the texture and the stereo match follows it), added to
   # ``pixel_sigma`` in each track's measurement covariance [px] (0: white errors only).

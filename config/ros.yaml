@@ -45,7 +45,7 @@
     prediction: ukf
     update: ekf
     hybrid_frames: 40
-    ukf_rule: augmented
+    ukf_rule: tangent
     imu_integration: midpoint
     blas_threads: 1
     opencv_threads: 0
@@ -81,7 +81,7 @@
       accel_scale_std: 0.005
       gyro_bias_from_rest: true
       gyro_bias_std_rest: 0.002
-      stereo_velocity: false
+      stereo_velocity: true
     trail:
       size: 20
       recent: 14
@@ -102,7 +102,8 @@
       batch_linearize: true
       spare_candidates: 10
       ukf_retriangulate: false
-      ukf_anchor: false
+      ukf_anchor: true
+      ukf_tangent: false
       track_drift: 0.0
     zupt:
       enabled: true

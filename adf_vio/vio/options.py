@@ -455,7 +455,7 @@ class InitOptions:
     accel_scale_std: float = 0.005
     gyro_bias_from_rest: bool = True
     gyro_bias_std_rest: float = 0.002
-    stereo_velocity: bool = False
+    stereo_velocity: bool = True
 
     #: The allowed values of each option (:class:`Range`).
     RANGES: ClassVar[dict[str, Range]] = {
@@ -543,6 +543,9 @@ class VisualOptions:
             sigma points) instead of fixed in the world: a common motion of all slots, which
             the images cannot see, then leaves the predicted measurement unchanged, as it
             does in the EKF's null-space measurement to first order [-].
+        ukf_tangent: In the moment-matching update, place the slots' sigma points in their
+            tangent space (attitudes as rotation vectors composed with the mean) instead of
+            additive offsets on the four quaternion numbers [-].
         track_drift: Random-walk std per frame of a track's pixel position, common to both
             cameras (KLT drift: the tracked point slides over the texture and the stereo
             match follows it), added to ``pixel_sigma`` in each track's measurement
@@ -565,7 +568,8 @@ class VisualOptions:
     batch_linearize: bool = True
     spare_candidates: int = 10
     ukf_retriangulate: bool = False
-    ukf_anchor: bool = False
+    ukf_anchor: bool = True
+    ukf_tangent: bool = False
     track_drift: float = 0.0
 
     #: The allowed values of each option (:class:`Range`).
@@ -678,7 +682,7 @@ class Options:
     prediction: str = 'ukf'
     update: str = 'ekf'
     hybrid_frames: int = 40
-    ukf_rule: str = 'augmented'
+    ukf_rule: str = 'tangent'
     imu_integration: str = 'midpoint'
     blas_threads: int = 1
     opencv_threads: int = 0

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,8 +44,21 @@ import scipy.linalg
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.errors import NumericalError
-from adf_vio.gaussian import chi2_threshold, cho_solve, cholesky_psd, ukf_update_block
-from adf_vio.geometry.quaternion import d_rotate_inv_dq, quat_to_rot
+from adf_vio.gaussian import (
+    chi2_threshold,
+    cho_solve,
+    cholesky_psd,
+    moment_match,
+    ukf_update_block,
+)
+from adf_vio.gaussian.linalg import symmetrize
+from adf_vio.geometry.quaternion import (
+    d_rotate_inv_dq,
+    quat_exp,
+    quat_mul,
+    quat_right,
+    quat_to_rot,
+)
 from adf_vio.io.types import Calibration
 from adf_vio.vio.options import VisualOptions
 from adf_vio.vio.state import D_IMU, D_SLOT, FilterState
@@ -678,7 +692,8 @@ def ukf_update(
             X = triangulate(R, c, y, iters).point
         elif opts.ukf_anchor:
             a = Xb.reshape(B, -1, D_SLOT)[:, anchor]
-            X = np.einsum('bij,j->bi', quat_to_rot(a[:, 3:]), point_in_anchor) + a[:, :3]
+            Ra = quat_to_rot(a[:, 3:]) / np.sum(a[:, 3:] ** 2, axis=1)[:, None, None]
+            X = np.einsum('bij,j->bi', Ra, point_in_anchor) + a[:, :3]
         else:
             X = np.repeat(meas.point[None, :], B, axis=0)
         Xc = np.einsum('bkji,bkj->bki', R, X[:, None, :] - c)
@@ -687,6 +702,8 @@ def ukf_update(
         return out
 
     Rn = (sigma * sigma) * np.eye(A.shape[1]) if noise is None else noise
+    if opts.ukf_tangent:
+        return _ukf_update_tangent(state, meas, h, A.T @ y.reshape(-1), Rn, opts.chi2_prob)
     # floor the radial quaternion directions (zero variance) for the Cholesky factor
     jitter = np.zeros(meas.cols.size)
     jitter[
@@ -705,3 +722,70 @@ def ukf_update(
     state.P = res.cov
     normalize_all_quaternions(state)
     return float(res.nis)
+
+
+def _slot_tangent_map(x_blk: Array) -> Array:
+    """``K`` (6 S, 7 S): a deviation of the slots' 7 numbers each to tangent coordinates
+    (position, world-frame rotation vector ``theta`` with ``q = exp(theta) * q_m``, so
+    ``theta = 4 G^T dq``, ``G = quat_right(q_m)[:, 1:] / 2``)."""
+    n_slots = x_blk.size // D_SLOT
+    K = np.zeros((6 * n_slots, D_SLOT * n_slots))
+    for j in range(n_slots):
+        q = x_blk[D_SLOT * j + 3 : D_SLOT * j + 7]
+        K[6 * j : 6 * j + 3, D_SLOT * j : D_SLOT * j + 3] = np.eye(3)
+        K[6 * j + 3 : 6 * j + 6, D_SLOT * j + 3 : D_SLOT * j + 7] = 2.0 * quat_right(q)[:, 1:].T
+    return K
+
+
+def _ukf_update_tangent(  # noqa: PLR0917 (the update's inputs, in the textbook order)
+    state: FilterState,
+    meas: TrackMeasurement,
+    h: Callable[[Array], Array],
+    y: Array,
+    Rn: Array,
+    chi2_prob: float,
+) -> float:
+    """The moment-matching update with the slots' sigma points in their tangent space.
+
+    The cubature rule runs over the slots' 6 S tangent coordinates ``t = K (x_b - m_b)``
+    (:func:`_slot_tangent_map`): each point's attitude is the mean rotated by a rotation
+    vector, ``exp(theta) * q_m``, a unit quaternion however large the covariance, instead of
+    the 4 numbers moved additively (at ``sqrt(7 S)`` standard deviations, up to 12 with 20
+    slots: a 20 deg attitude std put the additive points several radians away, and their
+    normalised rotations no longer moved the slots together). Since ``t`` is linear in
+    ``x_b``, the cross-covariance with the whole state is ``P[:, b] K^T P_t^-1 C_t``, as in
+    :func:`adf_vio.gaussian.ukf_update_block`. Applied only if the NIS passes the gate.
+    """
+    cols = meas.cols
+    m_b = state.x[cols]
+    K = _slot_tangent_map(m_b)
+    P_b = state.P[:, cols] @ K.T
+    P_t = symmetrize(K @ P_b[cols]) + 1e-14 * np.eye(K.shape[0])
+    n_slots = m_b.size // D_SLOT
+    m_p = m_b.reshape(n_slots, D_SLOT)[:, :3]
+    m_q = m_b.reshape(n_slots, D_SLOT)[:, 3:]
+
+    def h_t(T: Array) -> Array:
+        Tb = T.reshape(T.shape[0], n_slots, 6)
+        X = np.empty((T.shape[0], n_slots, D_SLOT))
+        X[..., :3] = m_p + Tb[..., :3]
+        X[..., 3:] = quat_mul(quat_exp(Tb[..., 3:]), m_q)
+        return h(X.reshape(T.shape[0], -1))
+
+    try:
+        L = cholesky_psd(P_t, 'ukf update: P_t')
+        mu, S_h, C_t = moment_match(h_t, np.zeros(K.shape[0]), P_t, 'ukf update: P_t', chol=L)
+        S = symmetrize(S_h + Rn)
+        C = P_b @ cho_solve(L, C_t)
+        Ls = cholesky_psd(S, 'ukf update: S')
+    except NumericalError:
+        return float('inf')
+    v = y - mu
+    nis = float(v @ cho_solve(Ls, v))
+    if not np.isfinite(nis) or nis > gate_threshold(y.size, chi2_prob):
+        return nis
+    gain = cho_solve(Ls, C.T).T
+    state.x = state.x + gain @ v
+    state.P = symmetrize(state.P - gain @ S @ gain.T)
+    normalize_all_quaternions(state)
+    return nis

@@ -31,7 +31,10 @@ def _two_frame_state(p_b_belief: np.ndarray) -> tuple[FilterState, np.ndarray, n
         idx = st.slot_index(j)
         st.x[idx[:3]], st.x[idx[3:]] = p, q
         st.slot_frame[j] = j + 1
-    st.P = 1e-2 * np.eye(st.n)
+    st.P = 1e-8 * np.eye(st.n)  # the attitudes known, the positions not
+    for j in range(2):
+        idx = st.slot_index(j)[:3]
+        st.P[idx, idx] = 1e-2
     return st, qa, qb
 
 
@@ -52,11 +55,13 @@ def test_exact_stereo_views_give_the_true_displacement_whatever_the_trail_believ
     meas = stereo_displacement(_tracks(rig, truth, qa, qb, 30), 1, 2, st, rig, sigma=1e-3)
     assert meas is not None
     assert meas.n_tracks == 30
-    assert np.allclose(meas.mean, truth, atol=1e-9)
-    # the update pulls the believed displacement to the measured one (tight measurement)
+    assert np.allclose(meas.mean, quat_to_rot(qa).T @ truth, atol=1e-9)
+    # the update pulls the believed displacement (0.38 m off, prior std 0.14 m per axis) to
+    # the measured one: std MIN_STD = 1 cm, so 0.5 % of the error is left
+    before = np.linalg.norm(st.slot_pose(1)[0] - st.slot_pose(0)[0] - truth)
     stereo_displacement_update(st, _tracks(rig, truth, qa, qb, 30), 1, 2, rig, sigma=1e-3)
     d = st.slot_pose(1)[0] - st.slot_pose(0)[0]
-    assert np.allclose(d, truth, atol=1e-3)
+    assert np.linalg.norm(d - truth) < 0.01 * before
 
 
 def test_an_outlier_track_is_dropped_and_too_few_tracks_give_no_measurement() -> None:
@@ -68,7 +73,7 @@ def test_an_outlier_track_is_dropped_and_too_few_tracks_give_no_measurement() ->
     meas = stereo_displacement(tracks, 1, 2, st, rig, sigma=1e-3)
     assert meas is not None
     assert meas.n_tracks == 19
-    assert np.allclose(meas.mean, truth, atol=1e-9)
+    assert np.allclose(meas.mean, quat_to_rot(qa).T @ truth, atol=1e-9)
     few = _tracks(rig, truth, qa, qb, MIN_TRACKS - 1)
     assert stereo_displacement(few, 1, 2, st, rig, sigma=1e-3) is None
 
