@@ -197,6 +197,23 @@ health:
   # Reset when the position std exceeds this [m]. Default: 50.0.
   max_position_std: 50.0
 
+# Online camera-IMU time offset and extrinsics (docs/REAL_SENSORS.md); off by default.
+online_calibration:
+  # Estimate the camera-IMU time offset td (camera stamp + td = IMU clock time of the image);
+  # outputs are then stamped at the IMU clock's time of the frame. Default: false.
+  estimate_time_offset: false
+  # Estimate a correction of the camera rig's pose in the body (T_BS of both cameras, the
+  # stereo baseline kept). Default: false.
+  estimate_extrinsics: false
+  # The initial td [s] (the prior's mean). Default: 0.0.
+  time_offset_s: 0.0
+  # Prior std of td [s]. Default: 0.02.
+  time_offset_std_s: 0.02
+  # Prior std of each axis of the extrinsic rotation correction [deg]. Default: 2.0.
+  rotation_std_deg: 2.0
+  # Prior std of each axis of the extrinsic translation correction [m]. Default: 0.02.
+  translation_std_m: 0.02
+
 # Options of the visual front end (defaults tuned on EuRoC 752x480 at 20 Hz).
 frontend:
   # Target number of live tracks [-]. Default: 180.

@@ -87,6 +87,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--exposure', type=float, default=0.0, help='exposure change amplitude (0.3: +-30%%)'
     )
     parser.add_argument('--blur', type=float, default=0.0, help='motion blur exposure time [s]')
+    parser.add_argument(
+        '--time-offset',
+        type=float,
+        default=0.0,
+        metavar='SEC',
+        help='stamp the images SEC earlier than the (IMU clock) time they are rendered at: '
+        'a camera-IMU time offset td = +SEC [s]',
+    )
+    parser.add_argument(
+        '--extrinsic-error',
+        type=float,
+        nargs=6,
+        metavar=('RX', 'RY', 'RZ', 'TX', 'TY', 'TZ'),
+        help="a body-frame error E of both cameras' T_BS in the sensor files (rotation from "
+        "the x-y-z Euler angles in degrees, as scipy's from_euler('xyz'), translation in "
+        'metres): the files get E T_BS_true, the images are rendered with T_BS_true',
+    )
     parser.add_argument('--overwrite', action='store_true', help='replace an existing DIR/mav0')
 
 
@@ -119,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
         vibration=not args.no_vibration,
         imu_seed=args.imu_seed,
         accel_markov=tuple(args.accel_markov) if args.accel_markov else None,
+        time_offset=args.time_offset,
+        extrinsic_error=tuple(args.extrinsic_error) if args.extrinsic_error else None,
     )
     if seq.alignment is not None:
         print(seq.alignment.summary(), flush=True)
@@ -128,13 +147,15 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_bag:
         bag_path = out / (f'{seq.name}.bag' if args.ros1 else f'{seq.name}_bag')
     bag = (
-        BagWriter(bag_path, storage=args.storage, ros1=args.ros1, calibration=seq.calibration)
+        BagWriter(
+            bag_path, storage=args.storage, ros1=args.ros1, calibration=seq.sensor_calibration
+        )
         if bag_path is not None
         else None
     )
     groundtruth = seq.groundtruth()
     n_frames = int(seq.frame_stamps_ns.shape[0])
-    with AslWriter(out, seq.calibration, overwrite=args.overwrite) as asl:
+    with AslWriter(out, seq.sensor_calibration, overwrite=args.overwrite) as asl:
         if bag is not None:
             bag.open()
         try:

@@ -153,7 +153,7 @@ def run_projections(
     )
     c0 = PinholeRadtan.from_calibration(seq.calibration.cam0)
     c1 = PinholeRadtan.from_calibration(seq.calibration.cam1)
-    est = Estimator(options, seq.calibration, frontend=object())
+    est = Estimator(options, seq.sensor_calibration, frontend=object())
     # a fixed priority per landmark: the same landmarks stay selected while visible (tracks)
     priority = np.random.default_rng(seed).permutation(n_landmarks)
     outs = []

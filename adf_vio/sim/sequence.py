@@ -96,6 +96,10 @@ class SimSequence:
         truth: The ground truth to report instead of the motion's samples (a semi-real
             sequence: the given trajectory in the IMU frame), or None.
         alignment: A semi-real sequence's IMU against the given ground truth, or None.
+        time_offset_s: The camera stamps are this much before the true (IMU clock) time of
+            the images [s]: ``td = +time_offset_s`` (``make_sequence(time_offset=...)``).
+        written_calibration: The calibration the sensor files get (with an extrinsic error,
+            ``make_sequence(extrinsic_error=...)``), or None: ``calibration``.
     """
 
     motion: SplineMotion
@@ -111,6 +115,8 @@ class SimSequence:
     name: str = 'sim'
     truth: TrajectoryT | None = None
     alignment: ImuAlignment | None = None
+    time_offset_s: float = 0.0
+    written_calibration: Calibration | None = None
     _renderer: StereoRenderer | None = field(default=None, repr=False)
     _steps: dict[int, tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False)
 
@@ -125,6 +131,12 @@ class SimSequence:
         if self._renderer is None:
             self._renderer = StereoRenderer(self.scene, self.calibration)
         return self._renderer
+
+    @property
+    def sensor_calibration(self) -> Calibration:
+        """The calibration to write to the sensor files (``written_calibration`` or the true
+        one); the images are rendered with ``calibration``."""
+        return self.calibration if self.written_calibration is None else self.written_calibration
 
     @property
     def semi_real(self) -> bool:
@@ -399,6 +411,8 @@ def make_sequence(
     vibration: bool = True,
     imu_seed: int | None = None,
     accel_markov: tuple[float, float] | None = None,
+    time_offset: float = 0.0,
+    extrinsic_error: tuple[float, ...] | None = None,
 ) -> SimSequence:
     """Generate a synthetic EuRoC-like sequence in memory (nothing is written).
 
@@ -428,6 +442,12 @@ def make_sequence(
         accel_markov: ``(std [m/s^2], tau [s])`` of a slow, bounded accelerometer error
             (:func:`~adf_vio.sim.imu.gauss_markov`, from its own generator), the process the
             estimator models as ``c_a``; None (the default): none.
+        time_offset: Stamp the frames this much before the time they are rendered at [s]
+            (``td = +time_offset`` on the IMU clock; the images and the IMU stay true).
+        extrinsic_error: ``(rx, ry, rz [deg], tx, ty, tz [m])``, a body-frame error ``E``
+            (rotation ``from_euler('xyz', (rx, ry, rz), degrees=True)``): the sensor files get
+            ``T_BS = E T_BS_true`` for both cameras (``written_calibration``), the images are
+            rendered with the true ``T_BS``. None: no error.
 
     Returns:
         The sequence.
@@ -444,6 +464,8 @@ def make_sequence(
 
         calibration = default_calibration()
     _check_arguments(calibration, duration, imu, imu_seed, accel_markov, trajectory)
+    written = _with_extrinsic_error(calibration, extrinsic_error)
+    _check_time_offset(time_offset)
     source = str(trajectory) if isinstance(trajectory, (str, Path)) else 'trajectory'
     if isinstance(trajectory, (str, Path)):
         name = name or Path(trajectory).stem
@@ -472,13 +494,53 @@ def make_sequence(
         imu=imu_data,
         imu_stamps_ns=imu_stamps_abs,
         frame_times=np.asarray(frame_offsets * 1e-9, dtype=np.float64),
-        frame_stamps_ns=motion.t0_ns + frame_offsets,
+        frame_stamps_ns=motion.t0_ns + frame_offsets - round(time_offset * 1e9),
         photometric=photometric or Photometric(),
         seed=seed,
         render=render,
         name=name,
         truth=truth,
         alignment=alignment,
+        time_offset_s=float(time_offset),
+        written_calibration=written,
+    )
+
+
+def _check_time_offset(time_offset: float) -> None:
+    """Refuse a time offset that is not finite or above 1 s."""
+    if not (np.isfinite(time_offset) and abs(time_offset) <= 1.0):
+        msg = f'simulate: the time offset must be finite and at most 1 s, got {time_offset:g}'
+        raise ConfigError(msg)
+
+
+def extrinsic_error_matrix(error: tuple[float, ...]) -> FloatArray:
+    """The 4x4 body-frame error ``E`` of ``(rx, ry, rz [deg], tx, ty, tz [m])``."""
+    from scipy.spatial.transform import Rotation
+
+    e = np.asarray(error, dtype=np.float64)
+    if e.shape != (6,) or not np.all(np.isfinite(e)) or np.abs(e[:3]).max() > 45.0:
+        msg = (
+            'simulate: the extrinsic error is 6 finite numbers RX RY RZ [deg] (at most 45) '
+            f'TX TY TZ [m], got {list(error)}'
+        )
+        raise ConfigError(msg)
+    E = np.eye(4)
+    E[:3, :3] = Rotation.from_euler('xyz', e[:3], degrees=True).as_matrix()
+    E[:3, 3] = e[3:]
+    return E
+
+
+def _with_extrinsic_error(
+    calibration: Calibration, error: tuple[float, ...] | None
+) -> Calibration | None:
+    """The calibration with ``T_BS = E T_BS`` for both cameras, or None without an error."""
+    if error is None:
+        return None
+    E = extrinsic_error_matrix(error)
+    return dataclasses.replace(
+        calibration,
+        cam0=dataclasses.replace(calibration.cam0, T_BS=E @ calibration.cam0.T_BS),
+        cam1=dataclasses.replace(calibration.cam1, T_BS=E @ calibration.cam1.T_BS),
     )
 
 

@@ -29,6 +29,7 @@ import numpy.typing as npt
 
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.threads import apply_thread_options
+from adf_vio.vio.calib import CalibrationLayout, add_calibration_states, calibration_report
 from adf_vio.vio.health import HealthMonitor
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
@@ -49,6 +50,9 @@ from adf_vio.vio.zupt import (
 log = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
+
+#: Weight decay per IMU sample of the gyro mean that extrapolates the trail poses by ``td``.
+GYRO_DECAY = 0.7
 
 STATUSES = ('initialising', 'tracking', 'lost', 'reset')
 
@@ -200,6 +204,7 @@ class Estimator:
     # -- lifecycle ------------------------------------------------------------------------
     def _clear(self) -> None:
         self.state: FilterState | None = None
+        self.calib = CalibrationLayout()
         self._init = _Init()
         self._last: _Imu | None = None
         self._last_imu_ns: int | None = None  # the last accepted sample (not moved by frames)
@@ -210,6 +215,8 @@ class Estimator:
         self._predict_s = 0.0
         self._rest_gyro: Array | None = None
         self.start_static = False
+        self._gyro_sum = np.zeros(3)  # exponentially weighted sum and count of the gyro samples
+        self._gyro_n = 0.0
 
     @property
     def frontend(self) -> Any:
@@ -241,6 +248,7 @@ class Estimator:
     def _initialise(self, stamp_ns: int) -> None:
         start = initial_state(self.options, np.array(self._init.gyro), np.array(self._init.accel))
         self.state = start.state
+        self.calib = add_calibration_states(self.state, self.options.online_calibration)
         self._rest_gyro = start.rest_gyro
         self.start_static = False
         self.gravity_body = start.gravity_body
@@ -315,6 +323,8 @@ class Estimator:
         self._advance(sample.stamp_ns, new)
         self._last = new
         self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
+        self._gyro_sum = self._gyro_sum * GYRO_DECAY + gyro
+        self._gyro_n = self._gyro_n * GYRO_DECAY + 1.0
         x = self.state.x
         return ImuOutput(sample.stamp_ns, x[P_].copy(), x[Q_].copy(), x[V_].copy())
 
@@ -340,7 +350,15 @@ class Estimator:
         opts = self.options
         self._frame += 1
         frame = self._frame
-        st.augment(frame, stamp_ns)
+        omega: Array | None = None
+        out_ns = stamp_ns
+        if self.calib.td >= 0 and self._last is not None:
+            # the mean rate since the last frame: a single sample's vibration times td would
+            # be an unmodelled error of the slot's attitude (it biased td towards 0 by ~15 %)
+            mean = self._gyro_sum / self._gyro_n if self._gyro_n else self._last.gyro
+            omega = mean - st.x[BW_]
+            out_ns = stamp_ns + round(float(st.x[self.calib.td]) * 1e9)
+        slot = st.augment(frame, stamp_ns, omega)
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
@@ -359,7 +377,14 @@ class Estimator:
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
         vo = frame_visual_options(opts.visual, frame)
         vis = visual_updates(
-            st, cands, self.rig, vo, sigma=self.sigma, drift=self.drift, use_ukf=use_ukf
+            st,
+            cands,
+            self.rig,
+            vo,
+            sigma=self.sigma,
+            drift=self.drift,
+            use_ukf=use_ukf,
+            calib=self.calib if self.calib.size else None,
         )
         self._tracks.drop_tried(cand_ids, vis.n_tried, present)
         zupt = bool(
@@ -381,12 +406,19 @@ class Estimator:
             'total': frontend_ms + self._predict_s * 1e3 + (t_end - t_start) * 1e3,
         }
         self._predict_s = 0.0
+        pose = np.concatenate([x[P_], x[Q_]])
+        pose_cov = None
+        if omega is not None and st2 is self.state:
+            # the frame's pose at the IMU clock's time of the frame: the slot just added
+            stamp_ns = out_ns
+            pose = st2.x[st2.slot_index(slot)].copy()
+            pose_cov = st2.slot_pose_covariance(slot)
         return Output(
             stamp_ns=stamp_ns,
-            position=x[P_].copy(),
-            orientation_wxyz=x[Q_].copy(),
+            position=pose[:3],
+            orientation_wxyz=pose[3:],
             velocity=x[V_].copy(),
-            pose_covariance=st2.pose_covariance(),
+            pose_covariance=st2.pose_covariance() if pose_cov is None else pose_cov,
             gyro_bias=x[BW_].copy(),
             accel_bias=x[BA_].copy(),
             accel_slow_error=x[CA_].copy(),
@@ -400,6 +432,13 @@ class Estimator:
             reset_reason=self.reset_reason,
             zupt=zupt,
         )
+
+    def calibration_estimates(self) -> dict[str, object]:
+        """The online calibration's estimates and stds (:func:`~adf_vio.vio.calib.
+        calibration_report`); empty when nothing is estimated or before the start."""
+        if self.state is None or not self.calib.size:
+            return {}
+        return calibration_report(self.state, self.calib, self.calibration.cam0.T_BS)
 
     def _health(self, stamp_ns: int, n_tracks: int) -> str:
         """Health checks; resets (reported) on a bad state. Returns the frame status."""

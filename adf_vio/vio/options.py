@@ -626,6 +626,44 @@ class HealthOptions:
 
 
 @dataclass(frozen=True)
+class OnlineCalibrationOptions:
+    """Online estimation of the camera-IMU time offset and extrinsics (docs/REAL_SENSORS.md).
+
+    Attributes:
+        estimate_time_offset: Estimate the time offset ``td`` (camera stamp + ``td`` = the
+            IMU clock's time of the image) as a constant state; each trail pose is the IMU
+            pose extrapolated by ``td`` (first order through the velocity and the angular
+            rate), and the outputs are stamped at the IMU clock's time of the frame.
+        estimate_extrinsics: Estimate a correction of the camera rig's pose in the body
+            (``T_BS`` of both cameras, the stereo baseline kept from the calibration): a
+            body-frame rotation vector and translation, constant states.
+        time_offset_s: The initial ``td`` [s] (the prior's mean; unused when
+            ``estimate_time_offset`` is off).
+        time_offset_std_s: Prior std of ``td`` [s].
+        rotation_std_deg: Prior std of each axis of the extrinsic rotation correction [deg].
+        translation_std_m: Prior std of each axis of the extrinsic translation correction [m].
+    """
+
+    estimate_time_offset: bool = False
+    estimate_extrinsics: bool = False
+    time_offset_s: float = 0.0
+    time_offset_std_s: float = 0.02
+    rotation_std_deg: float = 2.0
+    translation_std_m: float = 0.02
+
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'time_offset_s': between(-0.5, 0.5),
+        'time_offset_std_s': above(0),
+        'rotation_std_deg': between(0, 30, low_open=True),
+        'translation_std_m': between(0, 1, low_open=True),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: online_calibration.')
+
+
+@dataclass(frozen=True)
 class Options:
     """All estimator options.
 
@@ -653,6 +691,8 @@ class Options:
             a machine with no core to spare.
         gravity: Gravity magnitude [m/s^2].
         noise, init, trail, visual, zupt, health: Sub-options.
+        online_calibration: Online time offset and extrinsics
+            (:class:`OnlineCalibrationOptions`).
         frontend: The front end's options (:class:`FrontEndOptions`).
     """
 
@@ -670,6 +710,7 @@ class Options:
     visual: VisualOptions = field(default_factory=VisualOptions)
     zupt: ZuptOptions = field(default_factory=ZuptOptions)
     health: HealthOptions = field(default_factory=HealthOptions)
+    online_calibration: OnlineCalibrationOptions = field(default_factory=OnlineCalibrationOptions)
     frontend: FrontEndOptions = field(default_factory=FrontEndOptions)
 
     #: The allowed values of each option (:class:`Range`; the sub-options have their own).

@@ -66,6 +66,9 @@ class FilterState:
         self.slot_frame = np.full(n_slots, -1, dtype=np.int64)
         self.slot_stamp = np.zeros(n_slots, dtype=np.int64)
         self._lookup: dict[int, int] | None = None
+        #: Index of the time offset ``td`` in the state, -1 when it is not estimated
+        #: (:mod:`adf_vio.vio.calib`).
+        self.td_index = -1
 
     def slot_lookup(self) -> dict[int, int]:
         """Frame index -> slot, for the slots in use (cached until the trail changes)."""
@@ -122,8 +125,14 @@ class FilterState:
                 best, best_cost = int(j), cost
         return best
 
-    def augment(self, frame: int, stamp_ns: int) -> int:
-        """Copy the current pose (p, q) into a trail slot, mean and covariance; return it."""
+    def augment(self, frame: int, stamp_ns: int, omega: Array | None = None) -> int:
+        """Copy the current pose (p, q) into a trail slot, mean and covariance; return it.
+
+        With ``td`` in the state (``td_index >= 0``) and the body rate ``omega`` (3,) given,
+        the slot holds the pose extrapolated by ``td`` instead (:meth:`_augment_td`).
+        """
+        if self.td_index >= 0 and omega is not None:
+            return self._augment_td(frame, stamp_ns, omega)
         self.flush()
         j = self.choose_slot(frame)
         s = D_IMU + D_SLOT * j
@@ -144,6 +153,49 @@ class FilterState:
         self.slot_stamp[j] = stamp_ns
         self._lookup = None
         return j
+
+    def _augment_td(self, frame: int, stamp_ns: int, omega: Array) -> int:
+        """The slot ``(p + v td, q * exp(omega td))`` with its first-order covariance
+        (Jacobians ``I, td I, v`` on ``p, v, td`` and ``Omega(exp(omega td)), q_j (0, omega)
+        / 2`` on ``q, td``; :mod:`adf_vio.vio.calib`)."""
+        from adf_vio.geometry.quaternion import quat_exp
+
+        self.flush()
+        j = self.choose_slot(frame)
+        s = D_IMU + D_SLOT * j
+        P, x, k = self.P, self.x, self.td_index
+        td = float(x[k])
+        v = x[V_].copy()
+        R = quat_right(quat_exp(omega * td))
+        qj = R @ x[Q_]
+        qj /= np.linalg.norm(qj)
+        dq = 0.5 * quat_right(np.r_[0.0, omega]) @ qj
+        pose = np.empty((D_SLOT, self.n))
+        pose[:3] = P[P_] + td * P[V_] + np.outer(v, P[k])
+        pose[3:] = R @ P[Q_] + np.outer(dq, P[k])
+        block = np.empty((D_SLOT, D_SLOT))
+        block[:, :3] = pose[:, P_] + td * pose[:, V_] + np.outer(pose[:, k], v)
+        block[:, 3:] = pose[:, Q_] @ R.T + np.outer(pose[:, k], dq)
+        x[s : s + 3] = x[P_] + td * v
+        x[s + 3 : s + 7] = qj
+        P[s : s + D_SLOT] = pose
+        P[:, s : s + D_SLOT] = pose.T
+        P[s : s + D_SLOT, s : s + D_SLOT] = 0.5 * (block + block.T)
+        self.slot_frame[j] = frame
+        self.slot_stamp[j] = stamp_ns
+        self._lookup = None
+        return j
+
+    def slot_pose_covariance(self, j: int) -> Array:
+        """6x6 covariance of (position, orientation error) of slot ``j``'s pose, as
+        :meth:`pose_covariance` (which is the current IMU pose's)."""
+        idx = self.slot_index(j)
+        q = self.x[idx[3:]]
+        M = np.zeros((6, 7))
+        M[:3, :3] = np.eye(3)
+        M[3:, 3:] = 2.0 * quat_right(q)[:, 1:].T
+        C = M @ self.P[np.ix_(idx, idx)] @ M.T
+        return 0.5 * (C + C.T)
 
     def pose_covariance(self, flush: bool = True) -> Array:
         """6x6 covariance of (position, orientation error) of the current body pose.

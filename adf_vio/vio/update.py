@@ -44,7 +44,7 @@ from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from adf_vio.errors import NumericalError
 from adf_vio.gaussian import chi2_threshold, cho_solve, cholesky_psd, ukf_update_block
-from adf_vio.geometry.quaternion import d_rotate_inv_dq, quat_to_rot
+from adf_vio.geometry.quaternion import d_rotate_inv_dq, quat_exp, quat_to_rot
 from adf_vio.io.types import Calibration
 from adf_vio.vio.options import VisualOptions
 from adf_vio.vio.state import D_IMU, D_SLOT, FilterState
@@ -111,6 +111,18 @@ def _camera_poses(p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig) -> t
     R = Rb @ rig.R_BC[cams]
     c = p + np.einsum('...ij,...j->...i', Rb, rig.p_BC[cams])
     return R, c
+
+
+def _camera_poses_corrected(
+    p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig, ext: Array
+) -> tuple[Array, Array]:
+    """:func:`_camera_poses` with the extrinsics corrected by ``ext`` (B, 6), the rotation
+    vector ``phi`` and translation ``t`` of :mod:`adf_vio.vio.calib`; p (B, K, 3), q (B, K, 4)."""
+    Rb = quat_to_rot(q) / np.sum(q * q, axis=-1)[..., None, None]
+    E = quat_to_rot(quat_exp(ext[:, :3]))  # (B, 3, 3)
+    R_BC = E[:, None] @ rig.R_BC[cams][None]
+    p_BC = np.einsum('bij,kj->bki', E, rig.p_BC[cams]) + ext[:, None, 3:]
+    return Rb @ R_BC, p + np.einsum('bkij,bkj->bki', Rb, p_BC)
 
 
 def observation_table(
@@ -665,12 +677,16 @@ def ukf_update(
     slot_pos = {int(j): i for i, j in enumerate(meas.slots)}
     obs_local = np.array([slot_pos[int(j)] for j in meas.obs_slot], dtype=np.intp)
     iters = opts.triangulation_iterations
+    n_pose = D_SLOT * meas.slots.size  # then the extrinsic correction's 6, when estimated
 
     def h(Xb: Array) -> Array:
         B = Xb.shape[0]
-        blk = Xb.reshape(B, -1, D_SLOT)[:, obs_local]  # (B, K, 7)
+        blk = Xb[:, :n_pose].reshape(B, -1, D_SLOT)[:, obs_local]  # (B, K, 7)
         p, q = blk[..., :3], blk[..., 3:]
-        R, c = _camera_poses(p, q, obs_cam, rig)
+        if Xb.shape[1] > n_pose:
+            R, c = _camera_poses_corrected(p, q, obs_cam, rig, Xb[:, n_pose:])
+        else:
+            R, c = _camera_poses(p, q, obs_cam, rig)
         if opts.ukf_retriangulate:
             X = triangulate(R, c, y, iters).point
         else:

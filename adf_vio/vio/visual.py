@@ -14,12 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adf_vio.vio.calib import CalibrationLayout, effective_rig, extrinsic_columns
 from adf_vio.vio.options import VisualOptions
 from adf_vio.vio.state import FilterState
 from adf_vio.vio.update import (
     Rig,
     SequentialEkf,
     Track,
+    TrackMeasurement,
     drift_noise,
     ekf_update_linear,
     gate_threshold,
@@ -72,6 +74,7 @@ def visual_updates(
     sigma: float,
     drift: float,
     use_ukf: bool,
+    calib: CalibrationLayout | None = None,
 ) -> VisualResult:
     """Update ``st`` with the candidate tracks in order (moment matching with ``use_ukf``).
 
@@ -83,18 +86,39 @@ def visual_updates(
         sigma: Pixel noise std in normalised coordinates [-].
         drift: Track drift std per frame in normalised coordinates [-].
         use_ukf: Moment-matching update instead of the EKF's.
+        calib: Where the online calibration states are (:mod:`adf_vio.vio.calib`): with the
+            extrinsics estimated, the tracks are linearised with the corrected rig and get
+            the correction's columns; the moment-matching update composes it at each point.
     """
+    ext = calib is not None and calib.ext >= 0
+
+    def linearize(tr: Track) -> TrackMeasurement | str:
+        if not ext:
+            return linearize_track(tr, st, rig, vo)
+        assert calib is not None
+        rig_e = effective_rig(st, calib, rig)
+        meas = linearize_track(tr, st, rig_e, vo)
+        return meas if isinstance(meas, str) else extrinsic_columns(meas, st, calib, rig_e)
+
     if vo.batch_linearize:
         cands = cands[: vo.max_updates + vo.spare_candidates]
         x_prior = st.x.copy()
-        lin = linearize_tracks(cands, st, rig, vo)
+        if ext:
+            assert calib is not None
+            rig_e = effective_rig(st, calib, rig)
+            lin = [
+                m if isinstance(m, str) else extrinsic_columns(m, st, calib, rig_e)
+                for m in linearize_tracks(cands, st, rig_e, vo)
+            ]
+        else:
+            lin = linearize_tracks(cands, st, rig, vo)
     seq = SequentialEkf(st) if vo.batch_linearize and not use_ukf else None
     n_up = n_rej = n_tried = 0
     for k, tr in enumerate(cands):
         if n_up >= vo.max_updates:
             break
         n_tried = k + 1
-        meas = lin[k] if vo.batch_linearize else linearize_track(tr, st, rig, vo)
+        meas = lin[k] if vo.batch_linearize else linearize(tr)
         if isinstance(meas, str):
             continue
         noise = None
