@@ -110,6 +110,13 @@
       min_tracks: 8
       max_lost_s: 2.0
       max_position_std: 50.0
+    online_calibration:
+      estimate_time_offset: false
+      estimate_extrinsics: false
+      time_offset_s: 0.0
+      time_offset_std_s: 0.02
+      rotation_std_deg: 2.0
+      translation_std_m: 0.02
     frontend:
       max_features: 180
       min_distance_px: 20.0

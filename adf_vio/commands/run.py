@@ -66,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
     from adf_vio.io import open_dataset, write_tum
     from adf_vio.run.runner import groundtruth_of, run_dataset
+    from adf_vio.vio.calib import format_calibration
     from adf_vio.vio.options import Options, load_options
 
     log = logging.getLogger(__name__)
@@ -120,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
         f'status: {result.status_counts}, resets: {len(result.resets)}'
         + ''.join(f'\n  reset at {s * 1e-9:.2f} s: {r}' for s, r in result.resets)
     )
+    if result.extra.get('online_calibration'):
+        print(format_calibration(result.extra['online_calibration']))
     if result.extra.get('skipped_frames'):
         print(f'frames skipped as bad input: {result.extra["skipped_frames"]} (see the warnings)')
     print(f'peak RSS: {result.peak_rss_mb:.0f} MB')

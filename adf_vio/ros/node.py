@@ -223,6 +223,8 @@ class VioNode(Node):
         self._latency_ms: deque[float] = deque(maxlen=100)  # arrival to published, per frame
         self._last_gyro: np.ndarray | None = None
         self._last_frame_ns: int | None = None  # stream position of the last processed frame
+        #: (stream time, values) of the last online-calibration log line
+        self._calib_logged: tuple[int | None, list[float] | None] = (None, None)
         self._imu_only_ns: int | None = None  # stamp of the last 'imu_only' status
         self._last_state = 'waiting'
 
@@ -982,6 +984,26 @@ class VioNode(Node):
         msg = convert.mono8_to_image(img, frame.stamp_ns, str(self.p['cam0_frame']), 'bgr8')
         self.debug_pub.publish(msg)
 
+    def _online_calibration(self, stamp_ns: int) -> dict[str, Any]:
+        """The online calibration's estimates (empty when off); logged every 10 s of stream
+        time while they move (td by 0.1 ms, the extrinsics by 0.02 deg or 1 mm or more)."""
+        est = self.estimator.calibration_estimates()
+        if not est:
+            return est
+        from adf_vio.vio.calib import format_calibration
+
+        keys = ('time_offset_s', 'rotation_correction_deg', 'translation_correction_m')
+        now = [float(est.get(k, 0.0)) for k in keys]
+        last_ns, last = self._calib_logged
+        if last_ns is None or stamp_ns - last_ns >= 10_000_000_000:
+            moved = last is None or any(
+                abs(a - b) >= tol for a, b, tol in zip(now, last, (1e-4, 0.02, 1e-3), strict=True)
+            )
+            if moved:
+                self.get_logger().info(format_calibration(est))
+            self._calib_logged = (stamp_ns, now if moved else last)
+        return est
+
     def _publish_status(
         self,
         stamp_ns: int,
@@ -1021,6 +1043,9 @@ class VioNode(Node):
         }
         if state == 'imu_only' and self._last_frame_ns is not None:
             status['since_frame_s'] = round((stamp_ns - self._last_frame_ns) * 1e-9, 3)
+        calibration = self._online_calibration(stamp_ns) if out is not None else {}
+        if calibration:
+            status['online_calibration'] = calibration
         self.status_pub.publish(String(data=json.dumps(status)))
         if self.p['log_frame_status']:
             self.get_logger().info(

@@ -318,22 +318,27 @@ def run_dataset(
             'worker_cpu_s': round(usage.get('cpu_s', 0.0), 3),
             'worker_peak_rss_mb': round(usage.get('peak_rss_mb', 0.0), 1),
         }
-        return dataclasses.replace(
+        res = dataclasses.replace(
             res,
             cpu_s=cpu,
             peak_rss_mb=res.peak_rss_mb + usage.get('peak_rss_mb', 0.0),
             extra=extra,
         )
-    items, in_reader = reader_stream(est.frontend, dataset)
-    return run_stream(
-        est,
-        items,
-        total=total,
-        progress=progress,
-        source=source,
-        track_ahead=track_ahead,
-        prepare_frames=not in_reader,
-    )
+    else:
+        items, in_reader = reader_stream(est.frontend, dataset)
+        res = run_stream(
+            est,
+            items,
+            total=total,
+            progress=progress,
+            source=source,
+            track_ahead=track_ahead,
+            prepare_frames=not in_reader,
+        )
+    calibration = est.calibration_estimates()
+    if calibration:  # online calibration on: the final estimates (the --stats key)
+        res = dataclasses.replace(res, extra={**res.extra, 'online_calibration': calibration})
+    return res
 
 
 def groundtruth_of(dataset: Any) -> Trajectory | None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +49,7 @@ __all__ = [
     'calibration_report',
     'effective_rig',
     'extrinsic_columns',
+    'format_calibration',
     'left_jacobian',
     'rotvec_to_matrix',
 ]
@@ -169,7 +171,7 @@ def extrinsic_columns(
 
 def calibration_report(
     st: FilterState, layout: CalibrationLayout, T_BS_cam0: Array
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """The estimates and their stds (the ``--stats`` keys, ``vio/status``, the logs).
 
     Keys: ``time_offset_s``, ``time_offset_std_s`` (when estimated); ``T_BS_cam0`` (the
@@ -177,7 +179,7 @@ def calibration_report(
     ``translation_correction_m`` (norms of the correction) and their stds
     ``rotation_std_deg``, ``translation_std_m`` (when estimated).
     """
-    out: dict[str, object] = {}
+    out: dict[str, Any] = {}
     if layout.td >= 0:
         out['time_offset_s'] = float(st.x[layout.td])
         out['time_offset_std_s'] = float(math.sqrt(max(st.P[layout.td, layout.td], 0.0)))
@@ -195,3 +197,20 @@ def calibration_report(
         out['rotation_std_deg'] = math.degrees(math.sqrt(float(var[:3].max())))
         out['translation_std_m'] = math.sqrt(float(var[3:].max()))
     return out
+
+
+def format_calibration(report: dict[str, Any]) -> str:
+    """One line of :func:`calibration_report`'s estimates with their stds."""
+    parts = []
+    if 'time_offset_s' in report:
+        td, sd = report['time_offset_s'], report['time_offset_std_s']
+        parts.append(f'time offset {float(td) * 1e3:.2f} +- {float(sd) * 1e3:.2f} ms')
+    if 'rotation_correction_deg' in report:
+        r = report
+        parts.append(
+            f'extrinsic correction {float(r["rotation_correction_deg"]):.2f} deg '
+            f'(+- {float(r["rotation_std_deg"]):.2f}), '
+            f'{float(r["translation_correction_m"]) * 100:.2f} cm '
+            f'(+- {float(r["translation_std_m"]) * 100:.2f})'
+        )
+    return 'online calibration: ' + '; '.join(parts)

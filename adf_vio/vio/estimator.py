@@ -433,7 +433,7 @@ class Estimator:
             zupt=zupt,
         )
 
-    def calibration_estimates(self) -> dict[str, object]:
+    def calibration_estimates(self) -> dict[str, Any]:
         """The online calibration's estimates and stds (:func:`~adf_vio.vio.calib.
         calibration_report`); empty when nothing is estimated or before the start."""
         if self.state is None or not self.calib.size:
