@@ -52,6 +52,10 @@ class StandardSequence:
             along the same flight and images (None: the one of ``seed``).
         accel_markov: ``(std [m/s^2], tau [s])`` of a slow accelerometer error on the
             synthetic IMU (:func:`~adf_vio.sim.make_sequence`); None: none.
+        time_offset_s: Camera stamps this much before the images' time (``td``,
+            :func:`~adf_vio.sim.make_sequence`'s ``time_offset``) [s].
+        extrinsic_error: ``(rx, ry, rz [deg], tx, ty, tz [m])`` written into the sensor
+            files' ``T_BS`` (:func:`~adf_vio.sim.make_sequence`); None: none.
     """
 
     name: str
@@ -64,6 +68,8 @@ class StandardSequence:
     vibration: bool = True
     imu_seed: int | None = None
     accel_markov: tuple[float, float] | None = None
+    time_offset_s: float = 0.0
+    extrinsic_error: tuple[float, ...] | None = None
 
 
 #: The bench's default synthetic sequences.
@@ -158,9 +164,17 @@ def generate(
         photometric=Photometric.hard() if spec.hard else None,
         imu_seed=spec.imu_seed,
         accel_markov=spec.accel_markov,
+        time_offset=spec.time_offset_s,
+        extrinsic_error=spec.extrinsic_error,
     )
     stream: Iterator[ImuSample | StereoFrame] = seq.stream()
-    derived = spec.hard or spec.imu_seed is not None or spec.accel_markov is not None
+    derived = (
+        spec.hard
+        or spec.imu_seed is not None
+        or spec.accel_markov is not None
+        or spec.time_offset_s != 0.0
+        or spec.extrinsic_error is not None
+    )
     if derived and plain is not None and _same_plain(spec, plain, source):
         _log.info(
             '%s: %s the images of %s', spec.name, 'hardening' if spec.hard else 'taking', plain
@@ -171,7 +185,7 @@ def generate(
     bar = tqdm(total=n_frames, desc=f'simulate {spec.name}', unit='frame', disable=disable)
     folder.mkdir(parents=True, exist_ok=True)
     stamp.unlink(missing_ok=True)
-    with AslWriter(folder, seq.calibration, overwrite=True) as writer:
+    with AslWriter(folder, seq.sensor_calibration, overwrite=True) as writer:
         for item in stream:
             if isinstance(item, StereoFrame):
                 writer.write_stereo(item)
@@ -188,9 +202,13 @@ def _params(spec: StandardSequence, source: Path) -> dict[str, Any]:
     """What ``sim.json`` records of a spec (no ``imu_seed`` or ``accel_markov`` key without
     one, as before they existed, so that the sequences cached then are still found)."""
     params = {**asdict(spec), 'source': str(source.resolve())}
-    for key in ('imu_seed', 'accel_markov'):
+    for key in ('imu_seed', 'accel_markov', 'extrinsic_error'):
         if params[key] is None:
             del params[key]
+    if params['time_offset_s'] == 0.0:
+        del params['time_offset_s']
+    if spec.extrinsic_error is not None:
+        params['extrinsic_error'] = [float(v) for v in spec.extrinsic_error]
     if spec.accel_markov is not None:
         params['accel_markov'] = [float(v) for v in spec.accel_markov]  # as JSON reads it back
     return params
@@ -210,7 +228,7 @@ def _same_plain(spec: StandardSequence, plain: Path, source: Path) -> bool:
     want.pop('hard')
     # the IMU comes from the new sequence
     want.pop('vibration'), got.pop('vibration', None)
-    for key in ('imu_seed', 'accel_markov'):
+    for key in ('imu_seed', 'accel_markov', 'time_offset_s', 'extrinsic_error'):
         want.pop(key, None), got.pop(key, None)
     return bool(got == want)
 
@@ -220,11 +238,18 @@ def _with_frames_of(seq: Any, plain: Any, harden: bool) -> Iterator[ImuSample | 
     order."""
     from adf_vio.io.types import StereoFrame
 
-    frames = (f for f in plain.stream() if isinstance(f, StereoFrame))
-    index = {int(s): j for j, s in enumerate(seq.frame_stamps_ns)}
+    # the plain frames' stamps are the images' times: with a time offset, restamped earlier
+    shift = round(seq.time_offset_s * 1e9)
+    stamps = seq.frame_stamps_ns
+    index = {int(s) + shift: j for j, s in enumerate(stamps)}
+    frames = (
+        StereoFrame(int(stamps[index[f.stamp_ns]]), f.left, f.right)
+        for f in plain.stream()
+        if isinstance(f, StereoFrame)
+    )
 
     def frame(f: StereoFrame) -> StereoFrame:
-        return seq.harden_frame(f, index[f.stamp_ns]) if harden else f
+        return seq.harden_frame(f, index[f.stamp_ns + shift]) if harden else f
 
     pending = next(frames, None)
     for sample in seq.imu_samples():

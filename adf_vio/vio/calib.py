@@ -72,6 +72,11 @@ class CalibrationLayout:
         """Number of calibration states."""
         return (self.td >= 0) + 6 * (self.ext >= 0)
 
+    def block(self, st: FilterState) -> tuple[Array, Array]:
+        """Copies of the calibration states' mean and variances, each (size,)."""
+        i = st.n - self.size
+        return st.x[i:].copy(), np.diag(st.P)[i:].copy()
+
 
 def rotvec_to_matrix(phi: Array) -> Array:
     """Rotation matrices of rotation vectors (Rodrigues), (..., 3) -> (..., 3, 3)."""

@@ -51,6 +51,10 @@ log = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
 
+#: The outputs are the frame's pose at the IMU clock's time of the frame (the trail slot,
+#: stamped ``stamp + td``) once the std of ``td`` is below this [s]; before, the IMU pose at
+#: the frame's stamp, as without the estimation.
+TD_STD_OUT = 0.002
 #: Weight decay per IMU sample of the gyro mean that extrapolates the trail poses by ``td``.
 GYRO_DECAY = 0.7
 
@@ -194,6 +198,9 @@ class Estimator:
         self.reset_reason = ''
         self._pending_status = ''
         self.frames_seen = 0
+        #: Per frame with online calibration on: (stamp [ns], mean, variances) of the
+        #: calibration states (:meth:`~adf_vio.vio.calib.CalibrationLayout.block`).
+        self.calibration_history: list[tuple[int, Array, Array]] = []
         #: Set by :func:`adf_vio.run.pipeline.tracked_stream` while its worker thread owns
         #: the front end: a reset then sets ``frontend_reset_pending`` instead of resetting it.
         self.frontend_reset_deferred = False
@@ -353,10 +360,7 @@ class Estimator:
         omega: Array | None = None
         out_ns = stamp_ns
         if self.calib.td >= 0 and self._last is not None:
-            # the mean rate since the last frame: a single sample's vibration times td would
-            # be an unmodelled error of the slot's attitude (it biased td towards 0 by ~15 %)
-            mean = self._gyro_sum / self._gyro_n if self._gyro_n else self._last.gyro
-            omega = mean - st.x[BW_]
+            omega = self._rate_over_offset() - st.x[BW_]
             out_ns = stamp_ns + round(float(st.x[self.calib.td]) * 1e9)
         slot = st.augment(frame, stamp_ns, omega)
         ids = np.asarray(feats.ids, dtype=np.int64)
@@ -396,6 +400,8 @@ class Estimator:
             vis.seq.finish()
         self._still.end_frame()
         t_end = time.perf_counter()
+        if self.calib.size:  # (stamp, the calibration states' mean and variances)
+            self.calibration_history.append((stamp_ns, *self.calib.block(st)))
         status = self._health(stamp_ns, len(present))
         st2 = st  # the same object as self.state unless the health check reset it
         x = st2.x
@@ -406,19 +412,13 @@ class Estimator:
             'total': frontend_ms + self._predict_s * 1e3 + (t_end - t_start) * 1e3,
         }
         self._predict_s = 0.0
-        pose = np.concatenate([x[P_], x[Q_]])
-        pose_cov = None
-        if omega is not None and st2 is self.state:
-            # the frame's pose at the IMU clock's time of the frame: the slot just added
-            stamp_ns = out_ns
-            pose = st2.x[st2.slot_index(slot)].copy()
-            pose_cov = st2.slot_pose_covariance(slot)
+        stamp_ns, pose, pose_cov = self._frame_pose(st2, stamp_ns, omega, slot, out_ns)
         return Output(
             stamp_ns=stamp_ns,
             position=pose[:3],
             orientation_wxyz=pose[3:],
             velocity=x[V_].copy(),
-            pose_covariance=st2.pose_covariance() if pose_cov is None else pose_cov,
+            pose_covariance=pose_cov,
             gyro_bias=x[BW_].copy(),
             accel_bias=x[BA_].copy(),
             accel_slow_error=x[CA_].copy(),
@@ -432,6 +432,31 @@ class Estimator:
             reset_reason=self.reset_reason,
             zupt=zupt,
         )
+
+    def _rate_over_offset(self) -> Array:
+        """The gyro's rate for the trail slot's extrapolation by ``td``: an exponentially
+        weighted mean of the last samples (``GYRO_DECAY``). The sample at the frame stamp
+        alone carries the rotor vibration at that instant: with it ``td`` came out 15 % short
+        on the simulated V1_02_medium flight (12.8 ms of 15), with this mean 5 %."""
+        assert self._last is not None
+        if self._gyro_n == 0.0:
+            return self._last.gyro
+        out: Array = self._gyro_sum / self._gyro_n
+        return out
+
+    def _frame_pose(
+        self, st: FilterState, stamp_ns: int, omega: Array | None, slot: int, out_ns: int
+    ) -> tuple[int, Array, Array]:
+        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose at the frame's
+        stamp, or with ``td`` estimated (``TD_STD_OUT``) the frame's slot at ``out_ns``."""
+        if (
+            omega is not None
+            and st is self.state
+            and st.P[st.td_index, st.td_index] < TD_STD_OUT**2
+        ):
+            # the frame's pose at the IMU clock's time of the frame: the slot just added
+            return out_ns, st.x[st.slot_index(slot)].copy(), st.slot_pose_covariance(slot)
+        return stamp_ns, np.concatenate([st.x[P_], st.x[Q_]]), st.pose_covariance()
 
     def calibration_estimates(self) -> dict[str, Any]:
         """The online calibration's estimates and stds (:func:`~adf_vio.vio.calib.

@@ -60,3 +60,29 @@ def test_run_with_a_bad_config_is_one_error_line_and_exit_code_one(
     code = cli.main(['run', str(tmp_path), '--config', str(cfg), '--out', str(tmp_path / 't')])
     assert code == 1
     assert 'unknown key(s) sise' in caplog.text
+
+
+@pytest.mark.slow
+def test_run_prints_and_writes_the_online_calibration(
+    euroc_micro: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / 'calib.yaml'
+    cfg.write_text(
+        'online_calibration:\n  estimate_time_offset: true\n  estimate_extrinsics: true\n'
+    )
+    stats = tmp_path / 'stats.json'
+    argv = ['-q', 'run', str(euroc_micro), '--config', str(cfg), '--out',
+            str(tmp_path / 't.tum'), '--stats', str(stats), '--no-progress']  # fmt: skip
+    assert cli.main(argv) == 0
+    assert 'online calibration: time offset' in capsys.readouterr().out
+    cal = json.loads(stats.read_text())['online_calibration']
+    assert set(cal) >= {
+        'time_offset_s',
+        'time_offset_std_s',
+        'T_BS_cam0',
+        'rotation_correction_deg',
+        'translation_correction_m',
+    }
+    assert len(cal['T_BS_cam0']) == 16
+    assert 0.0 < cal['time_offset_std_s'] < 0.02  # from the prior's 20 ms
+    assert abs(cal['time_offset_s']) < 0.02  # EuRoC's stamps are good

@@ -1,0 +1,138 @@
+"""Online calibration benchmark (issue #34): the rendered flights with a time offset or an
+extrinsic error, estimation off and on, both predictions.
+
+Each flight is an ASL folder without error (``FLIGHTS/<name>``, e.g. the bench's 60 s
+renders) and its variants ``VARIANTS/<name>_td15`` (``time_offset_s`` 0.015 in its
+``sim.json``) and ``VARIANTS/<name>_ext`` (``extrinsic_error``), made by
+:func:`adf_vio.experiments.sequences.generate` from the same images. Per run: RMS ATE,
+position and orientation NEES, and the calibration errors after 30 s of flight and at the
+end (the offset against the ``sim.json``'s, the cam0 ``T_BS`` against the flight's own). ::
+
+    python -m adf_vio.experiments.online_calibration --flights FLIGHTS --variants VARIANTS \\
+        [--names MH_01_easy ...] [--predictions ukf ekf] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adf_vio.vio.options import OnlineCalibrationOptions, Options
+
+NAMES = ('MH_01_easy', 'V1_02_medium', 'V2_01_easy')
+#: Seconds of flight after which the estimates are compared with the truth.
+AFTER_S = 30.0
+
+
+def _errors(
+    est: Any, true_td: float, true_T: np.ndarray, written_T: np.ndarray, after_s: float
+) -> dict[str, float]:
+    """The calibration errors of an estimator's history at ``after_s`` s and at the end."""
+    from adf_vio.vio.calib import rotvec_to_matrix
+
+    hist = est.calibration_history
+    lay = est.calib
+    out: dict[str, float] = {}
+    if not hist:
+        return out
+    t0 = hist[0][0]
+    at = next((h for h in hist if (h[0] - t0) * 1e-9 >= after_s), hist[-1])
+    for tag, (_, mean, var) in (('30s', at), ('end', hist[-1])):
+        i = 0
+        if lay.td >= 0:
+            out[f'td_err_ms_{tag}'] = (float(mean[0]) - true_td) * 1e3
+            out[f'td_std_ms_{tag}'] = math.sqrt(float(var[0])) * 1e3
+            i = 1
+        if lay.ext >= 0:
+            D = np.eye(4)
+            D[:3, :3] = rotvec_to_matrix(mean[i : i + 3])
+            D[:3, 3] = mean[i + 3 : i + 6]
+            T = D @ written_T
+            dR = T[:3, :3] @ true_T[:3, :3].T
+            c = float(np.clip((np.trace(dR) - 1.0) / 2.0, -1.0, 1.0))
+            out[f'rot_err_deg_{tag}'] = math.degrees(math.acos(c))
+            out[f'trans_err_m_{tag}'] = float(np.linalg.norm(T[:3, 3] - true_T[:3, 3]))
+    return out
+
+
+def run_one(folder: Path, plain: Path, options: Options) -> dict[str, Any]:
+    """One run of ``folder`` (its calibration errors against ``plain``'s calibration)."""
+    from adf_vio.eval.metrics import ate, gauge_nees
+    from adf_vio.io import open_dataset
+    from adf_vio.run.runner import groundtruth_of, run_dataset
+    from adf_vio.vio.estimator import Estimator
+
+    ds = open_dataset(folder)
+    est = Estimator(options, ds.calibration)
+    c0 = time.process_time()
+    res = run_dataset(ds, options, progress=False, estimator=est)
+    cpu = time.process_time() - c0
+    gt = groundtruth_of(ds)
+    assert gt is not None
+    a = ate(gt, res.trajectory)
+    n_p, n_o = gauge_nees(a, res.trajectory, res.covariances)
+    sim = json.loads((folder / 'sim.json').read_text()) if (folder / 'sim.json').is_file() else {}
+    true_T = open_dataset(plain).calibration.cam0.T_BS
+    row: dict[str, Any] = {
+        'source': str(folder),
+        'prediction': options.prediction,
+        'estimate': options.online_calibration.estimate_time_offset,
+        'ate_rmse_m': a.stats.rmse,
+        'nees_position': n_p.mean,
+        'nees_orientation': n_o.mean if n_o is not None else float('nan'),
+        'resets': len(res.resets),
+        'cpu_s': cpu,
+    }
+    row |= _errors(
+        est, float(sim.get('time_offset_s', 0.0)), true_T, ds.calibration.cam0.T_BS, AFTER_S
+    )
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The table: one line per flight, variant, prediction and estimation off / on."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--flights', type=Path, required=True, help='folder of the plain flights')
+    parser.add_argument('--variants', type=Path, required=True, help='folder of the variants')
+    parser.add_argument('--names', nargs='+', default=list(NAMES))
+    parser.add_argument('--predictions', nargs='+', default=['ukf', 'ekf'])
+    parser.add_argument('--kinds', nargs='+', default=['plain', 'td15', 'ext'])
+    parser.add_argument('--json', type=Path, help='append every row here (JSON lines)')
+    args = parser.parse_args(argv)
+    on = OnlineCalibrationOptions(estimate_time_offset=True, estimate_extrinsics=True)
+    for pred in args.predictions:
+        for name in args.names:
+            plain = args.flights / name
+            for kind in args.kinds:
+                folder = plain if kind == 'plain' else args.variants / f'{name}_{kind}'
+                for calib in (OnlineCalibrationOptions(), on):
+                    opts = dataclasses.replace(Options(prediction=pred), online_calibration=calib)
+                    row = run_one(folder, plain, opts) | {'flight': name, 'kind': kind}
+                    print(_line(row), flush=True)
+                    if args.json:
+                        with args.json.open('a') as f:
+                            f.write(json.dumps(row) + '\n')
+    return 0
+
+
+def _line(r: dict[str, Any]) -> str:
+    """One printed row."""
+    cal = ' '.join(
+        f'{k}={v:.3f}' for k, v in r.items() if k.endswith(('_30s', '_end')) and 'std' not in k
+    )
+    return (
+        f'{r["flight"]:13s} {r["kind"]:5s} {r["prediction"]} est={r["estimate"]:d}'
+        f' ATE {r["ate_rmse_m"]:.4f} m NEES p {r["nees_position"]:.2f} o '
+        f'{r["nees_orientation"]:.2f} resets {r["resets"]} cpu {r["cpu_s"]:.0f} s {cal}'
+    )
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
