@@ -27,6 +27,14 @@ import numpy as np
 from adf_vio.vio.options import OnlineCalibrationOptions, Options
 
 NAMES = ('MH_01_easy', 'V1_02_medium', 'V2_01_easy')
+#: The estimation settings per variant: off, both estimates on, and the one for its error.
+CONFIGS = {'plain': ('off', 'both'), 'td15': ('off', 'both', 'td'), 'ext': ('off', 'both', 'ext')}
+_SWITCHES = {
+    'off': (False, False),
+    'both': (True, True),
+    'td': (True, False),
+    'ext': (False, True),
+}
 #: Seconds of flight after which the estimates are compared with the truth.
 AFTER_S = 30.0
 
@@ -83,7 +91,15 @@ def run_one(folder: Path, plain: Path, options: Options) -> dict[str, Any]:
     row: dict[str, Any] = {
         'source': str(folder),
         'prediction': options.prediction,
-        'estimate': options.online_calibration.estimate_time_offset,
+        'config': next(
+            k
+            for k, v in _SWITCHES.items()
+            if v
+            == (
+                options.online_calibration.estimate_time_offset,
+                options.online_calibration.estimate_extrinsics,
+            )
+        ),
         'ate_rmse_m': a.stats.rmse,
         'nees_position': n_p.mean,
         'nees_orientation': n_o.mean if n_o is not None else float('nan'),
@@ -106,13 +122,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--kinds', nargs='+', default=['plain', 'td15', 'ext'])
     parser.add_argument('--json', type=Path, help='append every row here (JSON lines)')
     args = parser.parse_args(argv)
-    on = OnlineCalibrationOptions(estimate_time_offset=True, estimate_extrinsics=True)
     for pred in args.predictions:
         for name in args.names:
             plain = args.flights / name
             for kind in args.kinds:
                 folder = plain if kind == 'plain' else args.variants / f'{name}_{kind}'
-                for calib in (OnlineCalibrationOptions(), on):
+                for config in CONFIGS[kind]:
+                    td, ext = _SWITCHES[config]
+                    calib = OnlineCalibrationOptions(
+                        estimate_time_offset=td, estimate_extrinsics=ext
+                    )
                     opts = dataclasses.replace(Options(prediction=pred), online_calibration=calib)
                     row = run_one(folder, plain, opts) | {'flight': name, 'kind': kind}
                     print(_line(row), flush=True)
@@ -128,7 +147,7 @@ def _line(r: dict[str, Any]) -> str:
         f'{k}={v:.3f}' for k, v in r.items() if k.endswith(('_30s', '_end')) and 'std' not in k
     )
     return (
-        f'{r["flight"]:13s} {r["kind"]:5s} {r["prediction"]} est={r["estimate"]:d}'
+        f'{r["flight"]:13s} {r["kind"]:5s} {r["prediction"]} {r["config"]:4s}'
         f' ATE {r["ate_rmse_m"]:.4f} m NEES p {r["nees_position"]:.2f} o '
         f'{r["nees_orientation"]:.2f} resets {r["resets"]} cpu {r["cpu_s"]:.0f} s {cal}'
     )
