@@ -442,12 +442,7 @@ def make_sequence(
         accel_markov: ``(std [m/s^2], tau [s])`` of a slow, bounded accelerometer error
             (:func:`~adf_vio.sim.imu.gauss_markov`, from its own generator), the process the
             estimator models as ``c_a``; None (the default): none.
-        time_offset: Stamp the frames this much before the time they are rendered at [s]
-            (``td = +time_offset`` on the IMU clock; the images and the IMU stay true).
-        extrinsic_error: ``(rx, ry, rz [deg], tx, ty, tz [m])``, a body-frame error ``E``
-            (rotation ``from_euler('xyz', (rx, ry, rz), degrees=True)``): the sensor files get
-            ``T_BS = E T_BS_true`` for both cameras (``written_calibration``), the images are
-            rendered with the true ``T_BS``. None: no error.
+        time_offset, extrinsic_error: A rig's clock and extrinsic errors (:func:`_rig_errors`).
 
     Returns:
         The sequence.
@@ -459,13 +454,9 @@ def make_sequence(
             trajectory, or ``accel_markov`` with ``imu`` or with a negative std, a time that
             is not positive, or either not finite.
     """
-    if calibration is None:
-        from adf_vio.io.calibration import default_calibration
-
-        calibration = default_calibration()
+    calibration = calibration if calibration is not None else _default_calibration()
     _check_arguments(calibration, duration, imu, imu_seed, accel_markov, trajectory)
-    written = _with_extrinsic_error(calibration, extrinsic_error)
-    _check_time_offset(time_offset)
+    written = _rig_errors(calibration, time_offset, extrinsic_error)
     source = str(trajectory) if isinstance(trajectory, (str, Path)) else 'trajectory'
     if isinstance(trajectory, (str, Path)):
         name = name or Path(trajectory).stem
@@ -506,11 +497,27 @@ def make_sequence(
     )
 
 
-def _check_time_offset(time_offset: float) -> None:
-    """Refuse a time offset that is not finite or above 1 s."""
+def _default_calibration() -> Calibration:
+    from adf_vio.io.calibration import default_calibration
+
+    return default_calibration()
+
+
+def _rig_errors(
+    calibration: Calibration, time_offset: float, error: tuple[float, ...] | None
+) -> Calibration | None:
+    """Check the time offset (finite, at most 1 s: the camera stamps are ``time_offset``
+    before the images' time, ``td = +time_offset`` on the IMU clock, the images and the IMU
+    stay true); the calibration to write with the extrinsic error (or None without one).
+
+    ``error`` is ``(rx, ry, rz [deg], tx, ty, tz [m])``, a body-frame error ``E`` (rotation
+    ``from_euler('xyz', (rx, ry, rz), degrees=True)``): the sensor files get
+    ``T_BS = E T_BS_true`` for both cameras, the images are rendered with the true ``T_BS``.
+    """
     if not (np.isfinite(time_offset) and abs(time_offset) <= 1.0):
         msg = f'simulate: the time offset must be finite and at most 1 s, got {time_offset:g}'
         raise ConfigError(msg)
+    return _with_extrinsic_error(calibration, error)
 
 
 def extrinsic_error_matrix(error: tuple[float, ...]) -> FloatArray:
