@@ -38,18 +38,20 @@ def _stop(proc: subprocess.Popen[bytes]) -> int:
         proc.kill()
 
 
-def offline_outputs(bag: Path) -> list[tuple[int, np.ndarray]]:
+def offline_outputs(bag: Path, online: bool = False) -> list[tuple[int, np.ndarray]]:
     """(stamp, position) of every frame output of the offline run (``adf-vio run``'s path)."""
     from adf_vio.io import open_dataset
     from adf_vio.run.runner import run_dataset
-    from adf_vio.vio.options import Options
+    from adf_vio.vio.options import OnlineCalibrationOptions, Options
 
-    traj = run_dataset(open_dataset(bag), Options(), progress=False).trajectory
+    opts = Options(online_calibration=OnlineCalibrationOptions(online, online))
+    traj = run_dataset(open_dataset(bag), opts, progress=False).trajectory
     return [(int(s), np.asarray(p)) for s, p in zip(traj.stamps_ns, traj.positions, strict=True)]
 
 
+@pytest.mark.parametrize('online', [False, True], ids=['plain', 'online_calibration'])
 def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
-    sim_bag: Path, tmp_path: Path, ros_domain: int
+    sim_bag: Path, tmp_path: Path, ros_domain: int, online: bool
 ) -> None:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -57,9 +59,13 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
     node_log, rec_log = tmp_path / 'node.log', tmp_path / 'record.log'
     calib = sim_bag / 'calibration.yaml'
     with node_log.open('wb') as nl, rec_log.open('wb') as rl:
+        flags = ['online_calibration.estimate_time_offset:=true',
+                 'online_calibration.estimate_extrinsics:=true'] if online else []  # fmt: skip
+        params = [a for f in flags for a in ('-p', f)]
         node = subprocess.Popen(
-            [*PY, 'node', '--ros-args', '-p', f'calibration:={calib}'], stdout=nl, stderr=nl
-        )
+            [*PY, 'node', '--ros-args', '-p', f'calibration:={calib}', *params],
+            stdout=nl, stderr=nl,
+        )  # fmt: skip
         out = tmp_path / 'out_bag'
         rec = subprocess.Popen(
             [*PY, 'record', '/vio/odometry', '/vio/status', '--out', str(out), '--wait', '30'],
@@ -103,9 +109,16 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
     assert counts['frames_in'] == counts['frames_processed'] == n_frames
     assert drops == {}
     # One Odometry per frame the estimator output (all but the start-up frames), as offline.
-    reference = offline_outputs(sim_bag)
+    reference = offline_outputs(sim_bag, online)
     assert len(reference) >= n_frames - 3
     assert [s for s, _ in odom] == [s for s, _ in reference]
     err = max(float(np.max(np.abs(p - q))) for (_, p), (_, q) in zip(odom, reference, strict=True))
     assert err <= 1e-6
     assert all(s['published'] for s in status[-len(odom) :])
+    if online:  # the estimates on vio/status and in the log (the first time: they moved)
+        cal = last['online_calibration']
+        assert {'time_offset_s', 'time_offset_std_s', 'T_BS_cam0'} <= set(cal)
+        assert 0.0 < cal['time_offset_std_s'] < 0.02
+        assert 'online calibration: time offset' in node_log.read_text()
+    else:
+        assert 'online_calibration' not in last
