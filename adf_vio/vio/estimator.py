@@ -30,6 +30,7 @@ import numpy.typing as npt
 
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.threads import apply_thread_options
+from adf_vio.vio.calib import CalibrationLayout, add_calibration_states, calibration_report
 from adf_vio.vio.health import HealthMonitor
 from adf_vio.vio.imu import ImuStep, noise_covariance
 from adf_vio.vio.options import Options, format_options
@@ -51,6 +52,13 @@ from adf_vio.vio.zupt import (
 log = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
+
+#: The outputs are the frame's pose at the IMU clock's time of the frame (the trail slot,
+#: stamped ``stamp + td``) once the std of ``td`` is below this [s]; before, the IMU pose at
+#: the frame's stamp, as without the estimation.
+TD_STD_OUT = 0.002
+#: Weight decay per IMU sample of the gyro mean that extrapolates the trail poses by ``td``.
+GYRO_DECAY = 0.7
 
 STATUSES = ('initialising', 'tracking', 'lost', 'reset')
 
@@ -195,6 +203,9 @@ class Estimator:
         self.reset_reason = ''
         self._pending_status = ''
         self.frames_seen = 0
+        #: Per frame with online calibration on: (stamp [ns], mean, variances) of the
+        #: calibration states (:meth:`~adf_vio.vio.calib.CalibrationLayout.block`).
+        self.calibration_history: list[tuple[int, Array, Array]] = []
         #: Set by :func:`adf_vio.run.pipeline.tracked_stream` while its worker thread owns
         #: the front end: a reset then sets ``frontend_reset_pending`` instead of resetting it.
         self.frontend_reset_deferred = False
@@ -205,6 +216,7 @@ class Estimator:
     # -- lifecycle ------------------------------------------------------------------------
     def _clear(self) -> None:
         self.state: FilterState | None = None
+        self.calib = CalibrationLayout()
         self._init = _Init()
         self._last: _Imu | None = None
         self._last_imu_ns: int | None = None  # the last accepted sample (not moved by frames)
@@ -215,6 +227,8 @@ class Estimator:
         self._predict_s = 0.0
         self._rest_gyro: Array | None = None
         self.start_static = False
+        self._gyro_sum = np.zeros(3)  # exponentially weighted sum and count of the gyro samples
+        self._gyro_n = 0.0
 
     @property
     def frontend(self) -> Any:
@@ -246,6 +260,7 @@ class Estimator:
     def _initialise(self, stamp_ns: int) -> None:
         start = initial_state(self.options, np.array(self._init.gyro), np.array(self._init.accel))
         self.state = start.state
+        self.calib = add_calibration_states(self.state, self.options.online_calibration)
         self._rest_gyro = start.rest_gyro
         self.start_static = False
         self.gravity_body = start.gravity_body
@@ -337,6 +352,8 @@ class Estimator:
         self._advance(sample.stamp_ns, new)
         self._last = new
         self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
+        self._gyro_sum = self._gyro_sum * GYRO_DECAY + gyro
+        self._gyro_n = self._gyro_n * GYRO_DECAY + 1.0
         x = self.state.x
         return ImuOutput(sample.stamp_ns, x[P_].copy(), x[Q_].copy(), x[V_].copy())
 
@@ -364,7 +381,12 @@ class Estimator:
         frame = self._frame
         if frame == 1:
             anchor_position(st)
-        st.augment(frame, stamp_ns)
+        omega: Array | None = None
+        out_ns = stamp_ns
+        if self.calib.td >= 0 and self._last is not None:
+            omega = self._rate_over_offset() - st.x[BW_]
+            out_ns = stamp_ns + round(float(st.x[self.calib.td]) * 1e9)
+        slot = st.augment(frame, stamp_ns, omega)
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
@@ -387,7 +409,14 @@ class Estimator:
         use_ukf = opts.update == 'ukf' or (opts.update == 'hybrid' and frame <= opts.hybrid_frames)
         vo = frame_visual_options(opts.visual, frame)
         vis = visual_updates(
-            st, cands, self.rig, vo, sigma=self.sigma, drift=self.drift, use_ukf=use_ukf
+            st,
+            cands,
+            self.rig,
+            vo,
+            sigma=self.sigma,
+            drift=self.drift,
+            use_ukf=use_ukf,
+            calib=self.calib if self.calib.size else None,
         )
         self._tracks.drop_tried(cand_ids, vis.n_tried, present)
         zupt = bool(
@@ -399,6 +428,8 @@ class Estimator:
             vis.seq.finish()
         self._still.end_frame()
         t_end = time.perf_counter()
+        if self.calib.size:  # (stamp, the calibration states' mean and variances)
+            self.calibration_history.append((stamp_ns, *self.calib.block(st)))
         status = self._health(stamp_ns, len(present))
         st2 = st  # the same object as self.state unless the health check reset it
         x = st2.x
@@ -409,12 +440,13 @@ class Estimator:
             'total': frontend_ms + self._predict_s * 1e3 + (t_end - t_start) * 1e3,
         }
         self._predict_s = 0.0
+        stamp_ns, pose, pose_cov = self._frame_pose(st2, stamp_ns, omega, slot, out_ns)
         return Output(
             stamp_ns=stamp_ns,
-            position=x[P_].copy(),
-            orientation_wxyz=x[Q_].copy(),
+            position=pose[:3],
+            orientation_wxyz=pose[3:],
             velocity=x[V_].copy(),
-            pose_covariance=st2.pose_covariance(),
+            pose_covariance=pose_cov,
             gyro_bias=x[BW_].copy(),
             accel_bias=x[BA_].copy(),
             accel_slow_error=x[CA_].copy(),
@@ -428,6 +460,38 @@ class Estimator:
             reset_reason=self.reset_reason,
             zupt=zupt,
         )
+
+    def _rate_over_offset(self) -> Array:
+        """The gyro's rate for the trail slot's extrapolation by ``td``: an exponentially
+        weighted mean of the last samples (``GYRO_DECAY``). The sample at the frame stamp
+        alone carries the rotor vibration at that instant: with it ``td`` came out 15 % short
+        on the simulated V1_02_medium flight (12.8 ms of 15), with this mean 5 %."""
+        assert self._last is not None
+        if self._gyro_n == 0.0:
+            return self._last.gyro
+        out: Array = self._gyro_sum / self._gyro_n
+        return out
+
+    def _frame_pose(
+        self, st: FilterState, stamp_ns: int, omega: Array | None, slot: int, out_ns: int
+    ) -> tuple[int, Array, Array]:
+        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose at the frame's
+        stamp, or with ``td`` estimated (``TD_STD_OUT``) the frame's slot at ``out_ns``."""
+        if (
+            omega is not None
+            and st is self.state
+            and st.P[st.td_index, st.td_index] < TD_STD_OUT**2
+        ):
+            # the frame's pose at the IMU clock's time of the frame: the slot just added
+            return out_ns, st.x[st.slot_index(slot)].copy(), st.slot_pose_covariance(slot)
+        return stamp_ns, np.concatenate([st.x[P_], st.x[Q_]]), st.pose_covariance()
+
+    def calibration_estimates(self) -> dict[str, Any]:
+        """The online calibration's estimates and stds (:func:`~adf_vio.vio.calib.
+        calibration_report`); empty when nothing is estimated or before the start."""
+        if self.state is None or not self.calib.size:
+            return {}
+        return calibration_report(self.state, self.calib, self.calibration.cam0.T_BS)
 
     def _health(self, stamp_ns: int, n_tracks: int) -> str:
         """Health checks; resets (reported) on a bad state. Returns the frame status."""

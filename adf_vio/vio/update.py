@@ -127,6 +127,18 @@ def _camera_poses(p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig) -> t
     return R, c
 
 
+def _camera_poses_corrected(
+    p: Array, q: Array, cams: npt.NDArray[np.intp], rig: Rig, ext: Array
+) -> tuple[Array, Array]:
+    """:func:`_camera_poses` with the extrinsics corrected by ``ext`` (B, 6), the rotation
+    vector ``phi`` and translation ``t`` of :mod:`adf_vio.vio.calib`; p (B, K, 3), q (B, K, 4)."""
+    Rb = quat_to_rot(q) / np.sum(q * q, axis=-1)[..., None, None]
+    E = quat_to_rot(quat_exp(ext[:, :3]))  # (B, 3, 3)
+    R_BC = E[:, None] @ rig.R_BC[cams][None]
+    p_BC = np.einsum('bij,kj->bki', E, rig.p_BC[cams]) + ext[:, None, 3:]
+    return Rb @ R_BC, p + np.einsum('bkij,bkj->bki', Rb, p_BC)
+
+
 def observation_table(
     track: Track, state: FilterState, use_right: bool, max_frames: int = 0
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], Array] | None:
@@ -679,19 +691,23 @@ def ukf_update(
     slot_pos = {int(j): i for i, j in enumerate(meas.slots)}
     obs_local = np.array([slot_pos[int(j)] for j in meas.obs_slot], dtype=np.intp)
     iters = opts.triangulation_iterations
+    n_pose = D_SLOT * meas.slots.size  # then the extrinsic correction's 6, when estimated
     anchor = int(obs_local[0])  # the first observing slot, in the block's slot order
-    mean_blk = state.x[meas.cols].reshape(-1, D_SLOT)[anchor]
+    mean_blk = state.x[meas.cols[:n_pose]].reshape(-1, D_SLOT)[anchor]
     point_in_anchor = quat_to_rot(mean_blk[3:]).T @ (meas.point - mean_blk[:3])
 
     def h(Xb: Array) -> Array:
         B = Xb.shape[0]
-        blk = Xb.reshape(B, -1, D_SLOT)[:, obs_local]  # (B, K, 7)
+        blk = Xb[:, :n_pose].reshape(B, -1, D_SLOT)[:, obs_local]  # (B, K, 7)
         p, q = blk[..., :3], blk[..., 3:]
-        R, c = _camera_poses(p, q, obs_cam, rig)
+        if Xb.shape[1] > n_pose:
+            R, c = _camera_poses_corrected(p, q, obs_cam, rig, Xb[:, n_pose:])
+        else:
+            R, c = _camera_poses(p, q, obs_cam, rig)
         if opts.ukf_retriangulate:
             X = triangulate(R, c, y, iters).point
         elif opts.ukf_anchor:
-            a = Xb.reshape(B, -1, D_SLOT)[:, anchor]
+            a = Xb[:, :n_pose].reshape(B, -1, D_SLOT)[:, anchor]
             Ra = quat_to_rot(a[:, 3:]) / np.sum(a[:, 3:] ** 2, axis=1)[:, None, None]
             X = np.einsum('bij,j->bi', Ra, point_in_anchor) + a[:, :3]
         else:
@@ -702,7 +718,7 @@ def ukf_update(
         return out
 
     Rn = (sigma * sigma) * np.eye(A.shape[1]) if noise is None else noise
-    if opts.ukf_tangent:
+    if opts.ukf_tangent and meas.cols.size == n_pose:  # (not with the extrinsics' columns)
         return _ukf_update_tangent(state, meas, h, A.T @ y.reshape(-1), Rn, opts.chi2_prob)
     # floor the radial quaternion directions (zero variance) for the Cholesky factor
     jitter = np.zeros(meas.cols.size)
