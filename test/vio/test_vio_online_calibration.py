@@ -162,8 +162,8 @@ def test_a_15_ms_offset_is_estimated_within_1_ms(groundtruth_dir: Path, predicti
     )
     est = run.estimator.calibration_estimates()
     # the estimate comes out 5-10 % short of the truth, deterministically (the slot's first-
-    # order extrapolation by td with a rate from past samples, docs/REAL_SENSORS.md): 14.5 ms
-    # before the second-order IMU model and the stereo start, 13.9 ms (ekf and ukf) after
+    # order extrapolation by td with a rate from past samples, docs/REAL_SENSORS.md): within
+    # 1 ms before the second-order IMU model and the stereo start, 13.9 ms (ekf, ukf) after
     assert abs(est['time_offset_s'] - 0.015) < 0.0015
     assert est['time_offset_std_s'] < 0.001
     assert run.estimator.reset_count == 0
