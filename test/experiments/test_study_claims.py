@@ -50,7 +50,6 @@ def test_at_a_20_deg_start_the_default_prediction_beats_the_ekf_and_the_papers_r
         'attitude',
         20.0,
         ['ekf-ekf', 'ukf-ekf', 'ukf/augmented-ekf'],
-        3,
     )
     default = _mean(rows['ukf-ekf'], 'ate_rmse_m')
     assert default < 0.95 * _mean(rows['ekf-ekf'], 'ate_rmse_m')
