@@ -36,11 +36,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from adf_vio.gaussian.linalg import symmetrize
 from adf_vio.geometry.quaternion import d_rotate_dq, d_rotate_inv_dq, quat_to_rot
 from adf_vio.vio.state import FilterState
 from adf_vio.vio.triangulation import triangulate_one
-from adf_vio.vio.update import Rig, Track, normalize_all_quaternions
+from adf_vio.vio.update import Rig, Track, ekf_update_linear
 
 Array = npt.NDArray[np.float64]
 
@@ -156,7 +155,6 @@ def stereo_displacement_update(
     if meas is None:
         log.info('start-up: too few stereo tracks at frames %d and %d', frame_a, frame_b)
         return None
-    st.flush()
     lookup = st.slot_lookup()
     slot_a, slot_b = st.slot_index(lookup[frame_a]), st.slot_index(lookup[frame_b])
     ia, iqa, ib, iqb = slot_a[:3], slot_a[3:], slot_b[:3], slot_b[3:]
@@ -169,13 +167,11 @@ def stereo_displacement_update(
     Rb_pt = quat_to_rot(qb) @ meas.point_b
     cols = np.r_[ia, ib, iqa, iqb]
     H = np.hstack([-Rt, Rt, d_rotate_inv_dq(qa, dp + Rb_pt), Rt @ d_rotate_dq(qb, meas.point_b)])
-    PH = st.P[:, cols] @ H.T
-    S = H @ PH[cols] + meas.cov
-    K = np.linalg.solve(S, PH.T).T
     v = meas.mean - Rt @ dp
-    st.x = st.x + K @ v
-    st.P = symmetrize(st.P - K @ S @ K.T)
-    normalize_all_quaternions(st)
+    nis = ekf_update_linear(st, v, H, cols, 0.0, prob=None, noise=meas.cov)
+    if not np.isfinite(nis):
+        log.info('start-up: stereo displacement not applied (innovation covariance not PD)')
+        return None
     log.info(
         'start-up: stereo displacement from %d tracks, %.3f m (std %.3f m) after %.3f m predicted',
         meas.n_tracks,
