@@ -15,6 +15,9 @@ hybrid_frames: 40
 # 'imu' (over the IMU block and the noise: sqrt(37)), or 'tangent' (as 'imu', the attitude's
 # points as rotation vectors through the exponential map: sqrt(36)). Default: 'tangent'.
 ukf_rule: 'tangent'
+# The tangent rule's sigma-point distance in stds (0: the cubature rule's sqrt(36) = 6; sqrt(3):
+# a Gaussian's fourth moment along each axis, the centre weight negative). Default: sqrt(3).
+ukf_spread: 1.7320508075688772
 # 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
 # (each sample held until the next one). Default: 'midpoint'.
 imu_integration: 'midpoint'
@@ -184,6 +187,9 @@ visual:
   # (attitudes as rotation vectors composed with the mean) instead of additive offsets on the four
   # quaternion numbers [-]. Default: false.
   ukf_tangent: false
+  # The moment-matching update's sigma-point distance in stds (0: the cubature rule's sqrt(n), n
+  # the involved slots' dimension, up to 11-12; sqrt(3) as the prediction's). Default: sqrt(3).
+  ukf_spread: 1.7320508075688772
   # Random-walk std per frame of a track's pixel position, common to both cameras (KLT drift: the
   # tracked point slides over the texture and the stereo match follows it), added to
   # ``pixel_sigma`` in each track's measurement covariance [px] (0: white errors only).

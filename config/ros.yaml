@@ -46,6 +46,7 @@
     update: ekf
     hybrid_frames: 40
     ukf_rule: tangent
+    ukf_spread: 1.7320508075688772
     imu_integration: midpoint
     blas_threads: 1
     opencv_threads: 0
@@ -104,6 +105,7 @@
       ukf_retriangulate: false
       ukf_anchor: true
       ukf_tangent: false
+      ukf_spread: 1.7320508075688772
       track_drift: 0.0
     zupt:
       enabled: true

@@ -60,7 +60,8 @@ class BenchConfig:
     @classmethod
     def parse(cls, text: str) -> BenchConfig:
         """Parse ``PRED-UPD`` (e.g. ``'ukf-ekf'``), prediction then update; a moment-matching
-        prediction may name its rule, ``ukf/RULE-UPD`` (``'ukf/imu-ekf'``: ``ukf_rule``).
+        prediction may name its rule, ``ukf/RULE-UPD`` (``'ukf/imu-ekf'``: ``ukf_rule``; a
+        rule other than 'tangent' also sets ``ukf_spread`` to 0, its own ``sqrt(n)``).
 
         Raises:
             ConfigError: Not of that form or an unknown method.
@@ -81,7 +82,9 @@ class BenchConfig:
                 'e.g. ukf-ekf'
             )
             raise ConfigError(msg)
-        overrides = (('ukf_rule', rule),) if rule else ()
+        overrides: tuple[tuple[str, Any], ...] = (('ukf_rule', rule),) if rule else ()
+        if rule and rule != 'tangent':  # the other rules at their own cubature spread
+            overrides += (('ukf_spread', 0.0),)
         return cls(f'{parts[0]}-{parts[1]}', pred, parts[1], overrides)
 
 

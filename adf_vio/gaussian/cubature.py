@@ -81,6 +81,7 @@ def moment_match(
     name: str = 'covariance',
     *,
     chol: Array | None = None,
+    spread: float = 0.0,
 ) -> tuple[Array, Array, Array]:
     """Moments of ``g(x)`` for ``x ~ N(m, P)`` by the cubature rule.
 
@@ -97,6 +98,13 @@ def moment_match(
         name: What ``P`` is, for error messages.
         chol: The lower Cholesky factor of ``P`` when the caller already has it (then
             ``P`` itself is not read).
+        spread: The points' distance ``r`` from the mean in standard deviations (0 or
+            ``sqrt(n)``: the rule above). Otherwise the mean is a point too: the ``2n``
+            points weigh ``1 / (2 r^2)`` each and the mean ``w_0 = 1 - n / r^2``, still exact
+            to third order. With ``w_0 < 0`` (``r < sqrt(n)``) ``S`` is taken about
+            ``g(m)`` (Julier's modified form, positive semi-definite, larger than the sum
+            above by ``(mu - g(m))(mu - g(m))^T``), and ``g`` gets ``2n + 1`` rows, the mean
+            last.
 
     Returns:
         ``(mu, S, C)`` with shapes (k,), (k, k) symmetric, and (n, k).
@@ -107,18 +115,49 @@ def moment_match(
     """
     m = np.asarray(m, dtype=np.float64)
     n = m.shape[0]
-    dX = _unit_offsets(cholesky_psd(P, name) if chol is None else chol)
+    L = cholesky_psd(P, name) if chol is None else chol
+    if spread > 0.0 and spread * spread != n:
+        return _moment_match_spread(g, m, L, spread, name)
+    dX = _unit_offsets(L)
     X = m[None, :] + dX
     w = 1.0 / (2 * n)
-    Y = np.asarray(g(X), dtype=np.float64)
-    if Y.ndim != 2 or Y.shape[0] != 2 * n:
-        msg = f'moment_match: g must map ({2 * n}, {n}) points to ({2 * n}, k), got {Y.shape}'
-        raise ValueError(msg)
-    if not np.isfinite(Y).all():
-        msg = f'moment_match: the function returned non-finite values at the {name} points'
-        raise NumericalError(msg)
+    Y = _evaluate(g, X, name)
     mu = w * Y.sum(axis=0)
     dY = Y - mu[None, :]
     S = w * (dY.T @ dY)
     C = w * (dX.T @ dY)
+    return mu, 0.5 * (S + S.T), C
+
+
+def _evaluate(g: BatchFn, X: Array, name: str) -> Array:
+    """``g`` at the points ``X``, checked for its shape and for finite values."""
+    Y = np.asarray(g(X), dtype=np.float64)
+    if Y.ndim != 2 or Y.shape[0] != X.shape[0]:
+        msg = f'moment_match: g must map {X.shape} points to ({X.shape[0]}, k), got {Y.shape}'
+        raise ValueError(msg)
+    if not np.isfinite(Y).all():
+        msg = f'moment_match: the function returned non-finite values at the {name} points'
+        raise NumericalError(msg)
+    return Y
+
+
+def _moment_match_spread(
+    g: BatchFn, m: Array, L: Array, spread: float, name: str
+) -> tuple[Array, Array, Array]:
+    """:func:`moment_match` with the points at ``spread`` standard deviations and the mean
+    as a point of weight ``1 - n / spread^2`` (its docstring)."""
+    n = m.shape[0]
+    r2 = spread * spread
+    Lt = spread * L.T
+    dX = np.concatenate([Lt, -Lt, np.zeros((1, n))], axis=0)
+    Y = _evaluate(g, m[None, :] + dX, name)
+    w = np.full(2 * n + 1, 0.5 / r2)
+    w[-1] = 1.0 - n / r2
+    mu = w @ Y
+    ref = mu if w[-1] >= 0.0 else Y[-1]
+    if w[-1] < 0.0:
+        w[-1] = 0.0  # the modified form: the mean's own deviation is zero
+    dY = Y - ref[None, :]
+    S = (dY.T * w) @ dY
+    C = (dX.T * w) @ dY
     return mu, 0.5 * (S + S.T), C

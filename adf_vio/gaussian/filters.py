@@ -415,7 +415,7 @@ def ekf_predict_block(  # noqa: PLR0917 (the textbook argument order)
 
 
 def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
-    h: BatchFn, m: Array, P: Array, y: Array, R: Array, idx: Index
+    h: BatchFn, m: Array, P: Array, y: Array, R: Array, idx: Index, *, spread: float = 0.0
 ) -> GaussianUpdate:
     """Moment-matching update for a measurement that depends on the state block ``x[idx]`` only.
 
@@ -437,6 +437,8 @@ def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
         y: Measurement, shape (k,).
         R: Measurement noise covariance, shape (k, k).
         idx: The block's state indices (integer array or slice).
+        spread: The points' distance in standard deviations (:func:`moment_match`; 0: the
+            cubature rule's ``sqrt(a)``).
 
     Returns:
         The :class:`GaussianUpdate` (``C`` and ``K`` are full-state, shape (d, k)).
@@ -449,7 +451,7 @@ def ukf_update_block(  # noqa: PLR0917 (the textbook argument order)
     P_a = P[:, a]
     P_aa = P_a[a]
     L = cholesky_psd(P_aa, 'ukf_update_block: P_aa')
-    mu, S0, C_a = moment_match(h, m[a], P_aa, 'ukf_update_block: P_aa', chol=L)
+    mu, S0, C_a = moment_match(h, m[a], P_aa, 'ukf_update_block: P_aa', chol=L, spread=spread)
     S = symmetrize(S0 + _as_mat(R, mu.shape[0], 'ukf_update_block: R'))
     C = P_a @ cho_solve(L, C_a)
     v = y - mu

@@ -279,7 +279,7 @@ class Estimator:
         u = ImuStep(gyro, accel, dt, self.options.gravity, decay)
         Qd = self._Q1 * dt
         if self.options.prediction == 'ukf':
-            ukf_predict(self.state, u, Qd, self.options.ukf_rule)
+            ukf_predict(self.state, u, Qd, self.options.ukf_rule, self.options.ukf_spread)
         else:
             ekf_predict(self.state, u, Qd)
 

@@ -22,6 +22,9 @@ log = logging.getLogger(__name__)
 
 Scalar = bool | int | float | str | tuple[float, ...]
 
+#: ``sqrt(3)``: the default sigma-point distance of the moment-matching rules (``ukf_spread``).
+SQRT3 = 1.7320508075688772
+
 #: The moment-matching prediction's rules (``Options.ukf_rule``).
 UKF_RULES = ('augmented', 'imu', 'tangent')
 
@@ -546,6 +549,11 @@ class VisualOptions:
         ukf_tangent: In the moment-matching update, place the slots' sigma points in their
             tangent space (attitudes as rotation vectors composed with the mean) instead of
             additive offsets on the four quaternion numbers [-].
+        ukf_spread: The moment-matching update's sigma-point distance from the mean in
+            standard deviations (0: the cubature rule's ``sqrt(n)``, ``n`` the involved
+            slots' dimension, up to 11-12 with 20 slots; the same choice as the prediction's
+            ``ukf_spread``; with a negative centre weight the covariances are taken about
+            the centre point) [-].
         track_drift: Random-walk std per frame of a track's pixel position, common to both
             cameras (KLT drift: the tracked point slides over the texture and the stereo
             match follows it), added to ``pixel_sigma`` in each track's measurement
@@ -570,6 +578,7 @@ class VisualOptions:
     ukf_retriangulate: bool = False
     ukf_anchor: bool = True
     ukf_tangent: bool = False
+    ukf_spread: float = SQRT3
     track_drift: float = 0.0
 
     #: The allowed values of each option (:class:`Range`).
@@ -587,6 +596,7 @@ class VisualOptions:
         'max_reprojection_px': Range(low=0, low_open=True, inf=True),  # inf: startup_frames
         'startup_frames': at_least(0),
         'spare_candidates': at_least(0),
+        'ukf_spread': at_least(0),
         'track_drift': at_least(0),
     }
 
@@ -700,6 +710,14 @@ class Options:
             points at ``sqrt(37)``), or 'tangent' (as 'imu', with the attitude's points as
             rotation vectors composed with the mean by the exponential map, ``n = 36``;
             docs/METHOD.md §6).
+        ukf_spread: The tangent rule's sigma-point distance from the mean in standard
+            deviations (0: the cubature rule's ``sqrt(36)``, 6). The rule is exact to third
+            order at any distance; what changes is how far out it samples the rotation: at a
+            20 deg attitude std, points at 6 std are 120 deg rotations, where a rotation's
+            effect on the velocity grows at 40 % of its rate at the mean. ``sqrt(3)``
+            matches a Gaussian's fourth moment along each axis (Julier's ``n + kappa = 3``);
+            below 6 the centre point's weight is negative and the covariance is taken about
+            it (positive semi-definite). Only with ``ukf_rule: tangent``.
         imu_integration: 'midpoint' (rates and specific forces linear in time between
             samples, each interval integrated at its middle value: the mean of consecutive
             samples, and up to a frame between samples the line through the last two, second
@@ -723,6 +741,7 @@ class Options:
     update: str = 'ekf'
     hybrid_frames: int = 40
     ukf_rule: str = 'tangent'
+    ukf_spread: float = SQRT3
     imu_integration: str = 'midpoint'
     blas_threads: int = 1
     opencv_threads: int = 0
@@ -742,6 +761,7 @@ class Options:
         'update': one_of('ekf', 'ukf', 'hybrid'),
         'hybrid_frames': at_least(0),
         'ukf_rule': one_of(*UKF_RULES),
+        'ukf_spread': at_least(0),
         'imu_integration': one_of('midpoint', 'forward'),
         'blas_threads': at_least(0),
         'opencv_threads': at_least(0),
@@ -776,6 +796,12 @@ class Options:
             msg = (
                 'options: noise.accel_markov_std must be >= 0 and noise.accel_markov_time > 0, '
                 f'got {no.accel_markov_std} and {no.accel_markov_time}'
+            )
+            raise ConfigError(msg)
+        if self.ukf_spread > 0 and self.ukf_rule != 'tangent':
+            msg = (
+                f'options: ukf_spread applies to ukf_rule tangent only, got ukf_spread '
+                f'{self.ukf_spread} with ukf_rule {self.ukf_rule!r}'
             )
             raise ConfigError(msg)
         if self.visual.min_observations < 2:

@@ -198,8 +198,15 @@ def quaternion_average(q: Array, w: Array, ref: Array) -> Array:
     return avg if avg @ ref >= 0.0 else -avg
 
 
-def ukf_moments_tangent(
-    m_i: Array, P_ii: Array, Qd: Array, u: ImuStep, *, d_trail: int = 0, jitter: float = UKF_JITTER
+def ukf_moments_tangent(  # noqa: PLR0913 (the rule's inputs and its two choices)
+    m_i: Array,
+    P_ii: Array,
+    Qd: Array,
+    u: ImuStep,
+    *,
+    d_trail: int = 0,
+    spread: float = 0.0,
+    jitter: float = UKF_JITTER,
 ) -> tuple[Array, Array, Array]:
     """Moment matching of the IMU block with the attitude's sigma points in its tangent space.
 
@@ -220,14 +227,21 @@ def ukf_moments_tangent(
         u: The IMU sample.
         d_trail: Extra dimension counted in ``n`` whose points all give the centre (0: the
             rule over the IMU block and the noise only).
+        spread: The points' distance ``r`` from the mean in standard deviations (0: the
+            cubature rule's ``sqrt(n)``). Each of the ``2 (21 + s)`` points weighs
+            ``1 / (2 r^2)`` and the centre the rest, ``1 - (21 + s) / r^2``: the rule stays
+            exact to third order for any ``r``. Below ``sqrt(21 + s)`` the centre's weight is
+            negative; the mean and covariance are then taken about the propagated centre
+            point (the covariance in Julier's modified form, positive semi-definite, larger
+            than the exact one by the square of the mean's shift).
         jitter: Diagonal floor of the tangent covariance for its Cholesky factor.
 
     Returns:
         ``(m', P_ii', A)``: shapes (22,), (22, 22), (22, 22).
     """
     d, s = D_TANGENT, D_NOISE
-    n = d + d_trail + s
-    r = math.sqrt(n)
+    r2 = spread * spread if spread > 0.0 else float(d + d_trail + s)
+    r = math.sqrt(r2)
     q_m = m_i[Q_] / math.sqrt(float(m_i[Q_] @ m_i[Q_]))
     K, _ = tangent_maps(q_m)
     Pe = K @ P_ii @ K.T
@@ -248,15 +262,27 @@ def ukf_moments_tangent(
     E.flat[_TNOISE_POS] = rq
     E.flat[_TNOISE_NEG] = -rq
     Y = propagate_columns(X, E, u)
-    w = np.full(_N_TANGENT, 1.0 / (2 * n))
-    w[-1] = d_trail / n
+    w = np.full(_N_TANGENT, 0.5 / r2)
+    w[-1] = 1.0 - (d + s) / r2
     mu = Y @ w
-    q_mean = quaternion_average(Y[Q_].T, w, Y[Q_, -1])
-    mu[Q_] = q_mean
+    # the deviations about the mean (weights >= 0) or about the propagated centre
+    if w[-1] >= 0.0:
+        q_ref = quaternion_average(Y[Q_].T, w, Y[Q_, -1])
+        ref = mu
+    else:
+        q_ref = Y[Q_, -1] / math.sqrt(float(Y[Q_, -1] @ Y[Q_, -1]))
+        ref = Y[:, -1]
     dY = np.empty((d, _N_TANGENT))
-    dY[0:6] = Y[0:6] - mu[0:6, None]
-    dY[9:21] = Y[10:22] - mu[10:22, None]
-    dY[_TQ] = quat_log(quat_mul(Y[Q_].T, quat_conj(q_mean))).T
+    dY[0:6] = Y[0:6] - ref[0:6, None]
+    dY[9:21] = Y[10:22] - ref[10:22, None]
+    dY[_TQ] = quat_log(quat_mul(Y[Q_].T, quat_conj(q_ref))).T
+    if w[-1] >= 0.0:
+        q_mean = q_ref
+    else:
+        q_mean = quat_mul(quat_exp(dY[_TQ] @ w), q_ref)
+        w = w.copy()
+        w[-1] = 0.0  # the centre's deviation is zero: the modified form
+    mu[Q_] = q_mean
     Pt = (dY * w) @ dY.T
     _, M = tangent_maps(q_mean)
     # A_t = D L^-1 / (2 r), D[:, j] = dY_{+j} - dY_{-j}: solve L^T A_t^T = D^T / (2 r)
@@ -266,18 +292,20 @@ def ukf_moments_tangent(
     return mu, 0.5 * (Pn + Pn.T), M @ At.T @ K
 
 
-def ukf_predict(state: FilterState, u: ImuStep, Qd: Array, rule: str = 'augmented') -> None:
+def ukf_predict(
+    state: FilterState, u: ImuStep, Qd: Array, rule: str = 'augmented', spread: float = 0.0
+) -> None:
     """Moment-matching prediction of the IMU block, in place (cross terms deferred in Phi).
 
     Args: as :func:`ekf_predict`, and ``rule`` (``Options.ukf_rule``): 'augmented' the
     paper's rule over the whole state (:func:`ukf_moments` with the trail's dimension),
     'imu' the rule over the IMU block and the noise, 'tangent' that rule with the attitude
-    in its tangent space (:func:`ukf_moments_tangent`).
+    in its tangent space (:func:`ukf_moments_tangent`, with ``spread``).
     """
     xi = state.x[:D_IMU]
     Pii = state.P[:D_IMU, :D_IMU]
     if rule == 'tangent':
-        mu, Pn, A = ukf_moments_tangent(xi, Pii, Qd, u)
+        mu, Pn, A = ukf_moments_tangent(xi, Pii, Qd, u, spread=spread)
     else:
         d_trail = state.n - D_IMU if rule == 'augmented' else 0
         mu, Pn, A = ukf_moments(xi, Pii, Qd, u, d_trail=d_trail)

@@ -719,7 +719,7 @@ def ukf_update(
 
     Rn = (sigma * sigma) * np.eye(A.shape[1]) if noise is None else noise
     if opts.ukf_tangent and meas.cols.size == n_pose:  # (not with the extrinsics' columns)
-        return _ukf_update_tangent(state, meas, h, A.T @ y.reshape(-1), Rn, opts.chi2_prob)
+        return _ukf_update_tangent(state, meas, h, A.T @ y.reshape(-1), Rn, opts)
     # floor the radial quaternion directions (zero variance) for the Cholesky factor
     jitter = np.zeros(meas.cols.size)
     jitter[
@@ -729,7 +729,8 @@ def ukf_update(
     P = state.P.copy()
     P[meas.cols, meas.cols] += jitter
     try:
-        res = ukf_update_block(h, state.x, P, A.T @ y.reshape(-1), Rn, meas.cols)
+        y_t = A.T @ y.reshape(-1)
+        res = ukf_update_block(h, state.x, P, y_t, Rn, meas.cols, spread=opts.ukf_spread)
     except NumericalError:
         return float('inf')
     if not np.isfinite(res.nis) or res.nis > gate_threshold(A.shape[1], opts.chi2_prob):
@@ -759,7 +760,7 @@ def _ukf_update_tangent(  # noqa: PLR0917 (the update's inputs, in the textbook 
     h: Callable[[Array], Array],
     y: Array,
     Rn: Array,
-    chi2_prob: float,
+    opts: VisualOptions,
 ) -> float:
     """The moment-matching update with the slots' sigma points in their tangent space.
 
@@ -790,7 +791,9 @@ def _ukf_update_tangent(  # noqa: PLR0917 (the update's inputs, in the textbook 
 
     try:
         L = cholesky_psd(P_t, 'ukf update: P_t')
-        mu, S_h, C_t = moment_match(h_t, np.zeros(K.shape[0]), P_t, 'ukf update: P_t', chol=L)
+        mu, S_h, C_t = moment_match(
+            h_t, np.zeros(K.shape[0]), P_t, 'ukf update: P_t', chol=L, spread=opts.ukf_spread
+        )
         S = symmetrize(S_h + Rn)
         C = P_b @ cho_solve(L, C_t)
         Ls = cholesky_psd(S, 'ukf update: S')
@@ -798,7 +801,7 @@ def _ukf_update_tangent(  # noqa: PLR0917 (the update's inputs, in the textbook 
         return float('inf')
     v = y - mu
     nis = float(v @ cho_solve(Ls, v))
-    if not np.isfinite(nis) or nis > gate_threshold(y.size, chi2_prob):
+    if not np.isfinite(nis) or nis > gate_threshold(y.size, opts.chi2_prob):
         return nis
     gain = cho_solve(Ls, C.T).T
     state.x = state.x + gain @ v
