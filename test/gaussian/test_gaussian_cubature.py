@@ -135,3 +135,49 @@ def test_a_function_returning_the_wrong_shape_or_nan_is_reported() -> None:
 def test_the_rule_needs_a_positive_dimension() -> None:
     with pytest.raises(ValueError, match='dimension must be >= 1'):
         cubature_rule(0)
+
+
+@pytest.mark.parametrize('spread', [1.0, np.sqrt(3.0), 3.0])
+def test_a_spread_rule_is_exact_on_a_linear_map_and_on_the_mean_of_a_quadratic(
+    spread: float,
+) -> None:
+    # spread 1 and sqrt(3) put a negative weight on the mean (n = 4), 3 a positive one
+    m, P = _random_gaussian(4, seed=4)
+    A = np.random.default_rng(5).normal(size=(2, 4))
+    mu, S, C = moment_match(lambda X: X @ A.T, m, P, spread=spread)
+    np.testing.assert_allclose(mu, A @ m, atol=TOL)
+    np.testing.assert_allclose(S, A @ P @ A.T, atol=TOL)
+    np.testing.assert_allclose(C, P @ A.T, atol=TOL)
+    # E[x^T x] = m^T m + tr P: exact at every spread (degree 2)
+    mu2, S2, _ = moment_match(lambda X: np.sum(X * X, axis=1, keepdims=True), m, P, spread=spread)
+    np.testing.assert_allclose(mu2, [m @ m + np.trace(P)], rtol=1e-12)
+    assert S2[0, 0] >= 0.0
+
+
+def test_the_modified_form_keeps_the_covariance_positive_semidefinite() -> None:
+    # a strongly nonlinear map with the mean's weight 1 - 30/3 = -9: the plain weighted sum
+    # would be indefinite; the rule's covariance, taken about g(m), is not
+    m, P = np.zeros(30), np.eye(30)
+
+    def g(X: np.ndarray) -> np.ndarray:
+        return np.c_[np.sum(X**2, axis=1), np.sum(X[:, :3] ** 4, axis=1), X[:, 0]]
+
+    _, S, _ = moment_match(g, m, P, spread=np.sqrt(3.0))
+    assert np.linalg.eigvalsh(S).min() >= -1e-9
+
+
+def test_a_small_spread_matches_a_sine_far_better_than_the_cubature_in_many_dimensions() -> None:
+    # x ~ N(0, s^2 I) in 36 dimensions (the prediction's), g = sin(x_0) with s = 20 deg:
+    # Cov(x_0, sin x_0) = s^2 exp(-s^2 / 2) and Var(sin x_0) = (1 - exp(-2 s^2)) / 2. The
+    # cubature's points sit at 6 s = 120 deg, where the sine has turned over.
+    s = np.deg2rad(20.0)
+    n = 36
+    m, P = np.zeros(n), s * s * np.eye(n)
+    cov_ref = s * s * np.exp(-s * s / 2)
+    var_ref = (1 - np.exp(-2 * s * s)) / 2
+    errs = {}
+    for spread in (0.0, np.sqrt(3.0)):
+        _, S, C = moment_match(lambda X: np.sin(X[:, :1]), m, P, spread=spread)
+        errs[spread] = (abs(C[0, 0] / cov_ref - 1), abs(S[0, 0] / var_ref - 1))
+    assert errs[0.0][0] > 0.5 and errs[0.0][1] > 0.5, errs  # 56 % and 81 % low
+    assert errs[np.sqrt(3.0)][0] < 0.01 and errs[np.sqrt(3.0)][1] < 0.02, errs

@@ -164,6 +164,7 @@ def test_block_updates_equal_the_closed_form_posterior_on_a_linear_model(linear:
     m_post, P_post = _closed_form_posterior(m, P, H, R, y)
     for r in (
         ukf_update_block(lambda X: X @ H_a.T, m, P, y, R, idx),
+        ukf_update_block(lambda X: X @ H_a.T, m, P, y, R, idx, spread=1.0),  # centre weight -2
         ekf_update_block(lambda X: X @ H_a.T, lambda x: H_a, m, P, y, R, idx),
         ekf_update_block(lambda X: X @ H_a.T, None, m, P, y, R, idx),
     ):

@@ -207,14 +207,18 @@ def _linear_case() -> tuple[FilterState, imu.ImuStep, np.ndarray]:
     return st, u, Qd
 
 
-@pytest.mark.parametrize('rule', ['augmented', 'imu', 'tangent'])
+@pytest.mark.parametrize(
+    ('rule', 'spread'),
+    [('augmented', 0.0), ('imu', 0.0), ('tangent', 0.0), ('tangent', np.sqrt(3.0)), ('tangent', 8.0)],
+)
 def test_every_moment_matching_rule_equals_the_kalman_prediction_on_a_linear_model(
-    rule: str,
+    rule: str, spread: float
 ) -> None:
+    # the tangent rule at sqrt(3) puts a negative weight on the centre, at 8 a positive one
     st, u, Qd = _linear_case()
     kf = copy.deepcopy(st)
     predict.ekf_predict(kf, u, Qd)  # exact here: the model is linear in the uncertain parts
-    predict.ukf_predict(st, u, Qd, rule)
+    predict.ukf_predict(st, u, Qd, rule, spread)
     assert np.allclose(st.x, kf.x, atol=1e-10, rtol=0)
     assert np.allclose(st.P[:D_IMU, :D_IMU], kf.P[:D_IMU, :D_IMU], atol=1e-10, rtol=0)
     assert np.allclose(st.Phi, kf.Phi, atol=1e-7, rtol=0)
@@ -274,6 +278,38 @@ def test_the_tangent_rule_keeps_the_mean_under_a_large_attitude_error_better_tha
         assert rotation_angle(quat_normalize(mu[6:10]), ref[6:10]) < np.deg2rad(0.2)
     # MC standard error of the velocity mean ~ 2e-3 m/s here
     assert errs['tangent'] < 0.7 * errs['imu'] < 0.7 * errs['augmented'], errs
+
+
+def test_a_small_spread_matches_the_monte_carlo_covariance_under_a_large_attitude_error() -> None:
+    # 20 deg attitude std: the cubature's points at 6 std are 120 deg rotations, where the
+    # velocity's response to a rotation has fallen to 40 % of its slope at the mean; at
+    # sqrt(3) std (35 deg) the regression of the velocity on the attitude and the velocity's
+    # covariance match a Monte Carlo reference (1e5 samples) far better.
+    from adf_vio.geometry.quaternion import quat_mul
+
+    x, Pe, P, (Qd, u) = _large_attitude_case(20.0)
+    u = imu.ImuStep(u.gyro, u.accel, 0.5, G, 1.0)  # one long step: the attitude's effect grows
+    rng = np.random.default_rng(2)
+    e = rng.standard_normal((100_000, 21)) @ np.linalg.cholesky(Pe + 1e-18 * np.eye(21)).T
+    X = np.zeros((D_IMU, e.shape[0]))
+    X[0:6] = x[0:6, None] + e[:, 0:6].T
+    X[10:22] = x[10:22, None] + e[:, 9:21].T
+    X[6:10] = quat_mul(quat_exp(e[:, 6:9]), x[6:10]).T
+    v = imu.propagate_columns(X, np.zeros((15, e.shape[0])), u)[3:6].T
+    th = e[:, 6:9]
+    slope_ref = np.linalg.solve(np.cov(th.T), np.cov(np.c_[th, v].T)[:3, 3:]).T
+    cov_ref = np.cov(v.T)
+    _, M = predict.tangent_maps(x[6:10])
+    err = {}
+    for spread in (0.0, np.sqrt(3.0)):
+        _, Pn, A = predict.ukf_moments_tangent(x, P, 0.0 * Qd, u, spread=spread)
+        slope = (A @ M)[3:6, 6:9]
+        err[spread] = (
+            np.linalg.norm(slope - slope_ref) / np.linalg.norm(slope_ref),
+            np.linalg.norm(Pn[3:6, 3:6] - cov_ref) / np.linalg.norm(cov_ref),
+        )
+    small, wide = err[np.sqrt(3.0)], err[0.0]
+    assert small[0] < 0.3 * wide[0] and small[1] < 0.3 * wide[1], err
 
 
 def _dead_reckon_turning_body(rate: float, duration: float = 2.0) -> float:
