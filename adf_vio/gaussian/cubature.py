@@ -155,8 +155,7 @@ def _moment_match_spread(
     w[-1] = 1.0 - n / r2
     mu = w @ Y
     ref = mu if w[-1] >= 0.0 else Y[-1]
-    if w[-1] < 0.0:
-        w[-1] = 0.0  # the modified form: the mean's own deviation is zero
+    w[-1] = max(w[-1], 0.0)  # the modified form: the mean's own deviation is zero
     dY = Y - ref[None, :]
     S = (dY.T * w) @ dY
     C = (dX.T * w) @ dY

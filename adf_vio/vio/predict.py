@@ -198,7 +198,7 @@ def quaternion_average(q: Array, w: Array, ref: Array) -> Array:
     return avg if avg @ ref >= 0.0 else -avg
 
 
-def ukf_moments_tangent(  # noqa: PLR0913 (the rule's inputs and its two choices)
+def ukf_moments_tangent(
     m_i: Array,
     P_ii: Array,
     Qd: Array,

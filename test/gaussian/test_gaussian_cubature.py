@@ -179,5 +179,6 @@ def test_a_small_spread_matches_a_sine_far_better_than_the_cubature_in_many_dime
     for spread in (0.0, np.sqrt(3.0)):
         _, S, C = moment_match(lambda X: np.sin(X[:, :1]), m, P, spread=spread)
         errs[spread] = (abs(C[0, 0] / cov_ref - 1), abs(S[0, 0] / var_ref - 1))
-    assert errs[0.0][0] > 0.5 and errs[0.0][1] > 0.5, errs  # 56 % and 81 % low
-    assert errs[np.sqrt(3.0)][0] < 0.01 and errs[np.sqrt(3.0)][1] < 0.02, errs
+    assert min(errs[0.0]) > 0.5, errs  # 56 % and 81 % low
+    assert errs[np.sqrt(3.0)][0] < 0.01, errs
+    assert errs[np.sqrt(3.0)][1] < 0.02, errs

@@ -209,7 +209,13 @@ def _linear_case() -> tuple[FilterState, imu.ImuStep, np.ndarray]:
 
 @pytest.mark.parametrize(
     ('rule', 'spread'),
-    [('augmented', 0.0), ('imu', 0.0), ('tangent', 0.0), ('tangent', np.sqrt(3.0)), ('tangent', 8.0)],
+    [
+        ('augmented', 0.0),
+        ('imu', 0.0),
+        ('tangent', 0.0),
+        ('tangent', np.sqrt(3.0)),
+        ('tangent', 8.0),
+    ],
 )
 def test_every_moment_matching_rule_equals_the_kalman_prediction_on_a_linear_model(
     rule: str, spread: float
@@ -244,7 +250,15 @@ def _large_attitude_case(std_deg: float) -> tuple[np.ndarray, np.ndarray, np.nda
 def _monte_carlo_mean(x: np.ndarray, Pe: np.ndarray, Qd: np.ndarray, u: Any) -> np.ndarray:
     """The propagated mean of 1e5 samples of the tangent-space Gaussian the state means
     (attitude ``exp(theta) * q``): positions, velocities and the average attitude."""
-    from adf_vio.geometry.quaternion import quat_mul
+    return _monte_carlo_moments(x, Pe, Qd, u)[0]
+
+
+def _monte_carlo_moments(
+    x: np.ndarray, Pe: np.ndarray, Qd: np.ndarray, u: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`_monte_carlo_mean`, and the covariance of position, velocity and the
+    attitude's rotation vector from the average attitude, shape (9, 9)."""
+    from adf_vio.geometry.quaternion import quat_conj, quat_log, quat_mul
 
     rng = np.random.default_rng(1)
     n = 100_000
@@ -257,7 +271,37 @@ def _monte_carlo_mean(x: np.ndarray, Pe: np.ndarray, Qd: np.ndarray, u: Any) -> 
     Y = imu.propagate_columns(X, E, u)
     mean = Y.mean(axis=1)
     mean[6:10] = predict.quaternion_average(Y[6:10].T, np.full(n, 1.0 / n), Y[6:10, 0])
-    return mean
+    theta = quat_log(quat_mul(Y[6:10].T, quat_conj(mean[6:10])))
+    return mean, np.cov(np.c_[Y[0:6].T, theta].T)
+
+
+def test_the_default_tangent_rule_matches_the_monte_carlo_covariance_better_than_additive() -> (
+    None
+):
+    # 20 deg attitude std: the covariance of position, velocity and attitude (in tangent
+    # coordinates) after one step, against 1e5 samples. Measured: the default (tangent,
+    # sqrt(3)) 0.9 % off, the additive rules 10 % (imu) and 17 % (augmented), the tangent rule
+    # at its cubature spread of 6 std 12 %.
+    x, Pe, P, (Qd, u) = _large_attitude_case(20.0)
+    _, ref = _monte_carlo_moments(x, Pe, Qd, u)
+
+    def tangent_cov(mu: np.ndarray, Pn: np.ndarray) -> np.ndarray:
+        K, _ = predict.tangent_maps(quat_normalize(mu[6:10]))
+        return (K @ Pn @ K.T)[:9, :9]
+
+    errs = {}
+    for name, (rule, spread) in {
+        'default': ('tangent', np.sqrt(3.0)),
+        'imu': ('imu', 0.0),
+        'augmented': ('augmented', 0.0),
+    }.items():
+        if rule == 'tangent':
+            mu, Pn, _ = predict.ukf_moments_tangent(x, P, Qd, u, spread=spread)
+        else:
+            mu, Pn, _ = predict.ukf_moments(x, P, Qd, u, d_trail=140 if rule == 'augmented' else 0)
+        errs[name] = float(np.linalg.norm(tangent_cov(mu, Pn) - ref) / np.linalg.norm(ref))
+    assert errs['default'] < 0.03, errs
+    assert errs['default'] < 0.3 * min(errs['imu'], errs['augmented']), errs
 
 
 def test_the_tangent_rule_keeps_the_mean_under_a_large_attitude_error_better_than_additive() -> (
@@ -309,7 +353,8 @@ def test_a_small_spread_matches_the_monte_carlo_covariance_under_a_large_attitud
             np.linalg.norm(Pn[3:6, 3:6] - cov_ref) / np.linalg.norm(cov_ref),
         )
     small, wide = err[np.sqrt(3.0)], err[0.0]
-    assert small[0] < 0.3 * wide[0] and small[1] < 0.3 * wide[1], err
+    assert small[0] < 0.3 * wide[0], err
+    assert small[1] < 0.3 * wide[1], err
 
 
 def _dead_reckon_turning_body(rate: float, duration: float = 2.0) -> float:
