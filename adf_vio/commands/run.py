@@ -123,6 +123,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if result.extra.get('online_calibration'):
         print(format_calibration(result.extra['online_calibration']))
+    if result.extra.get('imu_noise'):
+        from adf_vio.vio.adaptive import format_noise
+
+        print(format_noise(result.extra['imu_noise']))
     if result.extra.get('skipped_frames'):
         print(f'frames skipped as bad input: {result.extra["skipped_frames"]} (see the warnings)')
     print(f'peak RSS: {result.peak_rss_mb:.0f} MB')

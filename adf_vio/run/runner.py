@@ -338,6 +338,9 @@ def run_dataset(
     calibration = est.calibration_estimates()
     if calibration:  # online calibration on: the final estimates (the --stats key)
         res = dataclasses.replace(res, extra={**res.extra, 'online_calibration': calibration})
+    noise = est.noise_estimates()
+    if noise:  # adaptive noise on: the learned densities and their trace (the --stats keys)
+        res = dataclasses.replace(res, extra={**res.extra, 'imu_noise': noise})
     return res
 
 

@@ -30,6 +30,7 @@ import numpy.typing as npt
 
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame
 from adf_vio.threads import apply_thread_options
+from adf_vio.vio.adaptive import NoiseAdapter, rest_densities
 from adf_vio.vio.calib import CalibrationLayout, add_calibration_states, calibration_report
 from adf_vio.vio.health import HealthMonitor
 from adf_vio.vio.imu import ImuStep, noise_covariance
@@ -197,6 +198,9 @@ class Estimator:
             markov_std=no.accel_markov_std,
             markov_time=no.accel_markov_time,
         )
+        self._Q1_configured = self._Q1.copy()
+        #: The online noise estimate (``adaptive_noise``), made at each start; None when off.
+        self.noise_adapter: NoiseAdapter | None = None
         self.sigma = options.visual.pixel_sigma / self.rig.focal
         self.drift = options.visual.track_drift / self.rig.focal
         self.reset_count = 0
@@ -229,6 +233,9 @@ class Estimator:
         self.start_static = False
         self._gyro_sum = np.zeros(3)  # exponentially weighted sum and count of the gyro samples
         self._gyro_n = 0.0
+        self._Q1 = self._Q1_configured.copy()
+        self.noise_adapter = None
+        self._adapt_ns = -1  # the last IMU sample the noise estimate saw
 
     @property
     def frontend(self) -> Any:
@@ -264,6 +271,9 @@ class Estimator:
         self._rest_gyro = start.rest_gyro
         self.start_static = False
         self.gravity_body = start.gravity_body
+        if self.options.adaptive_noise.enabled:
+            self._start_adapter(start.static, stamp_ns)
+        self._adapt_ns = stamp_ns
         log.info(
             'initialised at %.3f s from %d accelerometer samples (%s, gravity in body %s)',
             stamp_ns * 1e-9,
@@ -271,6 +281,38 @@ class Estimator:
             'at rest' if start.static else 'in motion',
             np.array2string(self.gravity_body, precision=4),
         )
+
+    def _start_adapter(self, static: bool, stamp_ns: int) -> None:
+        """The online noise estimate, its prior the at-rest window's spread when asked."""
+        ao = self.options.adaptive_noise
+        accel, gyro = self.noise_densities[:2]
+        configured = np.array([np.full(3, gyro), np.full(3, accel)])
+        prior = None
+        n = len(self._init.accel)
+        if static and ao.startup_prior and n >= 3 and stamp_ns > self._init.first_ns:
+            dt = (stamp_ns - self._init.first_ns) * 1e-9 / (n - 1)
+            prior = np.array(
+                [
+                    rest_densities(np.array(self._init.gyro), dt),
+                    rest_densities(np.array(self._init.accel), dt),
+                ]
+            )
+        self.noise_adapter = NoiseAdapter(ao, configured, self.options.noise.noise_scale, prior)
+        self._apply_adapted_noise()
+
+    def _apply_adapted_noise(self) -> None:
+        """``Q`` with the noise estimate's factors per body axis: the white densities, and
+        with ``scale_slow_terms`` the gyro random walk and the Gauss-Markov std."""
+        ad = self.noise_adapter
+        assert ad is not None
+        f = ad.factor()
+        d = np.diag(self._Q1_configured).copy()
+        d[0:3] *= f[1] ** 2
+        d[3:6] *= f[0] ** 2
+        if self.options.adaptive_noise.scale_slow_terms:
+            d[9:12] *= f[0] ** 2
+            d[12:15] *= f[1] ** 2
+        self._Q1 = np.diag(d)
 
     # -- IMU ----------------------------------------------------------------------------------
     def _step(self, dt: float, gyro: Array, accel: Array) -> None:
@@ -350,6 +392,9 @@ class Estimator:
             gap = (sample.stamp_ns - self._last.sample_ns) * 1e-9
             new.slope = ((gyro - self._last.gyro) / gap, (accel - self._last.accel) / gap)
         self._advance(sample.stamp_ns, new)
+        if self.noise_adapter is not None:
+            self.noise_adapter.add_imu(gyro, accel, (sample.stamp_ns - self._adapt_ns) * 1e-9)
+            self._adapt_ns = sample.stamp_ns
         self._last = new
         self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
         self._gyro_sum = self._gyro_sum * GYRO_DECAY + gyro
@@ -426,6 +471,9 @@ class Estimator:
             zero_velocity_update(st, opts.zupt.velocity_sigma, vis.seq)
         if vis.seq is not None:
             vis.seq.finish()
+        if self.noise_adapter is not None:
+            self.noise_adapter.end_frame()
+            self._apply_adapted_noise()
         self._still.end_frame()
         t_end = time.perf_counter()
         if self.calib.size:  # (stamp, the calibration states' mean and variances)
@@ -492,6 +540,17 @@ class Estimator:
         if self.state is None or not self.calib.size:
             return {}
         return calibration_report(self.state, self.calib, self.calibration.cam0.T_BS)
+
+    def noise_estimates(self, trace: bool = True) -> dict[str, Any]:
+        """The online noise estimate's densities (:meth:`~adf_vio.vio.adaptive.NoiseAdapter.
+        report`) and, with ``trace``, their history at about 1 s steps; empty when off."""
+        ad = self.noise_adapter
+        if ad is None:
+            return {}
+        out: dict[str, Any] = dict(ad.report())
+        if trace:
+            out['trace'] = ad.trace_every(1.0)
+        return out
 
     def _health(self, stamp_ns: int, n_tracks: int) -> str:
         """Health checks; resets (reported) on a bad state. Returns the frame status."""

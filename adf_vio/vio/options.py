@@ -402,6 +402,49 @@ class NoiseOptions:
 
 
 @dataclass(frozen=True)
+class AdaptiveNoiseOptions:
+    """Online IMU noise estimation (:mod:`adf_vio.vio.adaptive`, docs/METHOD.md §6).
+
+    Attributes:
+        enabled: Learn the gyro's and the accelerometer's white-plus-vibration densities per
+            body axis from the IMU's own residual (the second difference of its samples) while
+            the filter runs, as a factor on the ``noise`` group's densities.
+        time_constant_s: Time constant of the learned densities [s].
+        warmup_s: Over this long after the start the factor's logarithm is ramped from 0 (the
+            configured noise) to the learned value [s] (0: at once).
+        min_scale: Lower bound of the factor on the configured densities [-]. 0.1 takes the
+            vibrating-MAV values (2e-3, 0.02) to about the datasheet's times ``noise_scale``.
+        max_scale: Upper bound of the factor [-]. 1: the configured (vibrating-MAV) densities
+            are the ceiling, the learning lowers them where the IMU shows it is cleaner.
+        startup_prior: When the start-up window is at rest, start from its samples' spread
+            (``std * sqrt(dt)`` per axis: the white noise plus any vibration) instead of the
+            configured densities.
+        scale_slow_terms: The gyro random walk and the accelerometer's Gauss-Markov std take
+            the same factor per axis (the vibrating-MAV defaults pair the vibration with a
+            looser bias model, which costs on a clean IMU).
+    """
+
+    enabled: bool = False
+    time_constant_s: float = 2.0
+    warmup_s: float = 3.0
+    min_scale: float = 0.1
+    max_scale: float = 1.0
+    startup_prior: bool = True
+    scale_slow_terms: bool = True
+
+    #: The allowed values of each option (:class:`Range`).
+    RANGES: ClassVar[dict[str, Range]] = {
+        'time_constant_s': above(0),
+        'warmup_s': at_least(0),
+        'min_scale': between(0, 1, low_open=True),
+        'max_scale': between(1, 100),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, 'options: adaptive_noise.')
+
+
+@dataclass(frozen=True)
 class InitOptions:
     """Start-up.
 
@@ -716,6 +759,7 @@ class Options:
         noise, init, trail, visual, zupt, health: Sub-options.
         online_calibration: Online time offset and extrinsics
             (:class:`OnlineCalibrationOptions`).
+        adaptive_noise: Online IMU noise estimation (:class:`AdaptiveNoiseOptions`).
         frontend: The front end's options (:class:`FrontEndOptions`).
     """
 
@@ -734,6 +778,7 @@ class Options:
     zupt: ZuptOptions = field(default_factory=ZuptOptions)
     health: HealthOptions = field(default_factory=HealthOptions)
     online_calibration: OnlineCalibrationOptions = field(default_factory=OnlineCalibrationOptions)
+    adaptive_noise: AdaptiveNoiseOptions = field(default_factory=AdaptiveNoiseOptions)
     frontend: FrontEndOptions = field(default_factory=FrontEndOptions)
 
     #: The allowed values of each option (:class:`Range`; the sub-options have their own).
