@@ -227,6 +227,32 @@ online_calibration:
   # Prior std of each axis of the extrinsic translation correction [m]. Default: 0.02.
   translation_std_m: 0.02
 
+# Online IMU noise estimation (docs/IMU_NOISE.md).
+adaptive_noise:
+  # Learn the gyro's and the accelerometer's white-plus-vibration densities per body axis from
+  # the IMU's own residual (the second difference of its samples) while the filter runs, as a
+  # factor on the noise group's densities. Default: false.
+  enabled: false
+  # Time constant of the learned densities [s]. Default: 2.0.
+  time_constant_s: 2.0
+  # Over this long after the start the factor's logarithm is ramped from 0 (the configured
+  # noise) to the learned value [s] (0: at once). Default: 3.0.
+  warmup_s: 3.0
+  # Lower bound of the factor on the configured densities [-]. 0.1 takes the vibrating-MAV
+  # values (2e-3, 0.02) to about the datasheet's times noise_scale. Default: 0.1.
+  min_scale: 0.1
+  # Upper bound of the factor [-]. 1: the configured (vibrating-MAV) densities are the ceiling,
+  # the learning lowers them where the IMU shows it is cleaner. Default: 1.0.
+  max_scale: 1.0
+  # When the start-up window is at rest, start from its samples' spread (std * sqrt(dt) per
+  # axis: the white noise plus any vibration) instead of the configured densities.
+  # Default: true.
+  startup_prior: true
+  # The gyro random walk and the accelerometer's Gauss-Markov std take the same factor per axis
+  # (the vibrating-MAV defaults pair the vibration with a looser bias model, which costs on a
+  # clean IMU). Default: true.
+  scale_slow_terms: true
+
 # Options of the visual front end (defaults tuned on EuRoC 752x480 at 20 Hz).
 frontend:
   # Target number of live tracks [-]. Default: 180.

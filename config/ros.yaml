@@ -121,6 +121,14 @@
       time_offset_std_s: 0.02
       rotation_std_deg: 2.0
       translation_std_m: 0.02
+    adaptive_noise:
+      enabled: false
+      time_constant_s: 2.0
+      warmup_s: 3.0
+      min_scale: 0.1
+      max_scale: 1.0
+      startup_prior: true
+      scale_slow_terms: true
     frontend:
       max_features: 180
       min_distance_px: 20.0
