@@ -112,6 +112,37 @@ def plot_position_errors(
     _save(fig, path)
 
 
+def plot_imu_noise(
+    sequences: Mapping[str, Mapping[str, Any]], path: Path
+) -> None:
+    """The learned IMU noise densities over time: one column per sequence, the gyro above the
+    accelerometer, one line per body axis (log scale), the configured densities dashed.
+
+    Args:
+        sequences: Sequence -> an ``imu_noise`` report with its ``trace`` (``t_s``, ``gyro``,
+            ``accel``) and the ``gyro_configured`` / ``accel_configured`` densities.
+        path: Output PNG.
+    """
+    n = max(len(sequences), 1)
+    fig = _figure(3.6 * n, 5.0)
+    axes = np.array(fig.subplots(2, n, squeeze=False))
+    for j, (name, rep) in enumerate(sequences.items()):
+        tr = rep['trace']
+        for i, (key, unit) in enumerate((('gyro', 'rad/s/sqrt(Hz)'), ('accel', 'm/s^2/sqrt(Hz)'))):
+            ax = axes[i, j]
+            vals = np.asarray(tr[key], dtype=np.float64).reshape(-1, 3)
+            for k, axis in enumerate('xyz'):
+                ax.plot(tr['t_s'], vals[:, k], lw=1.0, label=axis)
+            ax.axhline(float(np.max(rep[f'{key}_configured'])), ls='--', lw=0.8, color='k')
+            ax.set_yscale('log')
+            ax.grid(alpha=0.3)
+            ax.set_ylabel(f'{key} [{unit}]', fontsize=8)
+        axes[0, j].set_title(name, fontsize=9)
+        axes[1, j].set_xlabel('time [s]')
+    _legend(axes[0, 0], fontsize=7)
+    _save(fig, path)
+
+
 def plot_config_comparison(
     sequences: Sequence[str],
     ate_by_config: Mapping[str, Sequence[float | None]],

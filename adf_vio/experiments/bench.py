@@ -185,6 +185,8 @@ class RunRecord:
         errors_m: Position error of each associated pose, shape (M,) [m].
         gt_xy: Ground-truth positions, shape (M, 2) [m] (x, y; for plots).
         est_xy: Aligned estimated positions, shape (M, 2) [m].
+        imu_noise: With ``adaptive_noise`` on, the learned densities and their trace
+            (:meth:`~adf_vio.vio.estimator.Estimator.noise_estimates`); else empty.
     """
 
     sequence: str
@@ -210,6 +212,7 @@ class RunRecord:
     errors_m: FloatArray = field(default_factory=lambda: np.zeros(0))
     gt_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     est_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    imu_noise: dict[str, Any] = field(default_factory=dict)
 
     @property
     def table_value(self) -> float | None:
@@ -435,7 +438,7 @@ def run_task(task: BenchTask) -> RunRecord:
         from adf_vio.io.trajectory import write_tum
 
         write_tum(Path(task.out_dir) / name / f'{task.config.name}.tum', est.trajectory)
-    return score_run(
+    rec = score_run(
         sequence=name,
         config=task.config.name,
         source=task.source,
@@ -452,6 +455,7 @@ def run_task(task: BenchTask) -> RunRecord:
         seed=task.seed,
         corruption=task.corruption,
     )
+    return dataclasses.replace(rec, imu_noise=est.imu_noise) if est.imu_noise else rec
 
 
 @dataclass(frozen=True)
@@ -463,6 +467,7 @@ class _Estimate:
     wall_s: float
     cpu_s: float
     timings_ms: dict[str, float]
+    imu_noise: dict[str, Any] = field(default_factory=dict)
 
 
 def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
@@ -501,6 +506,7 @@ def _estimate(dataset: Any, options: Any, task: BenchTask) -> _Estimate:
         wall_s=float(result.wall_s),
         cpu_s=float(result.cpu_s),
         timings_ms=dict(result.stage_ms),
+        imu_noise=dict(result.extra.get('imu_noise', {})),
     )
 
 
@@ -780,13 +786,19 @@ def write_report(
 
 
 def plot_bench(records: Sequence[RunRecord], table: Any, folder: Path) -> list[Path]:
-    """The three bench plots: top views, position error over time, configurations compared.
+    """The bench plots: top views, position error over time, configurations compared, and
+    with ``adaptive_noise`` on the learned IMU noise over time.
 
     Returns:
         The written files (``bench_top_view.png``, ``bench_position_error.png``,
-        ``bench_ekf_vs_ukf.png``).
+        ``bench_ekf_vs_ukf.png``, and ``bench_imu_noise.png`` when a run learned its noise).
     """
-    from adf_vio.eval.plots import plot_config_comparison, plot_position_errors, plot_top_views
+    from adf_vio.eval.plots import (
+        plot_config_comparison,
+        plot_imu_noise,
+        plot_position_errors,
+        plot_top_views,
+    )
 
     by_seq: dict[str, list[RunRecord]] = {}
     for r in records:
@@ -816,6 +828,15 @@ def plot_bench(records: Sequence[RunRecord], table: Any, folder: Path) -> list[P
         written[2],
         title='RMS ATE, EKF vs UKF (prediction-update)',
     )
+    noise: dict[str, dict[str, Any]] = {}
+    seen: set[str] = set()
+    for r in records:  # the first configuration of each sequence that learned its noise
+        if r.imu_noise.get('trace') and r.sequence not in seen:
+            seen.add(r.sequence)
+            noise[f'{r.sequence} ({r.config})'] = r.imu_noise
+    if noise:
+        written.append(folder / 'bench_imu_noise.png')
+        plot_imu_noise(noise, written[-1])
     return written
 
 

@@ -1046,6 +1046,9 @@ class VioNode(Node):
         calibration = self._online_calibration(stamp_ns) if out is not None else {}
         if calibration:
             status['online_calibration'] = calibration
+        noise = self.estimator.noise_estimates(trace=False) if out is not None else {}
+        if noise:  # adaptive_noise on: the learned densities
+            status['imu_noise'] = noise
         self.status_pub.publish(String(data=json.dumps(status)))
         if self.p['log_frame_status']:
             self.get_logger().info(

@@ -108,6 +108,19 @@ def test_a_reset_run_is_dashed_in_the_written_table_and_counted(tmp_path: Path) 
         assert (tmp_path / name).stat().st_size > 5000
 
 
+def test_runs_that_learned_their_imu_noise_get_its_plot_over_time(tmp_path: Path) -> None:
+    import dataclasses
+
+    trace = {'t_s': [0.0, 1.0, 2.0], 'gyro': [[2e-3] * 3, [1e-3] * 3, [4e-4] * 3]}
+    trace['accel'] = [[2e-2] * 3, [1e-2] * 3, [4e-3] * 3]
+    noise = {'trace': trace, 'gyro_configured': [2e-3] * 3, 'accel_configured': [2e-2] * 3}
+    learned = dataclasses.replace(_record('A', 'ukf-ekf', 0.04), imu_noise=noise)
+    write_report([_record('A', 'ekf-ekf', 0.05), learned], tmp_path / 'with')
+    assert (tmp_path / 'with' / 'bench_imu_noise.png').stat().st_size > 5000
+    write_report([_record('A', 'ekf-ekf', 0.05)], tmp_path / 'without')
+    assert not (tmp_path / 'without' / 'bench_imu_noise.png').exists()
+
+
 def test_runs_go_through_joblib_processes_and_failures_become_diverged_records(
     tmp_path: Path,
 ) -> None:

@@ -42,9 +42,12 @@ def offline_outputs(bag: Path, online: bool = False) -> list[tuple[int, np.ndarr
     """(stamp, position) of every frame output of the offline run (``adf-vio run``'s path)."""
     from adf_vio.io import open_dataset
     from adf_vio.run.runner import run_dataset
-    from adf_vio.vio.options import OnlineCalibrationOptions, Options
+    from adf_vio.vio.options import AdaptiveNoiseOptions, OnlineCalibrationOptions, Options
 
-    opts = Options(online_calibration=OnlineCalibrationOptions(online, online))
+    adaptive = AdaptiveNoiseOptions(enabled=online or Options().adaptive_noise.enabled)
+    opts = Options(
+        online_calibration=OnlineCalibrationOptions(online, online), adaptive_noise=adaptive
+    )
     traj = run_dataset(open_dataset(bag), opts, progress=False).trajectory
     return [(int(s), np.asarray(p)) for s, p in zip(traj.stamps_ns, traj.positions, strict=True)]
 
@@ -60,7 +63,8 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
     calib = sim_bag / 'calibration.yaml'
     with node_log.open('wb') as nl, rec_log.open('wb') as rl:
         flags = ['online_calibration.estimate_time_offset:=true',
-                 'online_calibration.estimate_extrinsics:=true'] if online else []  # fmt: skip
+                 'online_calibration.estimate_extrinsics:=true',
+                 'adaptive_noise.enabled:=true'] if online else []  # fmt: skip
         params = [a for f in flags for a in ('-p', f)]
         node = subprocess.Popen(
             [*PY, 'node', '--ros-args', '-p', f'calibration:={calib}', *params],
@@ -122,3 +126,11 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
         assert 'online calibration: time offset' in node_log.read_text()
     else:
         assert 'online_calibration' not in last
+    from adf_vio.vio.options import Options
+
+    if online or Options().adaptive_noise.enabled:  # the learned IMU noise on vio/status
+        noise = last['imu_noise']
+        assert len(noise['gyro_density']) == len(noise['accel_density']) == 3
+        assert all(0.0 < f <= 1.0 for f in noise['gyro_factor'] + noise['accel_factor'])
+    else:
+        assert 'imu_noise' not in last
