@@ -112,9 +112,7 @@ def plot_position_errors(
     _save(fig, path)
 
 
-def plot_imu_noise(
-    sequences: Mapping[str, Mapping[str, Any]], path: Path
-) -> None:
+def plot_imu_noise(sequences: Mapping[str, Mapping[str, Any]], path: Path) -> None:
     """The learned IMU noise densities over time: one column per sequence, the gyro above the
     accelerometer, one line per body axis (log scale), the configured densities dashed.
 

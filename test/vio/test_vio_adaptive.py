@@ -119,7 +119,8 @@ def test_the_learned_noise_drops_on_a_clean_imu_and_stays_on_a_vibrating_one() -
     # vibrating: the rotor vibration measured above the configured densities, which cap it
     assert min(vib['gyro_measured']) * 2.0 > 2.03e-3 * 0.6
     np.testing.assert_allclose(vib['accel_density'], vib['accel_configured'])
-    assert 'trace' in clean and clean['trace']['t_s'][-1] > 7.0
+    assert 'trace' in clean
+    assert clean['trace']['t_s'][-1] > 7.0
     assert 'learned IMU noise' in format_noise(clean)
 
 
@@ -129,6 +130,7 @@ def test_a_factor_pinned_at_one_gives_bit_identical_outputs_to_the_estimate_off(
     on = _run(Options(adaptive_noise=pinned), vibration=False, duration=3.0)
     assert off.noise_estimates() == {}
     assert on.noise_estimates()['gyro_factor'] == [1.0, 1.0, 1.0]
-    assert off.state is not None and on.state is not None
+    assert off.state is not None
+    assert on.state is not None
     np.testing.assert_array_equal(on.state.x, off.state.x)
     np.testing.assert_array_equal(on.state.P, off.state.P)
