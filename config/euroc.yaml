@@ -227,7 +227,7 @@ online_calibration:
   # Prior std of each axis of the extrinsic translation correction [m]. Default: 0.02.
   translation_std_m: 0.02
 
-# Online IMU noise estimation (docs/IMU_NOISE.md).
+# Online IMU noise estimation (docs/REAL_SENSORS.md).
 adaptive_noise:
   # Learn the gyro's and the accelerometer's white-plus-vibration densities per body axis from
   # the IMU's own residual (the second difference of its samples) while the filter runs, as a

@@ -1,6 +1,6 @@
 # Preset: a vibrating MAV IMU (EuRoC's ADIS16448 on a flying drone), fixed noise.
 # The noise values of the real-sensor round (docs/REAL_SENSORS.md), with the online noise
-# estimate off. Use: adf-vio run SEQ --config config/mav.yaml (docs/IMU_NOISE.md compares it
+# estimate off. Use: adf-vio run SEQ --config config/mav.yaml (docs/REAL_SENSORS.md compares it
 # with config/clean_imu.yaml and the adaptive default).
 noise:
   noise_scale: 2.0
