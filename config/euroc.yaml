@@ -231,8 +231,11 @@ online_calibration:
 adaptive_noise:
   # Learn the gyro's and the accelerometer's white-plus-vibration densities per body axis from
   # the IMU's own residual (the second difference of its samples) while the filter runs, as a
-  # factor on the noise group's densities. Default: false.
-  enabled: false
+  # factor on the noise group's densities. On: on the three flights with a datasheet-white IMU
+  # the median RMS ATE of five perturbed runs came within 5 % of the clean-IMU preset's
+  # (0.0072 / 0.0199 / 0.0064 m against 0.0069 / 0.0214 / 0.0061), and on a vibrating IMU it
+  # keeps the vibrating-MAV values (docs/REAL_SENSORS.md). Default: true.
+  enabled: true
   # Time constant of the learned densities [s]. Default: 2.0.
   time_constant_s: 2.0
   # Over this long after the start the factor's logarithm is ramped from 0 (the configured

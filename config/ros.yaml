@@ -122,7 +122,7 @@
       rotation_std_deg: 2.0
       translation_std_m: 0.02
     adaptive_noise:
-      enabled: false
+      enabled: true
       time_constant_s: 2.0
       warmup_s: 3.0
       min_scale: 0.1

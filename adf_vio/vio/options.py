@@ -408,7 +408,11 @@ class AdaptiveNoiseOptions:
     Attributes:
         enabled: Learn the gyro's and the accelerometer's white-plus-vibration densities per
             body axis from the IMU's own residual (the second difference of its samples) while
-            the filter runs, as a factor on the ``noise`` group's densities.
+            the filter runs, as a factor on the ``noise`` group's densities. On: on the three
+            flights with a datasheet-white IMU the median RMS ATE of five perturbed runs came
+            within 5 % of the clean-IMU preset's (0.0072 / 0.0199 / 0.0064 m against 0.0069 /
+            0.0214 / 0.0061), and on a vibrating IMU it keeps the vibrating-MAV values
+            (docs/REAL_SENSORS.md).
         time_constant_s: Time constant of the learned densities [s].
         warmup_s: Over this long after the start the factor's logarithm is ramped from 0 (the
             configured noise) to the learned value [s] (0: at once).
@@ -424,7 +428,7 @@ class AdaptiveNoiseOptions:
             looser bias model, which costs on a clean IMU).
     """
 
-    enabled: bool = False
+    enabled: bool = True
     time_constant_s: float = 2.0
     warmup_s: float = 3.0
     min_scale: float = 0.1

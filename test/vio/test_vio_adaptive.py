@@ -126,7 +126,9 @@ def test_the_learned_noise_drops_on_a_clean_imu_and_stays_on_a_vibrating_one() -
 
 def test_a_factor_pinned_at_one_gives_bit_identical_outputs_to_the_estimate_off() -> None:
     pinned = AdaptiveNoiseOptions(enabled=True, min_scale=1.0, max_scale=1.0)
-    off = _run(Options(), vibration=False, duration=3.0)
+    off = _run(
+        Options(adaptive_noise=AdaptiveNoiseOptions(enabled=False)), vibration=False, duration=3.0
+    )
     on = _run(Options(adaptive_noise=pinned), vibration=False, duration=3.0)
     assert off.noise_estimates() == {}
     assert on.noise_estimates()['gyro_factor'] == [1.0, 1.0, 1.0]
