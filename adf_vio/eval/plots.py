@@ -131,8 +131,10 @@ def plot_imu_noise(sequences: Mapping[str, Mapping[str, Any]], path: Path) -> No
             vals = np.asarray(tr[key], dtype=np.float64).reshape(-1, 3)
             for k, axis in enumerate('xyz'):
                 ax.plot(tr['t_s'], vals[:, k], lw=1.0, label=axis)
-            ax.axhline(float(np.max(rep[f'{key}_configured'])), ls='--', lw=0.8, color='k')
+            conf = float(np.max(rep[f'{key}_configured']))
+            ax.axhline(conf, ls='--', lw=0.8, color='k')
             ax.set_yscale('log')
+            ax.set_ylim(0.05 * conf, max(2.0 * conf, 1.2 * float(np.max(vals, initial=0.0))))
             ax.grid(alpha=0.3)
             ax.set_ylabel(f'{key} [{unit}]', fontsize=8)
         axes[0, j].set_title(name, fontsize=9)
