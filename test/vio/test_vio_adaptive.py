@@ -109,6 +109,15 @@ def _run(options: Options, vibration: bool, duration: float = 6.0) -> Estimator:
     return est
 
 
+def test_on_a_clean_imu_q_loses_most_of_its_gyro_white_part_and_keeps_the_accel_walk() -> None:
+    opts = Options(prediction='ekf', adaptive_noise=AdaptiveNoiseOptions(time_constant_s=1.0))
+    est = _run(opts, vibration=False, duration=4.0)
+    q_configured = np.diag(est._Q1_configured)
+    q_used = np.diag(est._Q1)
+    assert np.all(q_used[3:6] < 0.2 * q_configured[3:6])  # gyro white: about 0.17**2
+    np.testing.assert_array_equal(q_used[6:9], q_configured[6:9])  # accel random walk kept
+
+
 def test_the_learned_noise_drops_on_a_clean_imu_and_stays_on_a_vibrating_one() -> None:
     opts = Options(adaptive_noise=AdaptiveNoiseOptions(enabled=True, time_constant_s=1.0))
     clean = _run(opts, vibration=False, duration=8.0).noise_estimates()
@@ -124,12 +133,14 @@ def test_the_learned_noise_drops_on_a_clean_imu_and_stays_on_a_vibrating_one() -
     assert 'learned IMU noise' in format_noise(clean)
 
 
-def test_a_factor_pinned_at_one_gives_bit_identical_outputs_to_the_estimate_off() -> None:
+@pytest.mark.parametrize('prediction', ['ekf', 'ukf'])
+def test_a_factor_pinned_at_one_gives_bit_identical_outputs_to_the_estimate_off(
+    prediction: str,
+) -> None:
     pinned = AdaptiveNoiseOptions(enabled=True, min_scale=1.0, max_scale=1.0)
-    off = _run(
-        Options(adaptive_noise=AdaptiveNoiseOptions(enabled=False)), vibration=False, duration=3.0
-    )
-    on = _run(Options(adaptive_noise=pinned), vibration=False, duration=3.0)
+    off_opts = Options(prediction=prediction, adaptive_noise=AdaptiveNoiseOptions(enabled=False))
+    off = _run(off_opts, vibration=False, duration=3.0)
+    on = _run(dataclasses.replace(off_opts, adaptive_noise=pinned), vibration=False, duration=3.0)
     assert off.noise_estimates() == {}
     assert on.noise_estimates()['gyro_factor'] == [1.0, 1.0, 1.0]
     assert off.state is not None
