@@ -15,8 +15,9 @@ hybrid_frames: 40
 # 'imu' (over the IMU block and the noise: sqrt(37)), or 'tangent' (as 'imu', the attitude's
 # points as rotation vectors through the exponential map: sqrt(36)). Default: 'tangent'.
 ukf_rule: 'tangent'
-# The tangent rule's sigma-point distance in stds (0: the cubature rule's sqrt(36) = 6; sqrt(3):
-# a Gaussian's fourth moment along each axis, the centre weight negative). Default: sqrt(3).
+# The prediction rule's sigma-point distance in stds (0: the cubature rule's sqrt(n), 6 for
+# 'tangent'; sqrt(3): a Gaussian's fourth moment along each axis, the centre weight negative;
+# the paper's rule is 'augmented' at 0). Default: sqrt(3).
 ukf_spread: 1.7320508075688772
 # 'midpoint' (the mean of consecutive samples over their interval, second order) or 'forward'
 # (each sample held until the next one). Default: 'midpoint'.

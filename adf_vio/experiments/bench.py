@@ -83,7 +83,7 @@ class BenchConfig:
             )
             raise ConfigError(msg)
         overrides: tuple[tuple[str, Any], ...] = (('ukf_rule', rule),) if rule else ()
-        if rule and rule != 'tangent':  # the other rules at their own cubature spread
+        if rule and rule != 'tangent':  # the paper's and the imu rule at the cubature's spread
             overrides += (('ukf_spread', 0.0),)
         return cls(f'{parts[0]}-{parts[1]}', pred, parts[1], overrides)
 

@@ -757,14 +757,16 @@ class Options:
             points at ``sqrt(37)``), or 'tangent' (as 'imu', with the attitude's points as
             rotation vectors composed with the mean by the exponential map, ``n = 36``;
             docs/METHOD.md §6).
-        ukf_spread: The tangent rule's sigma-point distance from the mean in standard
-            deviations (0: the cubature rule's ``sqrt(36)``, 6). The rule is exact to third
-            order at any distance; what changes is how far out it samples the rotation: at a
-            20 deg attitude std, points at 6 std are 120 deg rotations, where a rotation's
-            effect on the velocity grows at 40 % of its rate at the mean. ``sqrt(3)``
+        ukf_spread: The prediction rule's sigma-point distance from the mean in standard
+            deviations (0: the cubature rule's ``sqrt(n)``, 6 for the tangent rule). The
+            rule is exact to third order at any distance; what changes is how far out it
+            samples the rotation: at a 20 deg attitude std, points at 6 std are 120 deg
+            rotations, where a rotation's effect on the velocity grows at 40 % of its rate at
+            the mean. ``sqrt(3)``
             matches a Gaussian's fourth moment along each axis (Julier's ``n + kappa = 3``);
             below 6 the centre point's weight is negative and the covariance is taken about
-            it (positive semi-definite). Only with ``ukf_rule: tangent``.
+            it (positive semi-definite). Every rule takes it; the paper's rule is
+            'augmented' at 0.
         imu_integration: 'midpoint' (rates and specific forces linear in time between
             samples, each interval integrated at its middle value: the mean of consecutive
             samples, and up to a frame between samples the line through the last two, second
@@ -845,12 +847,6 @@ class Options:
             msg = (
                 'options: noise.accel_markov_std must be >= 0 and noise.accel_markov_time > 0, '
                 f'got {no.accel_markov_std} and {no.accel_markov_time}'
-            )
-            raise ConfigError(msg)
-        if self.ukf_spread > 0 and self.ukf_rule != 'tangent':
-            msg = (
-                f'options: ukf_spread applies to ukf_rule tangent only, got ukf_spread '
-                f'{self.ukf_spread} with ukf_rule {self.ukf_rule!r}'
             )
             raise ConfigError(msg)
         if self.visual.min_observations < 2:

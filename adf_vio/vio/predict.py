@@ -115,7 +115,14 @@ def ekf_predict(state: FilterState, u: ImuStep, Qd: Array) -> None:
 
 
 def ukf_moments(
-    m_i: Array, P_ii: Array, Qd: Array, u: ImuStep, *, d_trail: int, jitter: float = UKF_JITTER
+    m_i: Array,
+    P_ii: Array,
+    Qd: Array,
+    u: ImuStep,
+    *,
+    d_trail: int,
+    spread: float = 0.0,
+    jitter: float = UKF_JITTER,
 ) -> tuple[Array, Array, Array]:
     """Moment matching of the IMU block with the trail shortcut (module docstring).
 
@@ -125,6 +132,8 @@ def ukf_moments(
         Qd: Noise covariance ``Q dt``, shape (15, 15), diagonal.
         u: The IMU sample.
         d_trail: Trail dimension ``d_t`` (7 S) of the full rule being reproduced.
+        spread: The points' distance in standard deviations, as in
+            :func:`ukf_moments_tangent` (0: the cubature rule's ``sqrt(n)``).
         jitter: Diagonal floor of ``P_ii`` for its Cholesky factor.
 
     Returns:
@@ -132,7 +141,14 @@ def ukf_moments(
     """
     d, s = D_IMU, D_NOISE
     n = d + d_trail + s
-    r = math.sqrt(n)
+    if spread > 0.0:
+        r = spread
+        w = 0.5 / (r * r)
+        w0 = 1.0 - (d + s) / (r * r)
+    else:
+        r = math.sqrt(n)
+        w = 1.0 / (2 * n)
+        w0 = d_trail / n
     Pj = P_ii.copy()
     Pj.flat[:: d + 1] += jitter
     L, info = _potrf(Pj, lower=1, clean=1)
@@ -154,11 +170,10 @@ def ukf_moments(
     if flip.any():
         X[6:10, flip] *= -1.0
     Y = propagate_columns(X, E, u)
-    w = 1.0 / (2 * n)
-    w0 = d_trail / n
     mu = w * Y[:, :-1].sum(axis=1) + w0 * Y[:, -1]
-    dY = Y - mu[:, None]
-    P = w * (dY[:, :-1] @ dY[:, :-1].T) + w0 * np.outer(dY[:, -1], dY[:, -1])
+    # a negative centre weight: the covariance about the centre (the modified form)
+    dY = Y - (mu if w0 >= 0.0 else Y[:, -1])[:, None]
+    P = w * (dY[:, :-1] @ dY[:, :-1].T) + max(w0, 0.0) * np.outer(dY[:, -1], dY[:, -1])
     # A = D^T L^-1 / (2 r), D[j] = f_{+j} - f_{-j}:  solve L^T A^T = D / (2 r)
     Dt = Y[:, :d] - Y[:, d : 2 * d]
     At, _ = _trtrs(L, Dt.T / (2.0 * r), lower=1, trans=1)
@@ -300,7 +315,7 @@ def ukf_predict(
     Args: as :func:`ekf_predict`, and ``rule`` (``Options.ukf_rule``): 'augmented' the
     paper's rule over the whole state (:func:`ukf_moments` with the trail's dimension),
     'imu' the rule over the IMU block and the noise, 'tangent' that rule with the attitude
-    in its tangent space (:func:`ukf_moments_tangent`, with ``spread``).
+    in its tangent space (:func:`ukf_moments_tangent`); each at ``spread`` (0: ``sqrt(n)``).
     """
     xi = state.x[:D_IMU]
     Pii = state.P[:D_IMU, :D_IMU]
@@ -308,7 +323,7 @@ def ukf_predict(
         mu, Pn, A = ukf_moments_tangent(xi, Pii, Qd, u, spread=spread)
     else:
         d_trail = state.n - D_IMU if rule == 'augmented' else 0
-        mu, Pn, A = ukf_moments(xi, Pii, Qd, u, d_trail=d_trail)
+        mu, Pn, A = ukf_moments(xi, Pii, Qd, u, d_trail=d_trail, spread=spread)
     state.x[:D_IMU] = mu
     state.P[:D_IMU, :D_IMU] = Pn
     state.Phi = A @ state.Phi

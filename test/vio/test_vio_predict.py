@@ -211,7 +211,9 @@ def _linear_case() -> tuple[FilterState, imu.ImuStep, np.ndarray]:
     ('rule', 'spread'),
     [
         ('augmented', 0.0),
+        ('augmented', np.sqrt(3.0)),
         ('imu', 0.0),
+        ('imu', np.sqrt(3.0)),
         ('tangent', 0.0),
         ('tangent', np.sqrt(3.0)),
         ('tangent', 8.0),
@@ -220,7 +222,7 @@ def _linear_case() -> tuple[FilterState, imu.ImuStep, np.ndarray]:
 def test_every_moment_matching_rule_equals_the_kalman_prediction_on_a_linear_model(
     rule: str, spread: float
 ) -> None:
-    # the tangent rule at sqrt(3) puts a negative weight on the centre, at 8 a positive one
+    # at sqrt(3) every rule weighs its centre negatively; the tangent rule at 8 positively
     st, u, Qd = _linear_case()
     kf = copy.deepcopy(st)
     predict.ekf_predict(kf, u, Qd)  # exact here: the model is linear in the uncertain parts
