@@ -35,7 +35,9 @@ def test_the_paced_runs_wait_for_the_stamps_and_give_the_same_trajectory(
         # the work is the same whatever the pacing: the same output poses, bit for bit
         assert (r['poses'], r['poses_sha256']) == (first['poses'], first['poses_sha256'])
         if r['mode'] == 'none':
-            assert r['waited_s'] < 0.1  # no waiting beyond the timer calls
+            # no waiting beyond the timer calls (a paced run waits about 3 s); a loaded machine
+            # that preempts the thread between two of them adds a time slice (0.105 s seen)
+            assert r['waited_s'] < 0.5
         else:
             # a paced run lasts the data's span at 0.25x (the bag's 1 s: 4 s), not much longer,
             # and it waited for the stamps (its 20 frames take well under 4 s, even at load 12)
