@@ -89,7 +89,14 @@ def test_out_of_range_options_name_the_option() -> None:
         AdaptiveNoiseOptions(time_constant_s=0.0)
 
 
-def _run(options: Options, vibration: bool, duration: float = 6.0) -> Estimator:
+@dataclasses.dataclass
+class _Run:
+    est: Estimator
+    rms_m: float  # position error over the frames, relative to the first pose
+    nees: float  # mean position NEES over the frames
+
+
+def _run(options: Options, vibration: bool, duration: float = 6.0) -> _Run:
     """The estimator on the mini simulation (clean datasheet IMU, or with a real MAV's rotor
     vibration added)."""
     rng = np.random.default_rng(1)
@@ -102,16 +109,25 @@ def _run(options: Options, vibration: bool, duration: float = 6.0) -> Estimator:
         seq = dataclasses.replace(seq, gyro=seq.gyro + vg, accel=seq.accel + va)
     est = Estimator(options, calib, frontend=object())
     trk = LandmarkTracker(calib, rng=rng)
+    errors, nees = [], []
+    offset = None
     for k in range(len(seq.stamps_ns)):
         est.feed_imu(seq.imu(k))
         if k % 10 == 0:
-            est.feed_features(int(seq.stamps_ns[k]), trk.frame(seq.p[k], seq.q[k]))
-    return est
+            out = est.feed_features(int(seq.stamps_ns[k]), trk.frame(seq.p[k], seq.q[k]))
+            if out is None:
+                continue
+            offset = seq.p[k] - out.position if offset is None else offset
+            e = seq.p[k] - out.position - offset
+            errors.append(e)
+            nees.append(float(e @ np.linalg.solve(out.pose_covariance[:3, :3], e)))
+    rms = float(np.sqrt(np.mean(np.sum(np.square(errors), axis=1))))
+    return _Run(est, rms, float(np.mean(nees[1:])))
 
 
 def test_on_a_clean_imu_q_loses_most_of_its_gyro_white_part_and_keeps_the_accel_walk() -> None:
     opts = Options(prediction='ekf', adaptive_noise=AdaptiveNoiseOptions(time_constant_s=1.0))
-    est = _run(opts, vibration=False, duration=4.0)
+    est = _run(opts, vibration=False, duration=4.0).est
     q_configured = np.diag(est._Q1_configured)
     q_used = np.diag(est._Q1)
     assert np.all(q_used[3:6] < 0.2 * q_configured[3:6])  # gyro white: about 0.17**2
@@ -120,8 +136,8 @@ def test_on_a_clean_imu_q_loses_most_of_its_gyro_white_part_and_keeps_the_accel_
 
 def test_the_learned_noise_drops_on_a_clean_imu_and_stays_on_a_vibrating_one() -> None:
     opts = Options(adaptive_noise=AdaptiveNoiseOptions(enabled=True, time_constant_s=1.0))
-    clean = _run(opts, vibration=False, duration=8.0).noise_estimates()
-    vib = _run(opts, vibration=True, duration=8.0).noise_estimates()
+    clean = _run(opts, vibration=False, duration=8.0).est.noise_estimates()
+    vib = _run(opts, vibration=True, duration=8.0).est.noise_estimates()
     # clean: about the datasheet's 1.7e-4 and 2e-3 times noise_scale 2
     np.testing.assert_allclose(clean['gyro_density'], 3.4e-4, rtol=0.15)
     np.testing.assert_allclose(clean['accel_density'], 4.0e-3, rtol=0.15)
@@ -139,11 +155,32 @@ def test_a_factor_pinned_at_one_gives_bit_identical_outputs_to_the_estimate_off(
 ) -> None:
     pinned = AdaptiveNoiseOptions(enabled=True, min_scale=1.0, max_scale=1.0)
     off_opts = Options(prediction=prediction, adaptive_noise=AdaptiveNoiseOptions(enabled=False))
-    off = _run(off_opts, vibration=False, duration=3.0)
-    on = _run(dataclasses.replace(off_opts, adaptive_noise=pinned), vibration=False, duration=3.0)
+    off = _run(off_opts, vibration=False, duration=3.0).est
+    on = _run(
+        dataclasses.replace(off_opts, adaptive_noise=pinned), vibration=False, duration=3.0
+    ).est
     assert off.noise_estimates() == {}
     assert on.noise_estimates()['gyro_factor'] == [1.0, 1.0, 1.0]
     assert off.state is not None
     assert on.state is not None
     np.testing.assert_array_equal(on.state.x, off.state.x)
     np.testing.assert_array_equal(on.state.P, off.state.P)
+
+
+@pytest.mark.parametrize(
+    ('prediction', 'update'), [('ekf', 'ekf'), ('ukf', 'ekf'), ('ukf', 'ukf')]
+)
+def test_the_estimate_works_with_both_predictions_and_the_moment_matching_update(
+    prediction: str, update: str
+) -> None:
+    """On a clean IMU the learned noise drops, and the run is as accurate as with the fixed
+    MAV noise and consistent (6 s: ~2.2 cm RMS, NEES 2.2-2.3 in either case, here)."""
+    off_opts = Options(
+        prediction=prediction, update=update, adaptive_noise=AdaptiveNoiseOptions(enabled=False)
+    )
+    off = _run(off_opts, vibration=False)
+    on = _run(dataclasses.replace(off_opts, adaptive_noise=AdaptiveNoiseOptions()), False)
+    learned = on.est.noise_estimates()
+    assert max(learned['gyro_density']) < 0.35 * min(learned['gyro_configured'])
+    assert on.rms_m <= 1.05 * off.rms_m + 1e-3
+    assert 1.0 < on.nees < 6.0
