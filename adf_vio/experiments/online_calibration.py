@@ -5,8 +5,9 @@ Each flight is an ASL folder without error (``FLIGHTS/<name>``, e.g. the bench's
 renders) and its variants ``VARIANTS/<name>_td15`` (``time_offset_s`` 0.015 in its
 ``sim.json``) and ``VARIANTS/<name>_ext`` (``extrinsic_error``), made by
 :func:`adf_vio.experiments.sequences.generate` from the same images. Per run: RMS ATE,
-position and orientation NEES, and the calibration errors after 30 s of flight and at the
-end (the offset against the ``sim.json``'s, the cam0 ``T_BS`` against the flight's own). ::
+position and orientation NEES, and the calibration errors after 30 s of flight (counted
+from the ground truth's take-off: :func:`flight_start_ns`) and at the end (the offset
+against the ``sim.json``'s, the cam0 ``T_BS`` against the flight's own). ::
 
     python -m adf_vio.experiments.online_calibration --flights FLIGHTS --variants VARIANTS \\
         [--names MH_01_easy ...] [--predictions ukf ekf] [--json FILE]
@@ -37,12 +38,29 @@ _SWITCHES = {
 }
 #: Seconds of flight after which the estimates are compared with the truth.
 AFTER_S = 30.0
+#: Ground-truth speed over the next second above which the body counts as flying [m/s].
+FLIGHT_SPEED = 0.1
+
+
+def flight_start_ns(stamps_ns: np.ndarray, positions: np.ndarray) -> int:
+    """The first ground-truth stamp from which the body moves faster than ``FLIGHT_SPEED``
+    over the next second: a flight that starts on the ground (the MH_01 window sits there for
+    its first 22 s) has not flown yet. The first stamp when it never does."""
+    t = np.asarray(stamps_ns, dtype=np.int64)
+    j = np.searchsorted(t, t + 1_000_000_000)
+    ok = j < len(t)
+    j = np.minimum(j, len(t) - 1)
+    dt = np.maximum((t[j] - t) * 1e-9, 1e-9)
+    speed = np.linalg.norm(positions[j] - positions, axis=1) / dt
+    moving = np.nonzero(ok & (speed > FLIGHT_SPEED))[0]
+    return int(t[moving[0]]) if len(moving) else int(t[0])
 
 
 def _errors(
-    est: Any, true_td: float, true_T: np.ndarray, written_T: np.ndarray, after_s: float
+    est: Any, true_td: float, true_T: np.ndarray, written_T: np.ndarray, flight_ns: int
 ) -> dict[str, float]:
-    """The calibration errors of an estimator's history at ``after_s`` s and at the end."""
+    """The calibration errors of an estimator's history after ``AFTER_S`` s of flight (from
+    ``flight_ns``, or from the first estimate if later) and at the end."""
     from adf_vio.vio.calib import rotvec_to_matrix
 
     hist = est.calibration_history
@@ -50,8 +68,8 @@ def _errors(
     out: dict[str, float] = {}
     if not hist:
         return out
-    t0 = hist[0][0]
-    at = next((h for h in hist if (h[0] - t0) * 1e-9 >= after_s), hist[-1])
+    t_at = max(int(hist[0][0]), flight_ns) + round(AFTER_S * 1e9)
+    at = next((h for h in hist if h[0] >= t_at), hist[-1])
     for tag, (_, mean, var) in (('30s', at), ('end', hist[-1])):
         i = 0
         if lay.td >= 0:
@@ -106,8 +124,11 @@ def run_one(folder: Path, plain: Path, options: Options) -> dict[str, Any]:
         'resets': len(res.resets),
         'cpu_s': cpu,
     }
+    flight_ns = flight_start_ns(gt.stamps_ns, gt.positions)
+    t_first = int(res.trajectory.stamps_ns[0])
+    row['flight_start_s'] = max(flight_ns - t_first, 0) * 1e-9
     row |= _errors(
-        est, float(sim.get('time_offset_s', 0.0)), true_T, ds.calibration.cam0.T_BS, AFTER_S
+        est, float(sim.get('time_offset_s', 0.0)), true_T, ds.calibration.cam0.T_BS, flight_ns
     )
     return row
 
@@ -149,7 +170,8 @@ def _line(r: dict[str, Any]) -> str:
     return (
         f'{r["flight"]:13s} {r["kind"]:5s} {r["prediction"]} {r["config"]:4s}'
         f' ATE {r["ate_rmse_m"]:.4f} m NEES p {r["nees_position"]:.2f} o '
-        f'{r["nees_orientation"]:.2f} resets {r["resets"]} cpu {r["cpu_s"]:.0f} s {cal}'
+        f'{r["nees_orientation"]:.2f} resets {r["resets"]} cpu {r["cpu_s"]:.0f} s'
+        f' flying from {r["flight_start_s"]:.1f} s {cal}'
     )
 
 
