@@ -45,7 +45,7 @@ FLIGHT_SPEED = 0.1
 def flight_start_ns(stamps_ns: np.ndarray, positions: np.ndarray) -> int:
     """The first ground-truth stamp from which the body moves faster than ``FLIGHT_SPEED``
     over the next second: a flight that starts on the ground (the MH_01 window sits there for
-    its first 22 s) has not flown yet. The first stamp when it never does."""
+    its first 23 s) has not flown yet. The first stamp when it never does."""
     t = np.asarray(stamps_ns, dtype=np.int64)
     j = np.searchsorted(t, t + 1_000_000_000)
     ok = j < len(t)
