@@ -140,15 +140,11 @@ def ukf_moments(
         ``(m', P_ii', A)``: shapes (22,), (22, 22), and the regression matrix (22, 22).
     """
     d, s = D_IMU, D_NOISE
-    n = d + d_trail + s
-    if spread > 0.0:
-        r = spread
-        w = 0.5 / (r * r)
-        w0 = 1.0 - (d + s) / (r * r)
-    else:
-        r = math.sqrt(n)
-        w = 1.0 / (2 * n)
-        w0 = d_trail / n
+    # the trail's points all give the centre: its weight takes theirs (d_trail / n at sqrt(n))
+    r2 = spread * spread if spread > 0.0 else float(d + d_trail + s)
+    r = math.sqrt(r2)
+    w = 0.5 / r2
+    w0 = 1.0 - (d + s) / r2
     Pj = P_ii.copy()
     Pj.flat[:: d + 1] += jitter
     L, info = _potrf(Pj, lower=1, clean=1)
