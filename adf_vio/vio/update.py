@@ -718,8 +718,9 @@ def ukf_update(
         return out
 
     Rn = (sigma * sigma) * np.eye(A.shape[1]) if noise is None else noise
+    y_t = A.T @ y.reshape(-1)
     if opts.ukf_tangent and meas.cols.size == n_pose:  # (not with the extrinsics' columns)
-        return _ukf_update_tangent(state, meas, h, A.T @ y.reshape(-1), Rn, opts)
+        return _ukf_update_tangent(state, meas, h, y_t, Rn, opts)
     # floor the radial quaternion directions (zero variance) for the Cholesky factor
     jitter = np.zeros(meas.cols.size)
     jitter[
@@ -729,7 +730,6 @@ def ukf_update(
     P = state.P.copy()
     P[meas.cols, meas.cols] += jitter
     try:
-        y_t = A.T @ y.reshape(-1)
         res = ukf_update_block(h, state.x, P, y_t, Rn, meas.cols, spread=opts.ukf_spread)
     except NumericalError:
         return float('inf')
