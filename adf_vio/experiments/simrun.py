@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -129,7 +130,8 @@ def run_projections(
     """
     from adf_vio.eval.metrics import ate, gauge_nees
     from adf_vio.geometry.camera import PinholeRadtan
-    from adf_vio.io.types import Trajectory
+    from adf_vio.io.types import ImuSample, Trajectory
+    from adf_vio.run.order import in_imu_clock_order
     from adf_vio.sim import make_sequence
     from adf_vio.vio.estimator import Estimator
 
@@ -156,23 +158,23 @@ def run_projections(
     est = Estimator(options, seq.sensor_calibration, frontend=object())
     # a fixed priority per landmark: the same landmarks stay selected while visible (tracks)
     priority = np.random.default_rng(seed).permutation(n_landmarks)
+
     outs = []
-    j = 0
     cpu0 = time.process_time()
-    for s in seq.imu_samples():
-        est.feed_imu(s)
-        while j < len(obs) and obs[j].stamp_ns <= s.stamp_ns:
-            o = obs[j]
-            j += 1
-            sel = np.arange(o.ids.size)
-            if sel.size > max_features:
-                sel = np.sort(np.argsort(priority[o.ids])[:max_features])
-            f = _Feats(
-                o.ids[sel].astype(np.int64), c0.undistort(o.left[sel]), c1.undistort(o.right[sel])
-            )
-            out = est.feed_features(o.stamp_ns, f)
-            if out is not None:
-                outs.append(out)
+    o: Any  # an IMU sample or a frame's projections
+    for o in in_imu_clock_order(_in_stamp_order(seq.imu_samples(), obs), est.frame_ready_ns):
+        if isinstance(o, ImuSample):
+            est.feed_imu(o)
+            continue
+        sel = np.arange(o.ids.size)
+        if sel.size > max_features:
+            sel = np.sort(np.argsort(priority[o.ids])[:max_features])
+        f = _Feats(
+            o.ids[sel].astype(np.int64), c0.undistort(o.left[sel]), c1.undistort(o.right[sel])
+        )
+        out = est.feed_features(o.stamp_ns, f)
+        if out is not None:
+            outs.append(out)
     cpu = time.process_time() - cpu0
     tr = Trajectory(
         np.array([o.stamp_ns for o in outs]),
@@ -183,6 +185,16 @@ def run_projections(
     n_p, n_o = gauge_nees(r, tr, np.array([o.pose_covariance for o in outs]))
     assert n_o is not None  # pose covariances give both
     return SimRun(outs, est, r.stats.rmse, n_p.mean, n_o.mean, cpu, seq, tr)
+
+
+def _in_stamp_order(imu: Iterable[Any], obs: list[Any]) -> Iterator[Any]:
+    """IMU samples and a frame's projections in stamp order (IMU first on equal stamps)."""
+    j = 0
+    for s in imu:
+        yield s
+        while j < len(obs) and obs[j].stamp_ns <= s.stamp_ns:
+            yield obs[j]
+            j += 1
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -45,7 +45,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from adf_vio.errors import AdfVioError, ConfigError
-from adf_vio.io.types import Calibration, ImuSample, StereoFrame
+from adf_vio.io.types import Calibration, ImuSample, Item, StereoFrame
 from adf_vio.ros import convert
 from adf_vio.ros import parameters as params
 from adf_vio.ros.pairing import Sequencer, StereoPairer
@@ -57,6 +57,7 @@ from adf_vio.ros.qos import (
     publishers_description,
     sensor_qos,
 )
+from adf_vio.run.order import ImuClockOrder
 from adf_vio.vio.state import BW_
 
 #: The node's timers run on the steady clock: with use_sim_time and no /clock yet, ROS time
@@ -213,6 +214,9 @@ class VioNode(Node):
             )
         except ValueError as exc:  # the Sequencer checks its bounds
             raise ConfigError(f'parameter {exc}') from None
+        # with the time offset estimated, the frames go in the IMU clock's order
+        self._order = ImuClockOrder(lambda: self.estimator.frame_ready_ns())  # noqa: PLW0108 (re-created)
+        self._ordered: deque[Item] = deque()
         self._reset_requested: str | None = None
         self._warned: set[str] = set()
         self._last_rx: dict[str, float] = {}
@@ -788,11 +792,8 @@ class VioNode(Node):
                 elif self._recalibrate:
                     self._recalibrate = False
                     item = ('recalibrate', 'cameras from CameraInfo')
-                elif self.sequencer.jumped_back:
-                    self.sequencer.jumped_back = False
-                    item = ('reset', 'time jumped back (bag loop?)')
                 else:
-                    item = self.sequencer.pop()
+                    item = self._next_in_order()
                 if item is None:
                     self.lock.wait(timeout=0.01)
                     continue
@@ -806,6 +807,24 @@ class VioNode(Node):
                     f'estimator failed: {type(exc).__name__}: {exc}; resetting'
                 )
                 self._safe_reset(f'{type(exc).__name__}')
+
+    def _next_in_order(self) -> Any:
+        """The next item for the estimator (with the lock held), or None: the sequencer's
+        stamp order, with the time offset estimated the IMU clock's (:class:`ImuClockOrder`),
+        and the reset after a time jump once the old pass is out."""
+        while True:
+            if self._ordered:
+                return self._ordered.popleft()
+            if self.sequencer.jumped_back:
+                if self._order.pending:
+                    self._ordered.extend(self._order.flush())
+                    continue
+                self.sequencer.jumped_back = False
+                return ('reset', 'time jumped back (bag loop?)')
+            item = self.sequencer.pop()
+            if item is None or not self.estimator.options.online_calibration.estimate_time_offset:
+                return item
+            self._ordered.extend(self._order.push(item))
 
     def _safe_reset(self, reason: str) -> None:
         self.counts['resets_node'] += 1

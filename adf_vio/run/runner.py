@@ -24,6 +24,7 @@ import numpy.typing as npt
 from adf_vio.errors import DataError
 from adf_vio.io.types import Calibration, ImuSample, StereoFrame, Trajectory
 from adf_vio.run.ahead import prepare_ahead, reader_stream
+from adf_vio.run.order import in_imu_clock_order
 from adf_vio.run.pipeline import tracked_stream
 from adf_vio.run.process_pipeline import can_track_in_process, process_stream
 from adf_vio.vio.estimator import Estimator, Output
@@ -240,9 +241,16 @@ def run_stream(
     t0 = time.perf_counter()
     c0 = time.process_time()
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
+    in_imu_clock = estimator.options.online_calibration.estimate_time_offset
+    if in_imu_clock and track_ahead > 0:
+        # the worker tracks in the stream's order; the frames need the IMU clock's
+        log.info('%s: no tracking thread: the time offset is estimated', source)
+        track_ahead = 0
     stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else tracked
     if stream is None:
         ahead = prepare_ahead(estimator.frontend, items) if prepare_frames else items
+        if in_imu_clock:  # (in this thread: the order follows the estimate as it is fed)
+            ahead = in_imu_clock_order(ahead, estimator.frame_ready_ns)
         stream = _serial(estimator, ahead)
     try:
         for it, res in stream:
@@ -307,6 +315,10 @@ def run_dataset(
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
     source = str(getattr(dataset, 'path', getattr(dataset, 'name', 'dataset')))
+    if track_process and options.online_calibration.estimate_time_offset:
+        # the tracking process sends the stream's order; the frames need the IMU clock's
+        log.info('%s: tracked in this process: the time offset is estimated', source)
+        track_process = False
     if track_process and can_track_in_process(dataset):
         usage: dict[str, float] = {}
         tracked = process_stream(est, dataset, usage=usage)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -60,6 +61,11 @@ Array = npt.NDArray[np.float64]
 TD_STD_OUT = 0.002
 #: Weight decay per IMU sample of the gyro mean that extrapolates the trail poses by ``td``.
 GYRO_DECAY = 0.7
+#: Half width of the window around a frame's IMU-clock time over which the gyro is averaged
+#: for the slot's derivative in ``td`` (its regressor: the noise of one sample biases ``td``
+#: towards zero; a mean over the past samples only lags) [s]. The frames are fed once the
+#: IMU has reached their time + this (:class:`~adf_vio.run.order.ImuClockOrder`'s lead).
+RATE_WINDOW_S = 0.025
 
 STATUSES = ('initialising', 'tracking', 'lost', 'reset')
 
@@ -233,6 +239,7 @@ class Estimator:
         self.start_static = False
         self._gyro_sum = np.zeros(3)  # exponentially weighted sum and count of the gyro samples
         self._gyro_n = 0.0
+        self._recent: deque[tuple[int, Array]] = deque(maxlen=64)  # (stamp, gyro) samples
         self._Q1 = self._Q1_configured.copy()
         self.noise_adapter = None
         self._adapt_ns = -1  # the last IMU sample the noise estimate saw
@@ -399,6 +406,7 @@ class Estimator:
         self._still.add_gyro(float(np.linalg.norm(gyro - self.state.x[BW_])))
         self._gyro_sum = self._gyro_sum * GYRO_DECAY + gyro
         self._gyro_n = self._gyro_n * GYRO_DECAY + 1.0
+        self._recent.append((sample.stamp_ns, gyro))
         x = self.state.x
         return ImuOutput(sample.stamp_ns, x[P_].copy(), x[Q_].copy(), x[V_].copy())
 
@@ -418,7 +426,8 @@ class Estimator:
         self.frames_seen += 1
         if self.state is None:
             return None
-        self._advance(stamp_ns)
+        out_ns, omega, rest_s, rest_rate = self._to_frame_time(stamp_ns)
+        state_ns = self._last.stamp_ns if self._last is not None else stamp_ns
         st = self.state
         t_up = time.perf_counter()
         opts = self.options
@@ -426,12 +435,7 @@ class Estimator:
         frame = self._frame
         if frame == 1:
             anchor_position(st)
-        omega: Array | None = None
-        out_ns = stamp_ns
-        if self.calib.td >= 0 and self._last is not None:
-            omega = self._rate_over_offset() - st.x[BW_]
-            out_ns = stamp_ns + round(float(st.x[self.calib.td]) * 1e9)
-        slot = st.augment(frame, stamp_ns, omega)
+        slot = st.augment(frame, stamp_ns, omega, rest_s, rest_rate)
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
@@ -488,7 +492,7 @@ class Estimator:
             'total': frontend_ms + self._predict_s * 1e3 + (t_end - t_start) * 1e3,
         }
         self._predict_s = 0.0
-        stamp_ns, pose, pose_cov = self._frame_pose(st2, stamp_ns, omega, slot, out_ns)
+        stamp_ns, pose, pose_cov = self._frame_pose(st2, state_ns, omega, slot, out_ns)
         return Output(
             stamp_ns=stamp_ns,
             position=pose[:3],
@@ -509,6 +513,73 @@ class Estimator:
             zupt=zupt,
         )
 
+    def _to_frame_time(self, stamp_ns: int) -> tuple[int, Array | None, float, Array | None]:
+        """Where the frame's slot goes: ``(out_ns, omega, rest_s, rest_rate)``.
+
+        Without ``td`` estimated, the filter propagates to the stamp: ``(stamp, None, 0,
+        None)``. With it, the filter stays at its last IMU sample (the frame comes once the
+        IMU is past ``stamp + td``: :meth:`frame_ready_ns`) and the slot is that pose moved by
+        ``rest_s`` (to ``out_ns = stamp + td``, usually back) at ``rest_rate``, the gyro's mean
+        over that piece; ``omega`` is its derivative's rate, the mean over ``RATE_WINDOW_S``
+        on both sides of ``out_ns`` (both bias-corrected)."""
+        if self.calib.td < 0 or self._last is None or self.state is None:
+            self._advance(stamp_ns)
+            return stamp_ns, None, 0.0, None
+        out_ns = stamp_ns + self.frame_offset_ns()
+        now_ns = self._last.stamp_ns
+        half = round(RATE_WINDOW_S * 1e9)
+        bw = self.state.x[BW_]
+        omega = self._rate_between(out_ns - half, out_ns + half) - bw
+        rest_rate = self._rate_between(out_ns, now_ns) - bw
+        return out_ns, omega, (out_ns - now_ns) * 1e-9, rest_rate
+
+    def frame_ready_ns(self) -> int:
+        """How far past its stamp the IMU must reach before a frame is fed [ns]
+        (:class:`~adf_vio.run.order.ImuClockOrder`'s offset): with ``td`` estimated, ``td``
+        and the gyro window after the frame's time (``RATE_WINDOW_S``); else 0 (the stamp
+        order)."""
+        if not self.options.online_calibration.estimate_time_offset:
+            return 0
+        return self.frame_offset_ns() + round(RATE_WINDOW_S * 1e9)
+
+    def frame_offset_ns(self) -> int:
+        """The time offset ``td`` the next frame gets [ns] (camera stamp + ``td`` = the IMU
+        clock's time of the image): the estimate, the prior's mean before the start, 0 when
+        ``td`` is not estimated."""
+        oc = self.options.online_calibration
+        if not oc.estimate_time_offset:
+            return 0
+        if self.state is None or self.calib.td < 0:
+            return round(oc.time_offset_s * 1e9)
+        return round(float(self.state.x[self.calib.td]) * 1e9)
+
+    def _rate_between(self, t0_ns: int, t1_ns: int) -> Array:
+        """The mean gyro rate over ``[t0, t1]`` (either order): the integral of the line
+        between the samples (as :meth:`_advance` integrates them) over the part of the
+        interval the last samples cover, over its length. Where they cover none of it (the
+        frame's time past the last sample, a start), the mean of :meth:`_rate_over_offset`."""
+        lo, hi = min(t0_ns, t1_ns), max(t0_ns, t1_ns)
+        recent = self._recent
+        if len(recent) < 2 or hi <= recent[0][0] or lo >= recent[-1][0]:
+            return self._rate_over_offset()
+        total = np.zeros(3)
+        span = 0
+        t, g = recent[-1]
+        for k in range(len(recent) - 2, -1, -1):  # from the newest back to lo
+            prev_t, prev_g = recent[k]
+            a, b = max(prev_t, lo), min(t, hi)
+            if b > a:  # the line's mean over [a, b]: its value in the middle
+                f = (0.5 * (a + b) - prev_t) / (t - prev_t)
+                total += (prev_g + f * (g - prev_g)) * (b - a)
+                span += b - a
+            if prev_t <= lo:
+                break
+            t, g = prev_t, prev_g
+        if span == 0:
+            return self._rate_over_offset()
+        out: Array = total / span
+        return out
+
     def _rate_over_offset(self) -> Array:
         """The gyro's rate for the trail slot's extrapolation by ``td``: an exponentially
         weighted mean of the last samples (``GYRO_DECAY``). The sample at the frame stamp
@@ -523,8 +594,9 @@ class Estimator:
     def _frame_pose(
         self, st: FilterState, stamp_ns: int, omega: Array | None, slot: int, out_ns: int
     ) -> tuple[int, Array, Array]:
-        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose at the frame's
-        stamp, or with ``td`` estimated (``TD_STD_OUT``) the frame's slot at ``out_ns``."""
+        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose (at
+        ``stamp_ns``, where the filter propagated to for the frame), or with ``td`` estimated
+        (``TD_STD_OUT``) the frame's slot at ``out_ns``."""
         if (
             omega is not None
             and st is self.state

@@ -125,14 +125,24 @@ class FilterState:
                 best, best_cost = int(j), cost
         return best
 
-    def augment(self, frame: int, stamp_ns: int, omega: Array | None = None) -> int:
+    def augment(
+        self,
+        frame: int,
+        stamp_ns: int,
+        omega: Array | None = None,
+        rest_s: float = 0.0,
+        rest_rate: Array | None = None,
+    ) -> int:
         """Copy the current pose (p, q) into a trail slot, mean and covariance; return it.
 
         With ``td`` in the state (``td_index >= 0``) and the body rate ``omega`` (3,) given,
-        the slot holds the pose extrapolated by ``td`` instead (:meth:`_augment_td`).
+        the slot is the pose at the IMU clock's time of the frame, ``rest_s`` after the
+        current one (extrapolated with ``rest_rate``, default ``omega``), and depends on
+        ``td`` (:meth:`_augment_td`).
         """
         if self.td_index >= 0 and omega is not None:
-            return self._augment_td(frame, stamp_ns, omega)
+            rate = omega if rest_rate is None else rest_rate
+            return self._augment_td(frame, stamp_ns, omega, rest_s, rate)
         self.flush()
         j = self.choose_slot(frame)
         s = D_IMU + D_SLOT * j
@@ -154,29 +164,32 @@ class FilterState:
         self._lookup = None
         return j
 
-    def _augment_td(self, frame: int, stamp_ns: int, omega: Array) -> int:
-        """The slot ``(p + v td, q * exp(omega td))`` with its first-order covariance
-        (Jacobians ``I, td I, v`` on ``p, v, td`` and ``Omega(exp(omega td)), q_j (0, omega)
-        / 2`` on ``q, td``; :mod:`adf_vio.vio.calib`)."""
+    def _augment_td(
+        self, frame: int, stamp_ns: int, omega: Array, rest_s: float, rate: Array
+    ) -> int:
+        """The slot ``(p + v r, q * exp(rate r))`` at the rest ``r`` = ``rest_s`` (the
+        frame's time, the stamp + ``td``, minus the current one) with its first-order
+        covariance in ``td``: Jacobians ``I, r I, v`` on ``p, v, td`` and
+        ``Omega(exp(rate r)), q_j (0, omega) / 2`` on ``q, td`` (:mod:`adf_vio.vio.calib`)."""
         from adf_vio.geometry.quaternion import quat_exp
 
         self.flush()
         j = self.choose_slot(frame)
         s = D_IMU + D_SLOT * j
         P, x, k = self.P, self.x, self.td_index
-        td = float(x[k])
+        r = rest_s
         v = x[V_].copy()
-        R = quat_right(quat_exp(omega * td))
+        R = quat_right(quat_exp(rate * r))
         qj = R @ x[Q_]
         qj /= np.linalg.norm(qj)
         dq = 0.5 * quat_right(np.r_[0.0, omega]) @ qj
         pose = np.empty((D_SLOT, self.n))
-        pose[:3] = P[P_] + td * P[V_] + np.outer(v, P[k])
+        pose[:3] = P[P_] + r * P[V_] + np.outer(v, P[k])
         pose[3:] = R @ P[Q_] + np.outer(dq, P[k])
         block = np.empty((D_SLOT, D_SLOT))
-        block[:, :3] = pose[:, P_] + td * pose[:, V_] + np.outer(pose[:, k], v)
+        block[:, :3] = pose[:, P_] + r * pose[:, V_] + np.outer(pose[:, k], v)
         block[:, 3:] = pose[:, Q_] @ R.T + np.outer(pose[:, k], dq)
-        x[s : s + 3] = x[P_] + td * v
+        x[s : s + 3] = x[P_] + r * v
         x[s + 3 : s + 7] = qj
         P[s : s + D_SLOT] = pose
         P[:, s : s + D_SLOT] = pose.T

@@ -133,7 +133,7 @@ def test_the_time_offset_slot_is_the_extrapolated_pose_with_its_jacobian() -> No
         st, OnlineCalibrationOptions(estimate_time_offset=True, time_offset_s=0.02)
     )
     omega = np.array([0.3, -0.2, 0.5])
-    j = st.augment(1, 0, omega)
+    j = st.augment(1, 0, omega, 0.02)
     p, q = st.slot_pose(j)
     assert np.allclose(p, st.x[P_] + 0.02 * st.x[V_])
     assert np.allclose(q, quat_mul(st.x[Q_], quat_exp(omega * 0.02)))
@@ -161,10 +161,10 @@ def test_a_15_ms_offset_is_estimated_within_1_ms(groundtruth_dir: Path, predicti
         groundtruth_dir, 15.0, time_offset=0.015, prediction=prediction, estimate_time_offset=True
     )
     est = run.estimator.calibration_estimates()
-    # the estimate comes out 5-10 % short of the truth, deterministically (the slot's first-
-    # order extrapolation by td with a rate from past samples, docs/REAL_SENSORS.md): within
-    # 1 ms before the second-order IMU model and the stereo start, 13.9 ms (ekf, ukf) after
-    assert abs(est['time_offset_s'] - 0.015) < 0.0015
+    # 14.50 ms (ekf, ukf): the frames are fed in the IMU clock's order and the slot's
+    # derivative in td takes the gyro mean over +-25 ms around the frame's time; 13.9 ms with
+    # the slot extrapolated by td with a mean over past samples (docs/REAL_SENSORS.md)
+    assert abs(est['time_offset_s'] - 0.015) < 0.001
     assert est['time_offset_std_s'] < 0.001
     assert run.estimator.reset_count == 0
     assert run.ate_rmse < 0.02  # 0.042 m without the estimation (20 s)
@@ -213,9 +213,10 @@ def test_a_prior_30_ms_and_3_deg_off_does_not_diverge(groundtruth_dir: Path) -> 
     assert abs(est['time_offset_s'] - 0.03) < 0.002
     angle, _ = _extrinsic_errors(run)
     assert angle < 0.5
-    # measured 0.071 m (the camera translation takes up 4-5 cm of the first-order model's
-    # error at 30 ms: see docs/REAL_SENSORS.md); 0.106 m with the estimation off
-    assert run.ate_rmse < 0.08
+    # measured 0.047 m, td 29.5 ms, 0.09 deg (0.071 m before the IMU clock's order, the
+    # camera translation taking up the first-order model's error at 30 ms: see
+    # docs/REAL_SENSORS.md); 0.106 m with the estimation off
+    assert run.ate_rmse < 0.065
     assert run.nees_position < 20.0
 
 

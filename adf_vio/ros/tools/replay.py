@@ -7,8 +7,10 @@ to CDR once (``typestore.ros1_to_cdr``). ``/clock`` follows the bag's receive ti
 
 ``--lockstep`` waits, for each stereo frame, until the node has processed it (its
 ``vio/status`` message with the frame's stamp) before going on; IMU messages up to the first
-one at or after the frame's stamp go out first, so that the node never has to wait for a
-timeout. Nothing is dropped and the run is deterministic at any speed (``--rate 0``).
+one at or after the frame's stamp + ``--lockstep-lead`` go out first, so that the node never
+has to wait for a timeout (with the time offset ``td`` estimated the node processes a frame
+after the IMU at its stamp + ``td``: the lead must exceed ``td`` by about 20 ms). Nothing is
+dropped and the run is deterministic at any speed (``--rate 0``).
 
 Usage::
 
@@ -74,6 +76,7 @@ class ReplayOptions:
     clock: bool = True
     wait_s: float = 10.0
     lockstep_timeout_s: float = 10.0
+    lockstep_lead_s: float = 0.05
     pair_tolerance_ns: int = 5_000_000
 
 
@@ -294,11 +297,12 @@ class Replayer:
                         left.discard(s)
                         right.discard(s)
             if lock and pending:
+                lead = round(self.o.lockstep_lead_s * 1e9)
                 covered = not self.has_imu or (
-                    newest_imu is not None and newest_imu >= min(pending)
+                    newest_imu is not None and newest_imu >= min(pending) + lead
                 )
                 if covered:
-                    ready = [s for s in pending if not self.has_imu or newest_imu >= s]  # type: ignore[operator]
+                    ready = [s for s in pending if not self.has_imu or newest_imu >= s + lead]  # type: ignore[operator]
                     self._wait_acks(ready)
                     pending = [s for s in pending if s not in ready]
         if lock and pending:
@@ -362,6 +366,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         '--lockstep-timeout', type=float, default=10.0, help='wait this long per frame [s]'
     )
+    p.add_argument(
+        '--lockstep-lead',
+        type=float,
+        default=0.05,
+        help="in lockstep, send the IMU this far past a frame's stamp before waiting [s]",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -377,7 +387,7 @@ def parse_options(args: argparse.Namespace) -> ReplayOptions:
     """ReplayOptions from parsed arguments.
 
     Raises:
-        DataError: A malformed remapping or a negative rate.
+        DataError: A malformed remapping, a negative rate or lead.
     """
     remap: dict[str, str] = {}
     for item in args.remap:
@@ -388,6 +398,9 @@ def parse_options(args: argparse.Namespace) -> ReplayOptions:
         remap[src] = dst
     if args.rate < 0:
         msg = f'--rate must be >= 0, got {args.rate}'
+        raise DataError(msg)
+    if args.lockstep_lead < 0:
+        msg = f'--lockstep-lead must be >= 0, got {args.lockstep_lead}'
         raise DataError(msg)
     return ReplayOptions(
         bag=args.bag,
@@ -405,6 +418,7 @@ def parse_options(args: argparse.Namespace) -> ReplayOptions:
         clock=not args.no_clock,
         wait_s=args.wait,
         lockstep_timeout_s=args.lockstep_timeout,
+        lockstep_lead_s=args.lockstep_lead,
     )
 
 
