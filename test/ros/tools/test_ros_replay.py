@@ -145,6 +145,9 @@ def test_replay_errors_are_one_line_naming_the_bag_or_the_topics(
     res = _replay(str(bag), '--remap', 'nonsense', '--wait', '0')
     assert res.returncode == 1
     assert "--remap 'nonsense': expected FROM:=TO" in res.stderr
+    res = _replay(str(bag), '--lockstep', '--lockstep-lead', '-0.01', '--wait', '0')
+    assert res.returncode == 1
+    assert '--lockstep-lead must be >= 0, got -0.01' in res.stderr
     (tmp_path / 'corrupt').mkdir()
     (tmp_path / 'corrupt' / 'metadata.yaml').write_text('not: [a bag')
     res = _replay(str(tmp_path / 'corrupt'), '--wait', '0')
