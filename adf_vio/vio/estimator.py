@@ -66,6 +66,11 @@ GYRO_DECAY = 0.7
 #: towards zero; a mean over the past samples only lags) [s]. The frames are fed once the
 #: IMU has reached their time + this (:class:`~adf_vio.run.order.ImuClockOrder`'s lead).
 RATE_WINDOW_S = 0.025
+#: Below this image motion [px/s] (from the rate and the speed at ``TYPICAL_DEPTH_M``) the
+#: time offset is left as it is: at rest 4-9 px/s on MH_01 (the gyro's and the velocity's
+#: noise), 100-300 px/s in flight; at 20 px/s a 15 ms offset shifts the image by 0.3 px.
+TD_MIN_IMAGE_RATE = 20.0
+TYPICAL_DEPTH_M = 3.0
 
 STATUSES = ('initialising', 'tracking', 'lost', 'reset')
 
@@ -426,7 +431,7 @@ class Estimator:
         self.frames_seen += 1
         if self.state is None:
             return None
-        out_ns, omega, rest_s, rest_rate = self._to_frame_time(stamp_ns)
+        out_ns, omega, rest_s, rest_rate, moving = self._to_frame_time(stamp_ns)
         state_ns = self._last.stamp_ns if self._last is not None else stamp_ns
         st = self.state
         t_up = time.perf_counter()
@@ -435,7 +440,7 @@ class Estimator:
         frame = self._frame
         if frame == 1:
             anchor_position(st)
-        slot = st.augment(frame, stamp_ns, omega, rest_s, rest_rate)
+        slot = st.augment(frame, stamp_ns, omega, rest_s, rest_rate, td_observable=moving)
         ids = np.asarray(feats.ids, dtype=np.int64)
         left = np.asarray(feats.left_norm, dtype=np.float64)
         right = np.asarray(feats.right_norm, dtype=np.float64)
@@ -513,25 +518,31 @@ class Estimator:
             zupt=zupt,
         )
 
-    def _to_frame_time(self, stamp_ns: int) -> tuple[int, Array | None, float, Array | None]:
-        """Where the frame's slot goes: ``(out_ns, omega, rest_s, rest_rate)``.
+    def _to_frame_time(self, stamp_ns: int) -> tuple[int, Array | None, float, Array | None, bool]:
+        """Where the frame's slot goes: ``(out_ns, omega, rest_s, rest_rate, moving)``.
 
         Without ``td`` estimated, the filter propagates to the stamp: ``(stamp, None, 0,
-        None)``. With it, the filter stays at its last IMU sample (the frame comes once the
+        None, False)``. With it, the filter stays at its last IMU sample (the frame comes once the
         IMU is past ``stamp + td``: :meth:`frame_ready_ns`) and the slot is that pose moved by
         ``rest_s`` (to ``out_ns = stamp + td``, usually back) at ``rest_rate``, the gyro's mean
         over that piece; ``omega`` is its derivative's rate, the mean over ``RATE_WINDOW_S``
-        on both sides of ``out_ns`` (both bias-corrected)."""
+        on both sides of ``out_ns`` (both bias-corrected). ``moving``: the image moves at
+        ``TD_MIN_IMAGE_RATE`` or faster (the rate and the speed at a typical depth), else the
+        slot gets no derivative in ``td``: at rest ``td`` is not observable, its derivative is
+        noise, and with it ``td`` wandered by 6-9 ms in MH_01's 23 s on the ground, which sent
+        the extrinsics astray at take-off."""
         if self.calib.td < 0 or self._last is None or self.state is None:
             self._advance(stamp_ns)
-            return stamp_ns, None, 0.0, None
+            return stamp_ns, None, 0.0, None, False
         out_ns = stamp_ns + self.frame_offset_ns()
         now_ns = self._last.stamp_ns
         half = round(RATE_WINDOW_S * 1e9)
         bw = self.state.x[BW_]
         omega = self._rate_between(out_ns - half, out_ns + half) - bw
         rest_rate = self._rate_between(out_ns, now_ns) - bw
-        return out_ns, omega, (out_ns - now_ns) * 1e-9, rest_rate
+        speed = float(np.linalg.norm(self.state.x[V_]))
+        image_rate = self.rig.focal * (float(np.linalg.norm(omega)) + speed / TYPICAL_DEPTH_M)
+        return out_ns, omega, (out_ns - now_ns) * 1e-9, rest_rate, image_rate >= TD_MIN_IMAGE_RATE
 
     def frame_ready_ns(self) -> int:
         """How far past its stamp the IMU must reach before a frame is fed [ns]

@@ -132,17 +132,22 @@ class FilterState:
         omega: Array | None = None,
         rest_s: float = 0.0,
         rest_rate: Array | None = None,
+        *,
+        td_observable: bool = True,
     ) -> int:
         """Copy the current pose (p, q) into a trail slot, mean and covariance; return it.
 
         With ``td`` in the state (``td_index >= 0``) and the body rate ``omega`` (3,) given,
         the slot is the pose at the IMU clock's time of the frame, ``rest_s`` after the
         current one (extrapolated with ``rest_rate``, default ``omega``), and depends on
-        ``td`` (:meth:`_augment_td`).
+        ``td`` (:meth:`_augment_td`), unless ``td_observable`` is False (at rest: then the
+        slot carries no derivative in ``td`` and the update leaves ``td`` as it is).
         """
         if self.td_index >= 0 and omega is not None:
             rate = omega if rest_rate is None else rest_rate
-            return self._augment_td(frame, stamp_ns, omega, rest_s, rate)
+            return self._augment_td(
+                frame, stamp_ns, omega, rest_s, rate=rate, observable=td_observable
+            )
         self.flush()
         j = self.choose_slot(frame)
         s = D_IMU + D_SLOT * j
@@ -165,12 +170,20 @@ class FilterState:
         return j
 
     def _augment_td(
-        self, frame: int, stamp_ns: int, omega: Array, rest_s: float, rate: Array
+        self,
+        frame: int,
+        stamp_ns: int,
+        omega: Array,
+        rest_s: float,
+        *,
+        rate: Array,
+        observable: bool = True,
     ) -> int:
         """The slot ``(p + v r, q * exp(rate r))`` at the rest ``r`` = ``rest_s`` (the
         frame's time, the stamp + ``td``, minus the current one) with its first-order
         covariance in ``td``: Jacobians ``I, r I, v`` on ``p, v, td`` and
-        ``Omega(exp(rate r)), q_j (0, omega) / 2`` on ``q, td`` (:mod:`adf_vio.vio.calib`)."""
+        ``Omega(exp(rate r)), q_j (0, omega) / 2`` on ``q, td`` (:mod:`adf_vio.vio.calib`);
+        not ``observable``: no ``td`` column (``v``, ``omega`` taken as 0 there)."""
         from adf_vio.geometry.quaternion import quat_exp
 
         self.flush()
@@ -183,11 +196,14 @@ class FilterState:
         qj = R @ x[Q_]
         qj /= np.linalg.norm(qj)
         dq = 0.5 * quat_right(np.r_[0.0, omega]) @ qj
+        vj = v
+        if not observable:
+            vj, dq = np.zeros(3), np.zeros(4)
         pose = np.empty((D_SLOT, self.n))
-        pose[:3] = P[P_] + r * P[V_] + np.outer(v, P[k])
+        pose[:3] = P[P_] + r * P[V_] + np.outer(vj, P[k])
         pose[3:] = R @ P[Q_] + np.outer(dq, P[k])
         block = np.empty((D_SLOT, D_SLOT))
-        block[:, :3] = pose[:, P_] + r * pose[:, V_] + np.outer(pose[:, k], v)
+        block[:, :3] = pose[:, P_] + r * pose[:, V_] + np.outer(pose[:, k], vj)
         block[:, 3:] = pose[:, Q_] @ R.T + np.outer(pose[:, k], dq)
         x[s : s + 3] = x[P_] + r * v
         x[s + 3 : s + 7] = qj

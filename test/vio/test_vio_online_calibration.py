@@ -175,6 +175,25 @@ def test_a_15_ms_offset_is_estimated_within_1_ms(groundtruth_dir: Path, predicti
     )
 
 
+def test_at_rest_the_time_offset_keeps_its_prior(groundtruth_dir: Path) -> None:
+    """MH_01_easy's first 8 s from its window's start sit on the ground: the offset is not
+    observable there and is left alone (without the gate: 8.5 +- 5.3 ms from noise)."""
+    seq = make_sequence(
+        groundtruth_dir / 'MH_01_easy.txt',
+        start=20.0,
+        duration=8.0,
+        seed=1,
+        render=False,
+        time_offset=0.015,
+    )
+    opts = Options(online_calibration=OnlineCalibrationOptions(estimate_time_offset=True))
+    run = run_projections(None, 0.0, 0.0, opts, sequence=seq)
+    est = run.estimator.calibration_estimates()
+    assert est['time_offset_s'] == 0.0
+    assert est['time_offset_std_s'] == pytest.approx(0.02)
+    assert run.ate_rmse < 0.01
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(('prediction', 'update'), [('ekf', 'ekf'), ('ukf', 'ukf')])
 def test_the_extrinsic_error_is_estimated(
