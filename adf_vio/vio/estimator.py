@@ -57,9 +57,10 @@ Array = npt.NDArray[np.float64]
 
 #: The outputs are the frame's pose at the IMU clock's time of the frame (the trail slot,
 #: stamped ``stamp + td``) once the std of ``td`` is below this [s]; before, the IMU pose at
-#: the frame's stamp, as without the estimation.
+#: the sample the frame was fed after (stamped with that sample's time).
 TD_STD_OUT = 0.002
-#: Weight decay per IMU sample of the gyro mean that extrapolates the trail poses by ``td``.
+#: Weight decay per IMU sample of the gyro mean that moves a trail pose where no samples
+#: cover the piece (a frame past the last sample: the stream's end).
 GYRO_DECAY = 0.7
 #: Half width of the window around a frame's IMU-clock time over which the gyro is averaged
 #: for the slot's derivative in ``td`` (its regressor: the noise of one sample biases ``td``
@@ -592,10 +593,9 @@ class Estimator:
         return out
 
     def _rate_over_offset(self) -> Array:
-        """The gyro's rate for the trail slot's extrapolation by ``td``: an exponentially
-        weighted mean of the last samples (``GYRO_DECAY``). The sample at the frame stamp
-        alone carries the rotor vibration at that instant: with it ``td`` came out 15 % short
-        on the simulated V1_02_medium flight (12.8 ms of 15), with this mean 5 %."""
+        """The gyro's rate where no samples cover the piece :meth:`_rate_between` is asked
+        for: an exponentially weighted mean of the last samples (``GYRO_DECAY``; the last
+        sample alone carries the rotor vibration of its instant)."""
         assert self._last is not None
         if self._gyro_n == 0.0:
             return self._last.gyro
