@@ -2,11 +2,12 @@
 
 A stream is sorted by stamp, and a frame's stamp is the camera's clock. With the offset
 ``td`` estimated (camera stamp + ``td`` = the IMU clock's time of the image), the estimator
-puts the frame's trail slot at ``stamp + td``. It gets that pose from the IMU samples on both
-sides of that time when the frame comes right after the first sample at or after it:
-:class:`ImuClockOrder` reorders the stream so. Otherwise the slot is a pose extrapolated
+puts the frame's trail slot at ``stamp + td``. It gets that pose, and the gyro's mean around
+that time, from the IMU samples when the frame comes once the IMU has passed that time by the
+estimator's window (:meth:`~adf_vio.vio.estimator.Estimator.frame_ready_ns`, the offset given
+here): :class:`ImuClockOrder` reorders the stream so. Otherwise the slot is a pose extrapolated
 by about ``td`` with a mean gyro rate, whose noise biases the estimated ``td`` towards zero
-(docs/REAL_SENSORS.md, "Why td comes out short").
+(docs/REAL_SENSORS.md, "How `td` got there").
 """
 
 from __future__ import annotations
