@@ -76,7 +76,7 @@ class Diagnostics:
         with node.lock:
             counts = dict(node.counts)
             drops = {k: int(v) for k, v in node.drops.items() if v}
-            pending_imu, pending_frames = node.sequencer.pending
+            pending_imu, pending_frames = node.pending()
             latency = list(node._latency_ms)
         dropped = sum(drops.values())
         rates: dict[str, float] = {}

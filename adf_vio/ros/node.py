@@ -816,7 +816,7 @@ class VioNode(Node):
             if self._ordered:
                 return self._ordered.popleft()
             if self.sequencer.jumped_back:
-                if self._order.pending:
+                if any(self._order.pending):
                     self._ordered.extend(self._order.flush())
                     continue
                 self.sequencer.jumped_back = False
@@ -825,6 +825,17 @@ class VioNode(Node):
             if item is None or not self.estimator.options.online_calibration.estimate_time_offset:
                 return item
             self._ordered.extend(self._order.push(item))
+
+    def pending(self) -> tuple[int, int]:
+        """(IMU samples, frames) waiting (the lock held): in the sequencer, in the IMU
+        clock's order and taken out of it but not yet processed."""
+        imu, frames = self.sequencer.pending
+        held_imu, held_frames = self._order.pending
+        ready = sum(1 for it in self._ordered if isinstance(it, StereoFrame))
+        return (
+            imu + held_imu + len(self._ordered) - ready,
+            frames + held_frames + ready,
+        )
 
     def _safe_reset(self, reason: str) -> None:
         self.counts['resets_node'] += 1
@@ -1036,7 +1047,7 @@ class VioNode(Node):
         now = time.monotonic()
         with self.lock:
             drops = dict(self.drops)
-            pending_imu, pending_frames = self.sequencer.pending
+            pending_imu, pending_frames = self.pending()
         if state is None:
             state = str(getattr(out, 'status', 'no output')) if out is not None else 'no output'
         status = {

@@ -83,9 +83,9 @@ class ImuClockOrder:
         self._last_imu = None
 
     @property
-    def pending(self) -> int:
-        """Items held."""
-        return len(self._frames) + len(self._imu)
+    def pending(self) -> tuple[int, int]:
+        """(IMU samples, frames) held."""
+        return len(self._imu), len(self._frames)
 
 
 def in_imu_clock_order(items: Iterable[Item], offset_ns: Callable[[], int]) -> Iterator[Item]:

@@ -70,13 +70,13 @@ def test_items_are_held_only_as_long_as_the_offset_needs() -> None:
     held = []
     for it in _stream():
         order.push(it)
-        held.append(order.pending)
+        held.append(sum(order.pending))
     assert max(held) == 1
     order = ImuClockOrder(lambda: -12 * MS)
     most = 0
     for it in _stream():
         order.push(it)
-        most = max(most, order.pending)
+        most = max(most, sum(order.pending))
     assert most <= 4  # samples 5 ms apart over 12 ms, and the frame
     assert order.flush()
-    assert order.pending == 0
+    assert order.pending == (0, 0)
