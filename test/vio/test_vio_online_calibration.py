@@ -175,6 +175,16 @@ def test_a_15_ms_offset_is_estimated_within_1_ms(groundtruth_dir: Path, predicti
     )
 
 
+def test_a_negative_offset_is_estimated_within_1_ms(groundtruth_dir: Path) -> None:
+    """Camera stamps 15 ms late: the IMU samples wait for the frames that belong before them
+    (adf_vio.run.order); measured -14.57 ms."""
+    run = _run(groundtruth_dir, 15.0, time_offset=-0.015, estimate_time_offset=True)
+    est = run.estimator.calibration_estimates()
+    assert abs(est['time_offset_s'] + 0.015) < 0.001
+    assert run.estimator.reset_count == 0
+    assert run.ate_rmse < 0.025  # measured 0.0159
+
+
 def test_at_rest_the_time_offset_keeps_its_prior(groundtruth_dir: Path) -> None:
     """MH_01_easy's first 8 s from its window's start sit on the ground: the offset is not
     observable there and is left alone (without the gate: 8.5 +- 5.3 ms from noise)."""
