@@ -245,7 +245,8 @@ class Estimator:
         self.start_static = False
         self._gyro_sum = np.zeros(3)  # exponentially weighted sum and count of the gyro samples
         self._gyro_n = 0.0
-        self._recent: deque[tuple[int, Array]] = deque(maxlen=64)  # (stamp, gyro) samples
+        # the last (stamp, gyro) samples: 0.25 s at 1 kHz, more than the frame's window needs
+        self._recent: deque[tuple[int, Array]] = deque(maxlen=256)
         self._Q1 = self._Q1_configured.copy()
         self.noise_adapter = None
         self._adapt_ns = -1  # the last IMU sample the noise estimate saw
@@ -530,8 +531,7 @@ class Estimator:
         on both sides of ``out_ns`` (both bias-corrected). ``moving``: the image moves at
         ``TD_MIN_IMAGE_RATE`` or faster (the rate and the speed at a typical depth), else the
         slot gets no derivative in ``td``: at rest ``td`` is not observable, its derivative is
-        noise, and with it ``td`` wandered by 6-9 ms in MH_01's 23 s on the ground, which sent
-        the extrinsics astray at take-off."""
+        noise, and with it ``td`` wandered by 6-9 ms in MH_01's 23 s on the ground."""
         if self.calib.td < 0 or self._last is None or self.state is None:
             self._advance(stamp_ns)
             return stamp_ns, None, 0.0, None, False
