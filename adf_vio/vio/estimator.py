@@ -55,10 +55,6 @@ log = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
 
-#: The outputs are the frame's pose at the IMU clock's time of the frame (the trail slot,
-#: stamped ``stamp + td``) once the std of ``td`` is below this [s]; before, the IMU pose at
-#: the sample the frame was fed after (stamped with that sample's time).
-TD_STD_OUT = 0.002
 #: Weight decay per IMU sample of the gyro mean that moves a trail pose where no samples
 #: cover the piece (a frame past the last sample: the stream's end).
 GYRO_DECAY = 0.7
@@ -541,8 +537,14 @@ class Estimator:
         bw = self.state.x[BW_]
         omega = self._rate_between(out_ns - half, out_ns + half) - bw
         rest_rate = self._rate_between(out_ns, now_ns) - bw
-        speed = float(np.linalg.norm(self.state.x[V_]))
-        image_rate = self.rig.focal * (float(np.linalg.norm(omega)) + speed / TYPICAL_DEPTH_M)
+        # the motion that is surely there: the rate and the speed less 3 stds (of the gyro bias,
+        # of the velocity); at the start both are unknown and the rate is the bias's error
+        P = self.state.P
+        rate = float(np.linalg.norm(omega)) - 3.0 * math.sqrt(float(np.trace(P[BW_, BW_])))
+        speed = float(np.linalg.norm(self.state.x[V_])) - 3.0 * math.sqrt(
+            float(np.trace(P[V_, V_]))
+        )
+        image_rate = self.rig.focal * (max(rate, 0.0) + max(speed, 0.0) / TYPICAL_DEPTH_M)
         return out_ns, omega, (out_ns - now_ns) * 1e-9, rest_rate, image_rate >= TD_MIN_IMAGE_RATE
 
     def frame_ready_ns(self) -> int:
@@ -605,14 +607,12 @@ class Estimator:
     def _frame_pose(
         self, st: FilterState, stamp_ns: int, omega: Array | None, slot: int, out_ns: int
     ) -> tuple[int, Array, Array]:
-        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose (at
-        ``stamp_ns``, where the filter propagated to for the frame), or with ``td`` estimated
-        (``TD_STD_OUT``) the frame's slot at ``out_ns``."""
-        if (
-            omega is not None
-            and st is self.state
-            and st.P[st.td_index, st.td_index] < TD_STD_OUT**2
-        ):
+        """The output's stamp, pose (p, q) and its 6x6 covariance: the IMU pose at
+        ``stamp_ns`` (where the filter propagated to for the frame), or with ``td`` estimated
+        the frame's slot, its pose at the IMU clock's time of the frame ``out_ns`` (stamp +
+        the estimate of ``td`` then; the frame's stamp while ``td`` keeps its prior's mean 0).
+        """
+        if omega is not None and st is self.state:
             # the frame's pose at the IMU clock's time of the frame: the slot just added
             return out_ns, st.x[st.slot_index(slot)].copy(), st.slot_pose_covariance(slot)
         return stamp_ns, np.concatenate([st.x[P_], st.x[Q_]]), st.pose_covariance()

@@ -84,5 +84,9 @@ def test_run_prints_and_writes_the_online_calibration(
         'translation_correction_m',
     }
     assert len(cal['T_BS_cam0']) == 16
-    assert 0.0 < cal['time_offset_std_s'] < 0.02  # from the prior's 20 ms
-    assert abs(cal['time_offset_s']) < 0.02  # EuRoC's stamps are good
+    # the snippet's 4.75 s sit on the ground (image motion 1-9 px/s): td is not observable
+    # there and keeps its prior (it drifted to 27 ms +- 5 when the rate's bias error at the
+    # start passed for motion); EuRoC's stamps are good
+    assert cal['time_offset_std_s'] == pytest.approx(0.02)
+    assert abs(cal['time_offset_s']) < 0.005
+    assert cal['rotation_std_deg'] < 2.0  # the extrinsics are estimated

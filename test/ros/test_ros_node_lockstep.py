@@ -122,7 +122,9 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
     if online:  # the estimates on vio/status and in the log (the first time: they moved)
         cal = last['online_calibration']
         assert {'time_offset_s', 'time_offset_std_s', 'T_BS_cam0'} <= set(cal)
-        assert 0.0 < cal['time_offset_std_s'] < 0.02
+        # the bag's second is at rest (the procedural flight starts still): td keeps its prior
+        assert cal['time_offset_std_s'] == pytest.approx(0.02)
+        assert cal['rotation_std_deg'] < 2.0  # the extrinsics are estimated
         assert 'online calibration: time offset' in node_log.read_text()
     else:
         assert 'online_calibration' not in last
