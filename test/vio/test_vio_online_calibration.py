@@ -246,10 +246,8 @@ def test_a_prior_30_ms_and_3_deg_off_does_not_diverge(groundtruth_dir: Path) -> 
     # camera translation taking up the first-order model's error at 30 ms: see
     # docs/REAL_SENSORS.md); 0.106 m with the estimation off
     assert run.ate_rmse < 0.065
-    # over-confident while td and the rotation are still far off (the truth 1.5 prior stds
-    # away): 26.5 with the outputs at stamp + the estimate of td from the first frame, 13.9
-    # when they were the IMU pose at the sample after the frame until std(td) < 2 ms
-    assert run.nees_position < 35.0
+    # measured 13.9 (26.5 when the first output was the first slot instead of the anchor)
+    assert run.nees_position < 20.0
 
 
 def test_options_are_range_checked() -> None:
