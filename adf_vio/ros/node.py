@@ -215,7 +215,7 @@ class VioNode(Node):
         except ValueError as exc:  # the Sequencer checks its bounds
             raise ConfigError(f'parameter {exc}') from None
         # with the time offset estimated, the frames go in the IMU clock's order
-        self._order = ImuClockOrder(lambda: self.estimator.frame_ready_ns())  # noqa: PLW0108 (re-created)
+        self._order: ImuClockOrder[Item] = ImuClockOrder(lambda: self.estimator.frame_ready_ns())  # noqa: PLW0108 (re-created)
         self._ordered: deque[Item] = deque()
         self._reset_requested: str | None = None
         self._warned: set[str] = set()

@@ -15,11 +15,22 @@ from __future__ import annotations
 import heapq
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from typing import Generic, TypeVar, cast
 
 from adf_vio.io.types import ImuSample, Item
 
+__all__ = ['ImuClockOrder', 'in_imu_clock_order', 'item_key']
 
-class ImuClockOrder:
+#: What the order holds: stream items, or the tracking pipelines' entries that carry one.
+E = TypeVar('E')
+
+
+def item_key(item: Item) -> tuple[bool, int]:
+    """(is an IMU sample, stamp [ns]) of a stream item: :class:`ImuClockOrder`'s default key."""
+    return isinstance(item, ImuSample), item.stamp_ns
+
+
+class ImuClockOrder(Generic[E]):
     """Reorder buffer: each frame right after the first IMU sample at or after its stamp +
     ``offset_ns()``.
 
@@ -30,57 +41,89 @@ class ImuClockOrder:
 
     Args:
         offset_ns: The current time offset [ns] (:meth:`~adf_vio.vio.estimator.Estimator.
-            frame_offset_ns`).
+            frame_ready_ns`).
+        key: ``(is an IMU sample, stamp [ns])`` of what is pushed; the default
+            (:func:`item_key`) takes stream items, the tracking pipelines pass their
+            entries' (:mod:`adf_vio.run.pipeline`, :mod:`adf_vio.run.process_pipeline`).
+        may_leave: Whether a frame whose time has come may leave now; one that may not
+            holds everything behind it until :meth:`release` (the tracking process's frames
+            wait so to be tracked again after a reset). Default: always.
     """
 
-    def __init__(self, offset_ns: Callable[[], int]) -> None:
+    def __init__(
+        self,
+        offset_ns: Callable[[], int],
+        key: Callable[[E], tuple[bool, int]] | None = None,
+        may_leave: Callable[[E], bool] | None = None,
+    ) -> None:
         self.offset_ns = offset_ns
-        self._frames: list[tuple[int, int, Item]] = []  # (stamp + offset, arrival, frame)
-        self._imu: deque[ImuSample] = deque()
+        self._key = cast(Callable[[E], tuple[bool, int]], item_key if key is None else key)
+        self._may_leave = may_leave
+        self._horizon: int | None = None  # the last push's: see push
+        self._frames: list[tuple[int, int, E]] = []  # (stamp + offset, arrival, frame)
+        self._imu: deque[tuple[int, E]] = deque()  # (arrival, sample)
         self._last_imu: int | None = None  # the stamp of the last sample out
         self._n = 0
 
-    def push(self, item: Item) -> list[Item]:
+    def push(self, entry: E) -> list[E]:
         """Add the next item of the stream (stamp order); return the items now ready."""
         off = self.offset_ns()
         self._n += 1
-        if isinstance(item, ImuSample):
-            self._imu.append(item)
+        is_imu, stamp = self._key(entry)
+        if is_imu:
+            self._imu.append((self._n, entry))
         else:
-            heapq.heappush(self._frames, (item.stamp_ns + off, self._n, item))
+            heapq.heappush(self._frames, (stamp + off, self._n, entry))
         # a frame still to come has its time at this stamp + offset or later; a sample may
         # leave once no such frame can belong before the sample out before it
-        horizon = item.stamp_ns + min(off, 0)
-        out: list[Item] = []
-        frames, imu = self._frames, self._imu
+        self._horizon = stamp + min(off, 0)
+        return self.release()
+
+    def release(self) -> list[E]:
+        """The items ready now (after a push, or once a held frame :attr:`may_leave`)."""
+        out: list[E] = []
+        frames, imu, horizon = self._frames, self._imu, self._horizon
         while True:
             if frames and self._last_imu is not None and frames[0][0] <= self._last_imu:
+                if self._may_leave is not None and not self._may_leave(frames[0][2]):
+                    return out
                 out.append(heapq.heappop(frames)[2])
-            elif imu and (self._last_imu is None or self._last_imu < horizon):
-                sample = imu.popleft()
-                self._last_imu = sample.stamp_ns
-                out.append(sample)
+            elif (
+                imu
+                and horizon is not None
+                and (self._last_imu is None or self._last_imu < horizon)
+            ):
+                out.append(self._pop_imu())
             else:
                 return out
 
-    def flush(self) -> list[Item]:
+    def _pop_imu(self) -> E:
+        sample = self._imu.popleft()[1]
+        self._last_imu = self._key(sample)[1]
+        return sample
+
+    def flush(self) -> list[E]:
         """Everything held, in order, as at the stream's end (no frame is still to come)."""
-        out: list[Item] = []
+        out: list[E] = []
         frames = self._frames
         while self._imu:
-            sample = self._imu.popleft()
-            self._last_imu = sample.stamp_ns
-            out.append(sample)
-            while frames and frames[0][0] <= sample.stamp_ns:
+            out.append(self._pop_imu())
+            while frames and frames[0][0] <= cast(int, self._last_imu):
                 out.append(heapq.heappop(frames)[2])
         out.extend(heapq.heappop(frames)[2] for _ in range(len(frames)))
         return out
+
+    def held(self) -> list[E]:
+        """What is held, in the order it was pushed (left in place)."""
+        held = sorted([*((n, e) for _, n, e in self._frames), *self._imu], key=lambda x: x[0])
+        return [e for _, e in held]
 
     def clear(self) -> None:
         """Forget what is held and the stream position (a time jump)."""
         self._frames.clear()
         self._imu.clear()
         self._last_imu = None
+        self._horizon = None
 
     @property
     def pending(self) -> tuple[int, int]:
@@ -98,7 +141,7 @@ def in_imu_clock_order(items: Iterable[Item], offset_ns: Callable[[], int]) -> I
     Yields:
         The same items, reordered.
     """
-    order = ImuClockOrder(offset_ns)
+    order: ImuClockOrder[Item] = ImuClockOrder(offset_ns)
     for it in items:
         yield from order.push(it)
     yield from order.flush()

@@ -21,6 +21,7 @@ from typing import Any
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, Item, StereoFrame
+from adf_vio.run.order import ImuClockOrder, item_key
 from adf_vio.run.track_worker import Tracked, track_frame
 from adf_vio.vio.estimator import Estimator, Output
 
@@ -112,32 +113,59 @@ def tracked_stream(
     def track(frame: StereoFrame) -> Tracked:
         return track_frame(fe, frame)
 
-    source = iter(items)
+    source: Iterator[Item] = iter(items)
     worker = _Worker(track, source, depth)
+    order = _order_for(estimator)
     estimator.frontend_reset_deferred = True
     worker.start()
     try:
-        while True:
+        ended = False
+        while not ended:
             item, res = worker.out.get()
             if item is _END:
-                if res is not None:
+                if res is not None and order is None:
                     raise res
-                return
-            result: Output | DataError | None = None
-            if isinstance(item, ImuSample):
-                estimator.feed_imu(item)
-            elif isinstance(res, DataError):
-                result = res
+                ended, error = True, res
+                ready = order.flush() if order is not None else []
             else:
-                result = estimator.feed_features(item.stamp_ns, res[0], frontend_ms=res[1])
-            if estimator.frontend_reset_pending:
-                # the serial loop resets the front end here: track the rest again after it
-                rest = worker.stop()
-                fe.reset()
-                estimator.frontend_reset_pending = False
-                worker = _Worker(track, itertools.chain(rest, source), depth)
-                worker.start()
-            yield item, result
+                ready = order.push([item, res]) if order is not None else [[item, res]]
+            for k, entry in enumerate(ready):
+                result = _feed(estimator, *entry)
+                if estimator.frontend_reset_pending:
+                    # the serial loop resets the front end here: what was tracked ahead of
+                    # it is tracked again, in order: the frames ready or held in the IMU
+                    # clock's order (here), then what the worker had read
+                    rest = worker.stop()
+                    fe.reset()
+                    estimator.frontend_reset_pending = False
+                    held = order.held() if order is not None else []
+                    for again in [*ready[k + 1 :], *held]:
+                        if isinstance(again[0], StereoFrame):
+                            again[1] = track(again[0])
+                    worker = _Worker(track, itertools.chain(rest, source), depth)
+                    worker.start()
+                yield entry[0], result
+            if ended and error is not None:
+                raise error
     finally:
         worker.stop()
         estimator.frontend_reset_deferred = False
+
+
+def _order_for(estimator: Estimator) -> ImuClockOrder[list[Any]] | None:
+    """With the time offset estimated, the IMU clock's order of the tracked entries
+    (:mod:`adf_vio.run.order`): applied after the worker, as the serial loop applies it
+    before the filter; else None (the stream's order)."""
+    if not estimator.options.online_calibration.estimate_time_offset:
+        return None
+    return ImuClockOrder(estimator.frame_ready_ns, key=lambda e: item_key(e[0]))
+
+
+def _feed(estimator: Estimator, item: Item, res: Any) -> Output | DataError | None:
+    """Feed one tracked entry; the frame's result (or its DataError), None for IMU."""
+    if isinstance(item, ImuSample):
+        estimator.feed_imu(item)
+        return None
+    if isinstance(res, DataError):
+        return res
+    return estimator.feed_features(item.stamp_ns, res[0], frontend_ms=res[1])

@@ -22,14 +22,16 @@ import contextlib
 import logging
 import multiprocessing as mp
 import queue
-from collections.abc import Generator
+from collections import deque
+from collections.abc import Generator, Iterator
 from typing import Any
 
 import numpy as np
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, Item, StereoFrame
-from adf_vio.run.track_worker import END, worker_main
+from adf_vio.run.order import ImuClockOrder
+from adf_vio.run.track_worker import END, Entry, worker_main
 from adf_vio.vio.estimator import Estimator, Output
 
 __all__ = ['WORKER_NAME', 'can_track_in_process', 'process_stream']
@@ -85,6 +87,7 @@ def process_stream(
     proc.start()
     estimator.frontend_reset_deferred = True
     epoch = 0
+    feeder = _Feeder(estimator)
     try:
         while True:
             try:
@@ -96,36 +99,24 @@ def process_stream(
                 continue
             if got_epoch != epoch:
                 continue  # tracked before the last reset: the worker sends it again
-            reset = False
-            for index, item, res in entries:
-                if isinstance(item, ImuSample):
-                    estimator.feed_imu(item)
-                    out: tuple[Item, Output | DataError | None] = (item, None)
-                else:
-                    frame = StereoFrame(item, _NO_IMAGE, _NO_IMAGE)
-                    if isinstance(res, DataError):
-                        out = (frame, res)
-                    else:
-                        out = (frame, estimator.feed_features(item, res[0], frontend_ms=res[1]))
-                if estimator.frontend_reset_pending:  # the rest of the batch is tracked again
-                    estimator.frontend_reset_pending = False
+            for entry in [*entries, None] if kind == END else entries:
+                feeder.take(entry)
+                yield from feeder.feed()
+                if feeder.again_after is not None:  # a reset: the worker tracks again
                     epoch += 1
-                    control.send((epoch, index))
-                    reset = True
-                yield out
-                if reset:
+                    control.send((epoch, feeder.again_after))
+                    feeder.again_after = None
                     break
-            if reset:
-                continue
-            if kind == END:
-                defects, (cpu_s, rss_mb) = extra
-                if defects is not None:
-                    dataset.defects = defects  # counted (and logged) in the worker
-                if usage is not None:
-                    usage.update(cpu_s=cpu_s, peak_rss_mb=rss_mb)
-                if error is not None:
-                    raise error
-                return
+            else:
+                if kind == END:
+                    defects, (cpu_s, rss_mb) = extra
+                    if defects is not None:
+                        dataset.defects = defects  # counted (and logged) in the worker
+                    if usage is not None:
+                        usage.update(cpu_s=cpu_s, peak_rss_mb=rss_mb)
+                    if error is not None:
+                        raise error
+                    return
     finally:
         estimator.frontend_reset_deferred = False
         with contextlib.suppress(BrokenPipeError, OSError):
@@ -135,3 +126,81 @@ def process_stream(
             proc.terminate()
             proc.join(timeout=5.0)
         batches.cancel_join_thread()
+
+
+class _Feeder:
+    """Feeds the worker's entries into the estimator as the serial loop would, resets too.
+
+    With the time offset estimated the entries go in the IMU clock's order
+    (:class:`~adf_vio.run.order.ImuClockOrder`), so when a reset comes, frames the worker
+    tracked before it may still be held or waiting here: the serial loop tracks them after
+    the reset. They wait (and hold everything behind them) until the worker's new epoch,
+    which tracks again every item after :attr:`again_after`, brings them; the IMU samples it
+    sends again that were already taken are dropped.
+    """
+
+    def __init__(self, estimator: Estimator) -> None:
+        self.estimator = estimator
+        self.order: ImuClockOrder[list[Any]] | None = None
+        if estimator.options.online_calibration.estimate_time_offset:
+            self.order = ImuClockOrder(
+                estimator.frame_ready_ns, key=_entry_key, may_leave=self._fresh
+            )
+        self.ready: deque[list[Any]] = deque()  # to feed, in this order
+        self.stale: dict[int, list[Any]] = {}  # index: a frame to be tracked again
+        self.taken = -1  # the highest item index taken
+        #: After a reset: the worker is to track again every item after this index.
+        self.again_after: int | None = None
+
+    def _fresh(self, entry: list[Any]) -> bool:
+        return entry[0] not in self.stale
+
+    def take(self, entry: Entry | None) -> None:
+        """Take the worker's next entry (None: the stream's end)."""
+        order = self.order
+        if entry is None:
+            if self.stale:  # cannot happen: the worker sends again all it may need to
+                msg = f'the tracking process did not send frames {sorted(self.stale)} again'
+                raise RuntimeError(msg)
+            self.ready.extend(order.flush() if order is not None else [])
+            return
+        index = entry[0]
+        if index in self.stale:  # tracked again after the reset
+            self.stale.pop(index)[2] = entry[2]
+            self.ready.extend(order.release() if order is not None else [])
+        elif index > self.taken:
+            self.taken = index
+            self.ready.extend(order.push(list(entry)) if order is not None else [list(entry)])
+
+    def feed(self) -> Iterator[tuple[Item, Any]]:
+        """Feed what is ready; yield ``(item, result)`` as :func:`process_stream` does."""
+        while self.ready and self.ready[0][0] not in self.stale:
+            index, item, res = self.ready.popleft()
+            out = _feed(self.estimator, item, res)
+            if self.estimator.frontend_reset_pending:
+                self.estimator.frontend_reset_pending = False
+                held = self.order.held() if self.order is not None else []
+                for e in [*self.ready, *held]:
+                    if not isinstance(e[1], ImuSample):
+                        self.stale[e[0]] = e
+                self.again_after = min([index, *(i - 1 for i in self.stale)])
+            yield out
+
+
+def _entry_key(entry: list[Any]) -> tuple[bool, int]:
+    """:class:`ImuClockOrder`'s key of a batch entry (a frame comes as its stamp)."""
+    item = entry[1]
+    if isinstance(item, ImuSample):
+        return True, item.stamp_ns
+    return False, item
+
+
+def _feed(estimator: Estimator, item: ImuSample | int, res: Any) -> tuple[Item, Any]:
+    """Feed one batch entry: ``(item, result)`` as :func:`process_stream` yields it."""
+    if isinstance(item, ImuSample):
+        estimator.feed_imu(item)
+        return item, None
+    frame = StereoFrame(item, _NO_IMAGE, _NO_IMAGE)
+    if isinstance(res, DataError):
+        return frame, res
+    return frame, estimator.feed_features(item, res[0], frontend_ms=res[1])

@@ -242,10 +242,6 @@ def run_stream(
     c0 = time.process_time()
     bar = tqdm(total=total, unit='msg', disable=not (progress and sys.stderr.isatty()))
     in_imu_clock = estimator.options.online_calibration.estimate_time_offset
-    if in_imu_clock and track_ahead > 0:
-        # the worker tracks in the stream's order; the frames need the IMU clock's
-        log.info('%s: no tracking thread: the time offset is estimated', source)
-        track_ahead = 0
     stream = tracked_stream(estimator, items, track_ahead) if track_ahead > 0 else tracked
     if stream is None:
         ahead = prepare_ahead(estimator.frontend, items) if prepare_frames else items
@@ -315,10 +311,6 @@ def run_dataset(
     counts = getattr(dataset, 'counts', None)
     total = getattr(counts, 'total', None) if counts is not None else None
     source = str(getattr(dataset, 'path', getattr(dataset, 'name', 'dataset')))
-    if track_process and options.online_calibration.estimate_time_offset:
-        # the tracking process sends the stream's order; the frames need the IMU clock's
-        log.info('%s: tracked in this process: the time offset is estimated', source)
-        track_process = False
     if track_process and can_track_in_process(dataset):
         usage: dict[str, float] = {}
         tracked = process_stream(est, dataset, usage=usage)

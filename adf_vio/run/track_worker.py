@@ -21,6 +21,8 @@ Tracked = tuple[Any, float] | DataError
 Entry = tuple[int, ImuSample | int, Any]
 
 END = 'end'
+#: Batches the parent may hold for the IMU clock's order (see ``worker_main``'s history).
+HOLD_BATCHES = 24
 BATCH = 'batch'
 _SENT = 'sent'
 
@@ -95,7 +97,10 @@ def worker_main(
         receive()
         return
     pending: deque[tuple[int, Item]] = deque()  # items to track again after a reset
-    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4)  # sent, maybe unused
+    # sent, maybe unused: the queue's, and with the time offset estimated the frames the
+    # parent holds for the IMU clock's order (td + 25 ms: 16 frames at 30 Hz and td 0.5 s)
+    hold = HOLD_BATCHES if options.online_calibration.estimate_time_offset else 0
+    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4 + hold)
 
     def send(message: tuple[Any, ...]) -> Any:
         """Put a message; what the parent asked meanwhile (see receive), or _SENT."""

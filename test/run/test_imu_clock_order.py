@@ -80,3 +80,20 @@ def test_items_are_held_only_as_long_as_the_offset_needs() -> None:
     assert most <= 4  # samples 5 ms apart over 12 ms, and the frame
     assert order.flush()
     assert order.pending == (0, 0)
+
+
+def test_a_frame_that_may_not_leave_holds_what_follows_and_release_keeps_the_order() -> None:
+    """The tracking process's frames wait so to be tracked again after a reset: held, the
+    frame at 10 ms stops everything behind it; let go, the order is the one without it."""
+    waiting = {10 * MS}
+    order = ImuClockOrder(lambda: 3 * MS, may_leave=lambda f: f.stamp_ns not in waiting)
+    out: list[Item] = []
+    for it in _stream():
+        out.extend(order.push(it))
+        if it.stamp_ns == 40 * MS:
+            assert _labels(out) == ['i0', 'i5', 'i10', 'i15']  # f10 is due after i15
+            assert _labels(order.held()) == ['f10', 'i20', 'i25', 'i30', 'i35', 'i40']
+            waiting.clear()
+            out.extend(order.release())
+    out.extend(order.flush())
+    assert _labels(out) == _labels(list(in_imu_clock_order(_stream(), lambda: 3 * MS)))

@@ -13,7 +13,7 @@ from adf_vio.io import open_dataset
 from adf_vio.io.types import ImuSample, StereoFrame
 from adf_vio.run.runner import RunResult, run_stream
 from adf_vio.vio.estimator import Estimator
-from adf_vio.vio.options import Options
+from adf_vio.vio.options import OnlineCalibrationOptions, Options
 
 
 def _items_with_a_bad_frame_and_an_imu_gap(path: Path) -> tuple[Any, list[Any]]:
@@ -33,8 +33,15 @@ def _items_with_a_bad_frame_and_an_imu_gap(path: Path) -> tuple[Any, list[Any]]:
     return ds, items
 
 
-def _run(ds: Any, items: list[Any], track_ahead: int) -> tuple[RunResult, int]:
-    est = Estimator(Options(), ds.calibration)
+def options(estimate_time_offset: bool) -> Options:
+    """The defaults, with the time offset estimated or not (then the frames go to the filter
+    in the IMU clock's order, after the tracking worker: adf_vio.run.order)."""
+    oc = OnlineCalibrationOptions(estimate_time_offset=estimate_time_offset)
+    return dataclasses.replace(Options(), online_calibration=oc)
+
+
+def _run(ds: Any, items: list[Any], track_ahead: int, td: bool) -> tuple[RunResult, int]:
+    est = Estimator(options(td), ds.calibration)
     fe = est.frontend
     calls = 0
     process = fe.process
@@ -50,12 +57,15 @@ def _run(ds: Any, items: list[Any], track_ahead: int) -> tuple[RunResult, int]:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
 def test_tracking_ahead_equals_the_serial_run_through_a_reset_and_a_bad_frame(
-    euroc_micro: Path,
+    euroc_micro: Path, td: bool
 ) -> None:
+    # With td estimated, the frames that came during the IMU gap are held for the IMU
+    # clock's order when the reset comes: tracked before it, they are tracked again.
     ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
-    serial, calls_serial = _run(ds, items, track_ahead=0)
-    ahead, calls_ahead = _run(ds, items, track_ahead=40)
+    serial, calls_serial = _run(ds, items, track_ahead=0, td=td)
+    ahead, calls_ahead = _run(ds, items, track_ahead=40, td=td)
     assert len(serial.resets) == 1
     assert 'IMU gap' in serial.resets[0][1]
     assert serial.extra['skipped_frames'] == 1

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap
+from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap, options
 
 from adf_vio.errors import DataError
 from adf_vio.io import open_dataset
@@ -45,12 +45,13 @@ def _write_bag(
     return bag
 
 
-def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path) -> None:
+@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
+def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path, td: bool) -> None:
     ds = open_dataset(sim_bag)
     assert can_track_in_process(ds)
-    serial = run_dataset(ds, Options(), progress=False)
+    serial = run_dataset(ds, options(td), progress=False)
     other = open_dataset(sim_bag)
-    process = run_dataset(other, Options(), progress=False, track_process=True)
+    process = run_dataset(other, options(td), progress=False, track_process=True)
     _assert_same(process, serial)
     assert len(serial.trajectory) >= 17
     # the worker's CPU and memory are counted with the parent's
@@ -60,14 +61,17 @@ def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
 def test_the_process_run_equals_the_serial_run_through_a_reset_and_a_bad_frame(
-    euroc_micro: Path, tmp_path: Path
+    euroc_micro: Path, tmp_path: Path, td: bool
 ) -> None:
-    # The thread test's stream (a frame 8 rows short, a 0.6 s IMU gap), written to a bag.
+    # The thread test's stream (a frame 8 rows short, a 0.6 s IMU gap), written to a bag;
+    # with td estimated, the frames held for the IMU clock's order at the reset are tracked
+    # again by the worker and wait for it.
     ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
     bag = _write_bag(tmp_path / 'gap_bag', ds.calibration, items)
-    serial = run_dataset(open_dataset(bag), Options(), progress=False)
-    process = run_dataset(open_dataset(bag), Options(), progress=False, track_process=True)
+    serial = run_dataset(open_dataset(bag), options(td), progress=False)
+    process = run_dataset(open_dataset(bag), options(td), progress=False, track_process=True)
     assert len(serial.resets) == 1
     assert 'IMU gap' in serial.resets[0][1]
     assert serial.extra['skipped_frames'] == 1
