@@ -217,11 +217,13 @@ health:
   # Reset when the position std exceeds this [m]. Default: 50.0.
   max_position_std: 50.0
 
-# Online camera-IMU time offset and extrinsics (docs/REAL_SENSORS.md); off by default.
+# Online camera-IMU time offset (on by default) and extrinsics (off) (docs/REAL_SENSORS.md).
 online_calibration:
   # Estimate the camera-IMU time offset td (camera stamp + td = IMU clock time of the image);
-  # outputs are then stamped at the IMU clock's time of the frame. Default: false.
-  estimate_time_offset: false
+  # outputs are then stamped at the IMU clock's time of the frame, and each frame waits for
+  # the IMU to pass stamp + td + 25 ms (false: a synchronised rig's lowest latency).
+  # Default: true.
+  estimate_time_offset: true
   # Estimate a correction of the camera rig's pose in the body (T_BS of both cameras, the
   # stereo baseline kept). Default: false.
   estimate_extrinsics: false

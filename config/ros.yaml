@@ -117,7 +117,7 @@
       max_lost_s: 2.0
       max_position_std: 50.0
     online_calibration:
-      estimate_time_offset: false
+      estimate_time_offset: true
       estimate_extrinsics: false
       time_offset_s: 0.0
       time_offset_std_s: 0.02
