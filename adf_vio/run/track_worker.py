@@ -45,6 +45,14 @@ def usage() -> tuple[float, float]:
     return u.ru_utime + u.ru_stime, u.ru_maxrss / 1024.0
 
 
+def _history_length(options: Any, depth: int) -> int:
+    """Batches the worker keeps to send again after a reset: those the queue may hold, and
+    with the time offset estimated the frames the parent holds for the IMU clock's order
+    (``td`` + 25 ms: 16 frames at 30 Hz and ``td`` 0.5 s)."""
+    hold = HOLD_BATCHES if options.online_calibration.estimate_time_offset else 0
+    return depth + 4 + hold
+
+
 def worker_main(
     *,
     open_args: tuple[tuple[Any, ...], dict[str, Any]],
@@ -97,10 +105,7 @@ def worker_main(
         receive()
         return
     pending: deque[tuple[int, Item]] = deque()  # items to track again after a reset
-    # sent, maybe unused: the queue's, and with the time offset estimated the frames the
-    # parent holds for the IMU clock's order (td + 25 ms: 16 frames at 30 Hz and td 0.5 s)
-    hold = HOLD_BATCHES if options.online_calibration.estimate_time_offset else 0
-    history: deque[list[tuple[int, Item]]] = deque(maxlen=depth + 4 + hold)
+    history: deque[list[tuple[int, Item]]] = deque(maxlen=_history_length(options, depth))
 
     def send(message: tuple[Any, ...]) -> Any:
         """Put a message; what the parent asked meanwhile (see receive), or _SENT."""

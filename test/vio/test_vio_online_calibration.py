@@ -149,7 +149,8 @@ def test_the_time_offset_slot_is_the_extrapolated_pose_with_its_jacobian() -> No
 def test_estimation_off_leaves_the_state_as_it_was() -> None:
     st = FilterState(5, 2)
     n = st.n
-    layout = add_calibration_states(st, OnlineCalibrationOptions())
+    off = OnlineCalibrationOptions(estimate_time_offset=False, estimate_extrinsics=False)
+    layout = add_calibration_states(st, off)
     assert layout.size == 0
     assert st.n == n
     assert st.td_index == -1
