@@ -820,6 +820,7 @@ class VioNode(Node):
                     self._ordered.extend(self._order.flush())
                     continue
                 self.sequencer.jumped_back = False
+                self._order.clear()  # the new pass's samples are older than the last one out
                 return ('reset', 'time jumped back (bag loop?)')
             item = self.sequencer.pop()
             if item is None or not self.estimator.options.online_calibration.estimate_time_offset:

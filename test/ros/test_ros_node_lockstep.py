@@ -44,10 +44,13 @@ def offline_outputs(bag: Path, online: bool = False) -> list[tuple[int, np.ndarr
     from adf_vio.run.runner import run_dataset
     from adf_vio.vio.options import AdaptiveNoiseOptions, OnlineCalibrationOptions, Options
 
-    adaptive = AdaptiveNoiseOptions(enabled=online or Options().adaptive_noise.enabled)
-    opts = Options(
-        online_calibration=OnlineCalibrationOptions(online, online), adaptive_noise=adaptive
-    )
+    if not online:  # the node's defaults
+        opts = Options()
+    else:
+        opts = Options(
+            online_calibration=OnlineCalibrationOptions(True, True),
+            adaptive_noise=AdaptiveNoiseOptions(enabled=True),
+        )
     traj = run_dataset(open_dataset(bag), opts, progress=False).trajectory
     return [(int(s), np.asarray(p)) for s, p in zip(traj.stamps_ns, traj.positions, strict=True)]
 
@@ -126,8 +129,10 @@ def test_lockstep_replay_loses_nothing_and_matches_the_offline_run(
         assert cal['time_offset_std_s'] == pytest.approx(0.02)
         assert cal['rotation_std_deg'] < 2.0  # the extrinsics are estimated
         assert 'online calibration: time offset' in node_log.read_text()
-    else:
-        assert 'online_calibration' not in last
+    else:  # the defaults: the time offset alone (the bag's second is at rest: its prior)
+        cal = last['online_calibration']
+        assert set(cal) == {'time_offset_s', 'time_offset_std_s'}
+        assert cal['time_offset_std_s'] == pytest.approx(0.02)
     from adf_vio.vio.options import Options
 
     if online or Options().adaptive_noise.enabled:  # the learned IMU noise on vio/status
