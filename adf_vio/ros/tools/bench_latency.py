@@ -78,6 +78,24 @@ def _node_command(args: argparse.Namespace) -> list[str]:
     return node_cmd
 
 
+def _frame_latencies(
+    published: dict[int, float], received: dict[int, float], statuses: list[dict[str, Any]]
+) -> list[float]:
+    """Image publish -> Odometry received per frame [ms]. With the time offset estimated an
+    Odometry is stamped at the IMU clock's time of its frame (``stamp + td``), so the k-th one
+    belongs to the k-th frame whose status says ``published``; else (or when some status was
+    not seen) by equal stamps."""
+    frames = sorted(int(s['stamp_ns']) for s in statuses if s.get('published'))
+    odometry = sorted(received)
+    if len(frames) == len(odometry) and frames != odometry:
+        return [
+            (received[o] - published[f]) * 1e3
+            for f, o in zip(frames, odometry, strict=True)
+            if f in published
+        ]
+    return [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
+
+
 def _report(
     args: argparse.Namespace,
     obs: _Observed,
@@ -92,8 +110,8 @@ def _report(
     published, received = obs.published, obs.received
     imu_published, imu_received = obs.imu_published, obs.imu_received
     statuses = obs.statuses
-    lat = [(received[s] - t) * 1e3 for s, t in published.items() if s in received]
     statuses = [s for s in statuses if 'event' not in s]  # frames only
+    lat = _frame_latencies(published, received, statuses)
     # per-frame statuses only (IMU-only and stream events carry no processing time)
     frames = [s for s in statuses if s.get('process_ms') is not None]
     process = [float(s['process_ms']) for s in frames]
