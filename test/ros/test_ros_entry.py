@@ -47,12 +47,18 @@ def test_ctrl_c_while_the_node_starts_exits_quietly(ros_domain: int, delay_s: fl
         pytest.fail(f'SIGINT after {delay_s} s: still running 60 s later\n{out.decode()}')
     text = out.decode(errors='replace')
     if 'Traceback' in text:
-        # Only a signal that came before the entry module ran (the interpreter's own start,
-        # the package's __init__: on a loaded machine with a fresh clone that can take over
-        # 0.05 s) ends in Python's KeyboardInterrupt; no handler of ours exists yet there.
-        # Python then exits by the signal (-SIGINT), so this is checked first.
+        # Only a signal that came before the entry module could install its handler (the
+        # interpreter's own start, the package's __init__, the entry's own `import signal`,
+        # the first statement that can: on a loaded machine with a fresh clone that can take
+        # over 0.05 s; CI, 25 Dec) ends in Python's KeyboardInterrupt. Python then exits by
+        # the signal (-SIGINT), so this is checked first.
         assert text.rstrip().endswith('KeyboardInterrupt'), text
-        assert 'adf_vio/ros/' not in text, text
+        lines = text.splitlines()
+        ours = [k for k, line in enumerate(lines) if 'adf_vio/ros/' in line]
+        for k in ours:
+            assert 'adf_vio/ros/entry.py' in lines[k], text
+            assert 'in <module>' in lines[k], text
+            assert lines[k + 1].strip() == 'import signal', text
         return
     if proc.returncode == -signal.SIGINT and delay_s < 0.8:
         # A signal before the interpreter installed any handler (the first milliseconds, or

@@ -33,14 +33,23 @@ def _items_with_a_bad_frame_and_an_imu_gap(path: Path) -> tuple[Any, list[Any]]:
     return ds, items
 
 
-def options(estimate_time_offset: bool) -> Options:
-    """The defaults, with the time offset estimated or not (then the frames go to the filter
-    in the IMU clock's order, after the tracking worker: adf_vio.run.order)."""
-    oc = OnlineCalibrationOptions(estimate_time_offset=estimate_time_offset)
+def options(td: float | None) -> Options:
+    """The defaults, with the time offset not estimated (None) or estimated from the prior
+    ``td`` [s] (then the frames go to the filter in the IMU clock's order, after the tracking
+    worker: adf_vio.run.order)."""
+    oc = OnlineCalibrationOptions(estimate_time_offset=td is not None, time_offset_s=td or 0.0)
     return dataclasses.replace(Options(), online_calibration=oc)
 
 
-def _run(ds: Any, items: list[Any], track_ahead: int, td: bool) -> tuple[RunResult, int]:
+#: The orders the pipelines are compared in: the stream's; the IMU clock's, where the frames
+#: that came during the IMU gap are ready when the reset comes; the IMU clock's with a 0.1 s
+#: prior (the snippet's start is at rest: td stays there), where two frames are still held.
+ORDERS = pytest.mark.parametrize(
+    'td', [None, 0.0, 0.1], ids=['stream-order', 'imu-clock-order', 'frames-held-at-the-reset']
+)
+
+
+def _run(ds: Any, items: list[Any], track_ahead: int, td: float | None) -> tuple[RunResult, int]:
     est = Estimator(options(td), ds.calibration)
     fe = est.frontend
     calls = 0
@@ -57,12 +66,12 @@ def _run(ds: Any, items: list[Any], track_ahead: int, td: bool) -> tuple[RunResu
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
+@ORDERS
 def test_tracking_ahead_equals_the_serial_run_through_a_reset_and_a_bad_frame(
-    euroc_micro: Path, td: bool
+    euroc_micro: Path, td: float | None
 ) -> None:
-    # With td estimated, the frames that came during the IMU gap are held for the IMU
-    # clock's order when the reset comes: tracked before it, they are tracked again.
+    # With td estimated, the frames ready or held for the IMU clock's order when the reset
+    # comes were tracked before it: they are tracked again.
     ds, items = _items_with_a_bad_frame_and_an_imu_gap(euroc_micro)
     serial, calls_serial = _run(ds, items, track_ahead=0, td=td)
     ahead, calls_ahead = _run(ds, items, track_ahead=40, td=td)

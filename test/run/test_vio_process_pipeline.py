@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_vio_pipeline import _items_with_a_bad_frame_and_an_imu_gap, options
+from test_vio_pipeline import ORDERS, _items_with_a_bad_frame_and_an_imu_gap, options
 
 from adf_vio.errors import DataError
 from adf_vio.io import open_dataset
@@ -45,8 +45,8 @@ def _write_bag(
     return bag
 
 
-@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
-def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path, td: bool) -> None:
+@pytest.mark.parametrize('td', [None, 0.0], ids=['stream-order', 'imu-clock-order'])
+def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path, td: float | None) -> None:
     ds = open_dataset(sim_bag)
     assert can_track_in_process(ds)
     serial = run_dataset(ds, options(td), progress=False)
@@ -61,9 +61,9 @@ def test_the_process_run_of_a_bag_equals_the_serial_run(sim_bag: Path, td: bool)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('td', [False, True], ids=['stream-order', 'imu-clock-order'])
+@ORDERS
 def test_the_process_run_equals_the_serial_run_through_a_reset_and_a_bad_frame(
-    euroc_micro: Path, tmp_path: Path, td: bool
+    euroc_micro: Path, tmp_path: Path, td: float | None
 ) -> None:
     # The thread test's stream (a frame 8 rows short, a 0.6 s IMU gap), written to a bag;
     # with td estimated, the frames held for the IMU clock's order at the reset are tracked
