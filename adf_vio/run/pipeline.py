@@ -16,7 +16,7 @@ from __future__ import annotations
 import itertools
 import queue
 import threading
-from collections.abc import Generator, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from typing import Any
 
 from adf_vio.errors import DataError
@@ -25,7 +25,7 @@ from adf_vio.run.order import ImuClockOrder, item_key
 from adf_vio.run.track_worker import Tracked, track_frame
 from adf_vio.vio.estimator import Estimator, Output
 
-__all__ = ['tracked_stream']
+__all__ = ['feed_tracked', 'tracked_order', 'tracked_stream']
 
 
 _END = object()
@@ -115,7 +115,7 @@ def tracked_stream(
 
     source: Iterator[Item] = iter(items)
     worker = _Worker(track, source, depth)
-    order = _order_for(estimator)
+    order = tracked_order(estimator, key=lambda e: item_key(e[0]))
     estimator.frontend_reset_deferred = True
     worker.start()
     try:
@@ -130,7 +130,7 @@ def tracked_stream(
             else:
                 ready = order.push([item, res]) if order is not None else [[item, res]]
             for k, entry in enumerate(ready):
-                result = _feed(estimator, *entry)
+                result = feed_tracked(estimator, *entry)
                 if estimator.frontend_reset_pending:
                     # the serial loop resets the front end here: what was tracked ahead of
                     # it is tracked again, in order: the frames ready or held in the IMU
@@ -152,17 +152,23 @@ def tracked_stream(
         estimator.frontend_reset_deferred = False
 
 
-def _order_for(estimator: Estimator) -> ImuClockOrder[list[Any]] | None:
-    """With the time offset estimated, the IMU clock's order of the tracked entries
-    (:mod:`adf_vio.run.order`): applied after the worker, as the serial loop applies it
-    before the filter; else None (the stream's order)."""
+def tracked_order(
+    estimator: Estimator,
+    key: Callable[[Any], tuple[bool, int]],
+    may_leave: Callable[[Any], bool] | None = None,
+) -> ImuClockOrder[Any] | None:
+    """With the time offset estimated, the IMU clock's order of the tracking pipelines'
+    entries (:class:`~adf_vio.run.order.ImuClockOrder` with ``key`` and ``may_leave``),
+    applied after the worker as the serial loop applies it before the filter; else None
+    (the stream's order)."""
     if not estimator.options.online_calibration.estimate_time_offset:
         return None
-    return ImuClockOrder(estimator.frame_ready_ns, key=lambda e: item_key(e[0]))
+    return ImuClockOrder(estimator.frame_ready_ns, key=key, may_leave=may_leave)
 
 
-def _feed(estimator: Estimator, item: Item, res: Any) -> Output | DataError | None:
-    """Feed one tracked entry; the frame's result (or its DataError), None for IMU."""
+def feed_tracked(estimator: Estimator, item: Item, res: Any) -> Output | DataError | None:
+    """Feed one tracked entry (an IMU sample, or a frame and what tracking made of it); the
+    frame's result (or the DataError that rejected it), None for IMU."""
     if isinstance(item, ImuSample):
         estimator.feed_imu(item)
         return None

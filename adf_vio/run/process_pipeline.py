@@ -30,7 +30,7 @@ import numpy as np
 
 from adf_vio.errors import DataError
 from adf_vio.io.types import ImuSample, Item, StereoFrame
-from adf_vio.run.order import ImuClockOrder
+from adf_vio.run.pipeline import feed_tracked, tracked_order
 from adf_vio.run.track_worker import END, Entry, worker_main
 from adf_vio.vio.estimator import Estimator, Output
 
@@ -141,11 +141,7 @@ class _Feeder:
 
     def __init__(self, estimator: Estimator) -> None:
         self.estimator = estimator
-        self.order: ImuClockOrder[list[Any]] | None = None
-        if estimator.options.online_calibration.estimate_time_offset:
-            self.order = ImuClockOrder(
-                estimator.frame_ready_ns, key=_entry_key, may_leave=self._fresh
-            )
+        self.order = tracked_order(estimator, key=_entry_key, may_leave=self._fresh)
         self.ready: deque[list[Any]] = deque()  # to feed, in this order
         self.stale: dict[int, list[Any]] = {}  # index: a frame to be tracked again
         self.taken = -1  # the highest item index taken
@@ -196,11 +192,7 @@ def _entry_key(entry: list[Any]) -> tuple[bool, int]:
 
 
 def _feed(estimator: Estimator, item: ImuSample | int, res: Any) -> tuple[Item, Any]:
-    """Feed one batch entry: ``(item, result)`` as :func:`process_stream` yields it."""
-    if isinstance(item, ImuSample):
-        estimator.feed_imu(item)
-        return item, None
-    frame = StereoFrame(item, _NO_IMAGE, _NO_IMAGE)
-    if isinstance(res, DataError):
-        return frame, res
-    return frame, estimator.feed_features(item, res[0], frontend_ms=res[1])
+    """Feed one batch entry: ``(item, result)`` as :func:`process_stream` yields it (a frame
+    comes as its stamp and goes out without its images)."""
+    it = item if isinstance(item, ImuSample) else StereoFrame(item, _NO_IMAGE, _NO_IMAGE)
+    return it, feed_tracked(estimator, it, res)
